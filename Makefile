@@ -16,9 +16,10 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
 	touch $(STAMP)
 
-## The main job on the embedded default: PointMaze UMaze, cpu preset.
+## The main job on the embedded default: PointMaze UMaze, cpu preset. Generates the dataset,
+## pretrains V and pi_h, trains online, prints the final success rate, writes learning_curve.png.
 demo: $(STAMP)
-	$(BIN)/egrpo-data benchmark=pointmaze_umaze preset=cpu
+	$(BIN)/egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
 
 ## The test suite (slow tests excluded; ~minutes on 2 cores).
 test: $(STAMP)

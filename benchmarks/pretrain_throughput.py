@@ -18,11 +18,9 @@ from __future__ import annotations
 import argparse
 import copy
 import platform
-import random
-import statistics
-import time
 
 import torch
+from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
 from tensordict import TensorDict
 
 from torchrl_egrpo.modules.diffusion import sinusoidal_embedding
@@ -125,13 +123,6 @@ class PlainLoop:
         self.p_opt.step()
 
 
-def time_rate(fn, n: int) -> float:
-    t0 = time.perf_counter()
-    for _ in range(n):
-        fn()
-    return n / (time.perf_counter() - t0)
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--size", choices=sorted(SIZES), default="cpu")
@@ -169,16 +160,7 @@ def main() -> None:
         cplain.heads = torch.nn.ModuleList(torch.compile(h) for h in cplain.heads)
         cplain.den.net = torch.compile(cplain.den.net)
         variants.update({"torchrl_egrpo (compiled denoiser)": cstage.update, "plain PyTorch (compiled)": cplain.update})
-    for fn in variants.values():  # warm-up (and compilation)
-        for _ in range(3):
-            fn()
-    rates = {k: [] for k in variants}
-    order = list(variants)
-    for w in range(args.windows):  # a new order every window: these machines favour whoever runs first
-        random.Random(w).shuffle(order)
-        for name in order:
-            rates[name].append(time_rate(variants[name], n))
-    med = {k: statistics.median(v) for k, v in rates.items()}
+    med = interleaved_rates(variants, n, args.windows)  # warm-up (and compilation) included
     print(
         f"# {args.size} size: batch {batch}, value 2 x {vd}x{vh}, denoiser {pd}x{ph}; "
         f"{platform.machine()}, torch {torch.__version__}, {torch.get_num_threads()} threads"

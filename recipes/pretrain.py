@@ -45,14 +45,21 @@ def _truncate_logs(log_dir: Path, step: int) -> None:
 _RUN_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 
 
-def _check_same_run(run_dir: Path, stored: dict, config: dict) -> None:
-    changed = [k for k in _RUN_IDENTITY if k in stored and stored[k] != config.get(k)]
+def _identity(config: dict, key: str):
+    value = config.get(key)
+    if key == "benchmark" and isinstance(value, dict):  # per-preset budgets (cpu_*) may change between runs
+        value = {k: v for k, v in value.items() if not k.startswith("cpu_")}
+    return value
+
+
+def _check_same_run(run_dir: Path, stored: dict, config: dict, identity=_RUN_IDENTITY, dir_key: str = "run_dir") -> None:
+    changed = [k for k in identity if k in stored and _identity(stored, k) != _identity(config, k)]
     if stored.get("pretrain", {}).get("batch_size") not in (None, config["pretrain"]["batch_size"]):
         changed.append("pretrain.batch_size")
     if changed:
         raise ValueError(
             f"{run_dir} holds a run with a different {', '.join(changed)}; "
-            "pass another run_dir=... or resume=false to start over there"
+            f"pass another {dir_key}=... or resume=false to start over there"
         )
 
 

@@ -119,3 +119,48 @@ class GoalValueNetwork(nn.Module):
         if self.goal_encoder is not None:
             g = self.goal_encoder(g)
         return self.net(torch.cat([self.obs_normalizer(self.select(observation)), g], dim=-1))
+
+
+class ConcatMLP(nn.Module):
+    """MLP on the concatenation of several normalised inputs, e.g. (s, g_sub) or (s, a, g_sub).
+
+    The online stage's actor and critics (SPEC Stage 2: 3x512 ReLU + LayerNorm
+    in the official code). Each input may get its own :class:`Normalizer`
+    (``None``: passed through, e.g. actions already in [-1, 1]).
+
+    Example:
+        >>> q = ConcatMLP([4, 2, 2], 1, hidden=32, depth=2)
+        >>> q(torch.zeros(5, 4), torch.zeros(5, 2), torch.zeros(5, 2)).shape
+        torch.Size([5, 1])
+    """
+
+    def __init__(
+        self,
+        in_dims: Sequence[int],
+        out_dim: int,
+        *,
+        hidden: int = 256,
+        depth: int = 2,
+        act: str = "relu",
+        layer_norm: bool = True,
+        normalizers: Sequence[Normalizer | None] | None = None,
+    ):
+        super().__init__()
+        self.in_dims = [int(d) for d in in_dims]
+        normalizers = list(normalizers) if normalizers is not None else [None] * len(self.in_dims)
+        if len(normalizers) != len(self.in_dims):
+            raise ValueError(f"{len(self.in_dims)} inputs but {len(normalizers)} normalizers")
+        self.normalizers = nn.ModuleList([n if n is not None else nn.Identity() for n in normalizers])
+        self.net = mlp(sum(self.in_dims), out_dim, hidden, depth, act, layer_norm)
+
+    def forward(self, *inputs: torch.Tensor) -> torch.Tensor:
+        if len(inputs) != len(self.in_dims):
+            raise ValueError(f"ConcatMLP expects {len(self.in_dims)} inputs, got {len(inputs)}")
+        for x, d in zip(inputs, self.in_dims):
+            if x.shape[-1] != d:
+                raise ValueError(f"ConcatMLP input of size {x.shape[-1]}, expected {d}")
+        if len(inputs) > 1:
+            # broadcast leading dims (a [B, d] goal against [M, B, d] actions)
+            shape = torch.broadcast_shapes(*(x.shape[:-1] for x in inputs))
+            inputs = tuple(x.expand(*shape, x.shape[-1]) for x in inputs)
+        return self.net(torch.cat([n(x) for n, x in zip(self.normalizers, inputs)], dim=-1))

@@ -3,7 +3,7 @@ name: cpu
 dataset_steps: 200000
 dataset_suffix: -cpu
 pretrain:                   # a few minutes on 2 cores
-  updates: 20000
+  updates: ${oc.select:benchmark.cpu_pretrain_updates,20000}   # a benchmark may set fewer (umaze: 5000)
   batch_size: 256
   log_every: 250
   checkpoint_every: 2000
@@ -15,3 +15,15 @@ pretrain:                   # a few minutes on 2 cores
   # and a larger value learning rate; both measured on pointmaze_medium (BENCHMARKS.md).
   value_polyak: 0.05
   value_lr: 1.0e-3
+online:                     # egrpo-train: minutes on 2 cores (a benchmark may set its own env-step budget)
+  env_steps: ${oc.select:benchmark.cpu_online_env_steps,200000}
+  num_envs: 8
+  frames_per_batch: 160     # 20 steps of 8 envs, then 160 updates (UTD 1)
+  warmup_frames: 2400       # ~ the official 5 episodes of warm-up, on 8 envs
+  batch_size: 256
+  hidden: 256
+  depth: 2
+  eval_every: 5000
+  eval_episodes: 10
+  num_samples: 32
+  checkpoint_every: 5000

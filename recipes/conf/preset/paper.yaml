@@ -13,3 +13,15 @@ pretrain:                   # paper / official sizes (GPU-scale)
   policy_depth: 3
   value_polyak: 0.005
   value_lr: 3.0e-4
+online:                     # official code sizes
+  env_steps: 1000000
+  num_envs: 8
+  frames_per_batch: 160
+  warmup_frames: 4000
+  batch_size: 1024
+  hidden: 512
+  depth: 3
+  eval_every: 10000
+  eval_episodes: 20
+  num_samples: 32
+  checkpoint_every: 10000

@@ -13,3 +13,15 @@ pretrain:
   policy_depth: 2
   value_polyak: 0.005
   value_lr: 3.0e-4
+online:                     # egrpo-train (seconds)
+  env_steps: 640
+  num_envs: 2
+  frames_per_batch: 40
+  warmup_frames: 80
+  batch_size: 32
+  hidden: 32
+  depth: 2
+  eval_every: 320
+  eval_episodes: 2
+  num_samples: 4            # pi_h samples averaged per query
+  checkpoint_every: 320

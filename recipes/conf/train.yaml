@@ -1,0 +1,47 @@
+# egrpo-train: the online stage (Algorithm 1, lines 8-16), after the offline stage.
+#   egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
+# The offline stage is egrpo-pretrain's run in run_dir (trained first when missing or short).
+defaults:
+  - pretrain
+  - algo: egrpo
+  - _self_
+
+train_dir: runs/train/${benchmark.name}__${algo.name}__${preset.name}__seed${seed}
+online:
+  env_steps: ${preset.online.env_steps}
+  num_envs: ${preset.online.num_envs}
+  frames_per_batch: ${preset.online.frames_per_batch}
+  warmup_frames: ${preset.online.warmup_frames}   # random actions first, no updates
+  utd: 1.0                    # updates per env step (official: 20 updates every 20 steps)
+  batch_size: ${preset.online.batch_size}
+  buffer_size: 1000000
+  max_episode_steps: null     # default: the benchmark env's own limit (umaze 300, medium 600, large 800)
+  eval_every: ${preset.online.eval_every}         # env steps
+  eval_episodes: ${preset.online.eval_episodes}
+  checkpoint_every: ${preset.online.checkpoint_every}
+subgoal:
+  interval: 1                 # query pi_h every step (official); k steps is the paper's alternative
+  num_samples: ${preset.online.num_samples}       # mean of M pi_h samples (official 32); 1: one sample
+  eta: 0.5                    # r_g = tanh(eta * dV); 0.5 = the official 2 sigmoid(dV) - 1
+hindsight:
+  her_ratio: 0.8
+  offsets: exponential        # exponential (official, scale k) | future (HER uniform)
+  offset_scale: ${benchmark.subgoal_steps}
+  zero_offset_prob: 0.3
+low_level:
+  hidden: ${preset.online.hidden}
+  depth: ${preset.online.depth}
+  act: relu
+  actor_lr: 3.0e-4
+  critic_lr: 8.0e-4
+  alpha: 0.04
+  fixed_alpha: true
+  gamma: 0.99
+  polyak: 0.005
+  guide_coef_min: 0.3         # c = max(c_min, 1 - update / c_decay) (official)
+  guide_decay: 100000
+  guide_coef: null            # a constant c instead (the paper's beta)
+
+hydra:
+  run:
+    dir: ${train_dir}

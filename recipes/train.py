@@ -1,0 +1,407 @@
+"""egrpo-train: EGR-PO's online stage on a benchmark, after its offline stage.
+
+    egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
+
+1. Offline stage: loads ``run_dir`` (egrpo-pretrain's run for the same
+   benchmark, dataset, preset and seed); trains it first when it is missing
+   or has fewer than ``pretrain.updates`` updates.
+2. Online stage: a batched env with pi_h's subgoals (SubgoalTransform) and
+   the exploration reward (ExplorationRewardTransform), a TorchRL Collector,
+   hindsight replay on the subgoal task, GuidedSACLoss updates at UTD 1 after
+   a random warm-up, and evaluation of the hierarchical policy on the
+   benchmark's evaluation tasks every ``online.eval_every`` env steps.
+
+Writes to ``train_dir``: ``metrics.csv`` (one row per evaluation),
+``summary.json`` (final success rate, env steps, wall time, config),
+``learning_curve.png``, TorchRL logger output under ``logs/``, and
+``checkpoint.pt`` (learner, optimiser, replay buffer, counters, RNG states)
+every ``online.checkpoint_every`` env steps. Run again with the same
+arguments, it resumes from the last checkpoint: same step count, metrics
+appended, buffer restored; the envs start fresh episodes (an env's MuJoCo
+state is not checkpointed, so the unfinished episodes are stored as truncated).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage
+from torchrl.envs import Compose, TransformedEnv
+from tqdm.auto import tqdm
+
+from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
+from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
+from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
+from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS
+from torchrl_egrpo.evaluation import evaluate_success
+from torchrl_egrpo.modules.normalization import Normalizer
+from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
+from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage
+
+from . import pretrain as pretrain_recipe
+
+ALGOS = ("egrpo",)
+METRICS = "metrics.csv"
+# What must match for a checkpoint to be continued (online.env_steps may grow; logging may change).
+_RUN_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy", "algo", "subgoal", "hindsight", "low_level")
+
+
+# ------------------------------------------------------------------ stages
+def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
+    """The pretrained V and pi_h of ``cfg.run_dir`` (trained now if missing or short)."""
+    run_dir = Path(cfg.run_dir)
+    if dataset_exists(cfg.dataset.id):
+        check_dataset_maze(cfg)  # before any training on it
+    done = 0
+    if (run_dir / CHECKPOINT).exists():
+        state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+        pretrain_recipe._check_same_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
+        done = int(state["step"])
+    if done < int(cfg.pretrain.updates):
+        print(f"Offline stage {run_dir}: {done}/{cfg.pretrain.updates} updates, training it first.")
+        pretrain_recipe.run(cfg)
+    td, layout = pretrain_recipe.load_dataset(cfg)
+    stage = pretrain_recipe.build_stage(cfg, td)
+    stage.load(run_dir)
+    return stage, layout
+
+
+def check_dataset_maze(cfg: DictConfig) -> None:
+    """The dataset must come from the benchmark's maze: same dims is not enough (every PointMaze is 4-d)."""
+    stored = read_generator_metadata(cfg.dataset.id)
+    if not stored or "maze_map" not in stored:
+        return  # a dataset from elsewhere (e.g. D4RL): only its dimensions were checked
+    from torchrl_egrpo.envs.goal_env import benchmark_layout
+
+    layout = benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
+    if [list(map(int, r)) for r in stored["maze_map"]] != [list(map(int, r)) for r in layout.maze_map]:
+        raise DatasetError(
+            f"dataset {cfg.dataset.id} was generated on maze {stored.get('maze')!r}, which is not the map of "
+            f"benchmark {cfg.benchmark.name}; pass the benchmark's dataset (dataset.id=...) or regenerate it"
+        )
+
+
+def _maze_map(cfg: DictConfig):
+    return OmegaConf.to_container(cfg.benchmark.maze_map) if cfg.benchmark.maze_map is not None else None
+
+
+def make_env(cfg: DictConfig, stage: OfflineStage, num_envs: int, seed: int, guide: bool) -> TransformedEnv:
+    """The benchmark env with pi_h's subgoals (and, for training, the exploration reward)."""
+    policy = stage.policy
+    policy.num_samples = int(cfg.subgoal.num_samples)
+    transforms = [SubgoalTransform(policy, subgoal_interval=int(cfg.subgoal.interval))]
+    if guide:
+        transforms.append(ExplorationRewardTransform(stage.value_loss.estimate_value, eta=float(cfg.subgoal.eta)))
+    env = make_goal_env(
+        cfg.benchmark.name,
+        num_envs=num_envs,
+        seed=seed,
+        maze_map=_maze_map(cfg),
+        max_episode_steps=cfg.online.max_episode_steps,
+    )
+    return TransformedEnv(env, Compose(*transforms))
+
+
+def make_learner(cfg: DictConfig, stage: OfflineStage, env) -> OnlineLearner:
+    llc = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
+    observations, goals = stage.data.observations, stage.data.achieved_goals
+    actor, qnet, guide = make_low_level_networks(
+        observations.shape[-1],
+        goals.shape[-1],
+        env.action_spec_unbatched,
+        llc,
+        obs_normalizer=Normalizer(observations.shape[-1]).fit(observations),
+        goal_normalizer=Normalizer(goals.shape[-1]).fit(goals),
+    )
+    return OnlineLearner(actor, qnet, guide, llc)
+
+
+def make_buffer(cfg: DictConfig, generator: torch.Generator) -> HindsightReplayBuffer:
+    h = cfg.hindsight
+    return HindsightReplayBuffer(
+        storage=LazyTensorStorage(int(cfg.online.buffer_size)),
+        batch_size=int(cfg.online.batch_size),
+        threshold=float(cfg.benchmark.goal_threshold),
+        her_ratio=float(h.her_ratio),
+        offsets=str(h.offsets),
+        offset_scale=float(h.offset_scale),
+        zero_offset_prob=float(h.zero_offset_prob),
+        generator=generator,
+    )
+
+
+# ------------------------------------------------------------- bookkeeping
+def _check_config(cfg: DictConfig) -> None:
+    if cfg.algo.name not in ALGOS:
+        raise ValueError(f"unknown algo {cfg.algo.name!r}; egrpo-train knows {ALGOS}")
+    if cfg.benchmark.name not in POINTMAZE_BENCHMARKS:
+        raise ValueError(f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r} yet")
+    o = cfg.online
+    for key in ("env_steps", "warmup_frames"):
+        if int(o[key]) < 0:
+            raise ValueError(f"online.{key} must be >= 0, got {o[key]}")
+    for key in ("num_envs", "frames_per_batch", "batch_size", "eval_every", "eval_episodes", "checkpoint_every"):
+        if int(o[key]) < 1:
+            raise ValueError(f"online.{key} must be >= 1, got {o[key]}")
+    if int(o.frames_per_batch) % int(o.num_envs):
+        raise ValueError(f"online.frames_per_batch ({o.frames_per_batch}) must be a multiple of num_envs ({o.num_envs})")
+    if not float(o.utd) > 0:
+        raise ValueError(f"online.utd must be > 0, got {o.utd}")
+
+
+def _read_metrics(path: Path, up_to: int) -> list[dict]:
+    if not path.exists():
+        return []
+    with open(path) as f:
+        return [row for row in csv.DictReader(f) if int(float(row["env_steps"])) <= up_to]
+
+
+def _write_metrics(path: Path, rows: list[dict]) -> None:
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+def plot_learning_curve(rows: list[dict], path: Path, title: str) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5, 3.2))
+    ax.plot([int(float(r["env_steps"])) for r in rows], [float(r["success_rate"]) for r in rows], marker="o")
+    ax.set(xlabel="env steps", ylabel="success rate", ylim=(-0.03, 1.03), title=title)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+class _Means:
+    """Running means of the loss diagnostics between two evaluations."""
+
+    def __init__(self):
+        self.sums, self.n = {}, 0
+
+    def add(self, metrics: dict) -> None:
+        for k, v in metrics.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        self.n += 1
+
+    def pop(self) -> dict:
+        out = {f"train/{k}": v / self.n for k, v in self.sums.items()} if self.n else {}
+        self.sums, self.n = {}, 0
+        return out
+
+
+def _save(path: Path, state: dict) -> None:
+    tmp = path.with_suffix(".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------- run
+def run(cfg: DictConfig) -> dict:
+    _check_config(cfg)
+    train_dir = Path(cfg.train_dir)
+    train_dir.mkdir(parents=True, exist_ok=True)
+    config = OmegaConf.to_container(cfg, resolve=True)
+    seed = int(cfg.seed)
+
+    stage, layout = offline_stage(cfg)
+    torch.manual_seed(seed)
+    env = make_env(cfg, stage, int(cfg.online.num_envs), seed, guide=True)
+    eval_env = make_env(cfg, stage, int(cfg.online.eval_episodes), seed + 10_000, guide=False)
+    max_steps = int(cfg.online.max_episode_steps or POINTMAZE_BENCHMARKS[cfg.benchmark.name][2])
+    learner = make_learner(cfg, stage, env)
+    buffer_gen = torch.Generator().manual_seed(seed + 3)
+    buffer = make_buffer(cfg, buffer_gen)
+    writer = EpisodeWriter(buffer)
+
+    env_steps, t_spent, rows = 0, 0.0, []
+    ckpt_path = train_dir / CHECKPOINT
+    if cfg.resume and ckpt_path.exists():
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        stored = state.get("config", {})
+        if stored.get("online", {}).get("batch_size") not in (None, config["online"]["batch_size"]):
+            raise ValueError(f"{train_dir} holds a run with a different online.batch_size; pass another train_dir=...")
+        pretrain_recipe._check_same_run(train_dir, stored, config, _RUN_IDENTITY, dir_key="train_dir")
+        learner.load_state_dict(state["learner"])
+        buffer.load_state_dict(state["buffer"])
+        writer.load_state_dict(state["writer"])
+        writer.flush()  # the envs restart: unfinished episodes end here (truncated)
+        torch.set_rng_state(state["rng"]["torch"])
+        buffer_gen.set_state(state["rng"]["buffer"])
+        stage.policy.generator.set_state(state["rng"]["policy"])
+        env_steps, t_spent = int(state["env_steps"]), float(state["wall_time"])
+        rows = _read_metrics(train_dir / METRICS, env_steps)
+        print(f"Resuming {train_dir} at {env_steps} env steps ({len(buffer)} transitions in the buffer).")
+    # absolute directories, so load_run works from any working directory (e.g. a notebook's)
+    saved = {**config, "run_dir": str(Path(cfg.run_dir).resolve()), "train_dir": str(train_dir.resolve())}
+    (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
+    logger = pretrain_recipe._logger(cfg.logger, train_dir)
+
+    total = int(cfg.online.env_steps)
+    fpb = int(cfg.online.frames_per_batch)
+    warmup = int(cfg.online.warmup_frames)
+    eval_every, ckpt_every = int(cfg.online.eval_every), int(cfg.online.checkpoint_every)
+    updates_per_batch = max(1, round(fpb * float(cfg.online.utd)))
+    subgoal_tf = env.transform[0]
+    means = _Means()
+    train_episodes = {"n": 0, "success": 0}
+
+    def evaluate() -> dict:
+        t0 = time.perf_counter()
+        m, _ = evaluate_success(eval_env, learner.actor, max_steps)
+        row = {
+            "env_steps": env_steps,
+            "updates": learner.updates,
+            "success_rate": m["success_rate"],
+            "eval_episode_steps": m["episode_steps"],
+            "train_success_rate": train_episodes["success"] / max(train_episodes["n"], 1),
+            "guide_coef": learner.loss.guide_coef,
+            "wall_time": t_spent + time.perf_counter() - t_start,
+            "eval_seconds": time.perf_counter() - t0,
+            **means.pop(),
+        }
+        train_episodes.update(n=0, success=0)
+        for key, value in row.items():
+            if key != "env_steps":
+                logger.log_scalar(key if "/" in key else f"eval/{key}", value, step=env_steps)
+        return row
+
+    def checkpoint() -> None:
+        _save(
+            ckpt_path,
+            {
+                "learner": learner.state_dict(),
+                "buffer": buffer.state_dict(),
+                "writer": writer.state_dict(),
+                "env_steps": env_steps,
+                "wall_time": t_spent + time.perf_counter() - t_start,
+                "rng": {"torch": torch.get_rng_state(), "buffer": buffer_gen.get_state(), "policy": stage.policy.generator.get_state()},
+                "config": config,
+            },
+        )
+        _write_metrics(train_dir / METRICS, rows)
+
+    t_start = time.perf_counter()
+    if not rows:
+        rows.append(evaluate())  # the hierarchical policy before any online step
+    remaining = total - env_steps
+    if remaining > 0:
+        collector = Collector(
+            env,
+            learner.actor,
+            frames_per_batch=fpb,
+            total_frames=-(-remaining // fpb) * fpb,
+            init_random_frames=max(0, warmup - env_steps),
+            auto_register_policy_transforms=False,
+        )
+        subgoal_tf.query_seconds = 0.0
+        t_loop = time.perf_counter()
+        with tqdm(total=total, initial=env_steps, desc="train", unit="step", disable=not cfg.progress) as bar:
+            for data in collector:
+                data = data.exclude("collector")
+                _count_episodes(data, train_episodes)
+                writer.extend(data)
+                env_steps += data.numel()
+                bar.update(data.numel())
+                if env_steps > warmup and len(buffer) >= int(cfg.online.batch_size):
+                    for _ in range(updates_per_batch):
+                        means.add(learner.update(buffer.sample()))
+                if env_steps // eval_every > (env_steps - data.numel()) // eval_every or env_steps >= total:
+                    rows.append(evaluate())
+                    rows[-1]["subgoal_time_share"] = subgoal_tf.query_seconds / max(time.perf_counter() - t_loop, 1e-9)
+                    bar.set_postfix(success=f"{rows[-1]['success_rate']:.2f}")
+                    _write_metrics(train_dir / METRICS, rows)
+                if env_steps // ckpt_every > (env_steps - data.numel()) // ckpt_every or env_steps >= total:
+                    checkpoint()
+                if env_steps >= total:
+                    break
+        collector.shutdown()
+    else:
+        checkpoint()
+    wall = t_spent + time.perf_counter() - t_start
+    final = rows[-1]
+    summary = {
+        "benchmark": cfg.benchmark.name,
+        "algo": cfg.algo.name,
+        "seed": seed,
+        "final_success_rate": float(final["success_rate"]),
+        "best_success_rate": max(float(r["success_rate"]) for r in rows),
+        "env_steps": env_steps,
+        "steps_to_0.9": next((int(float(r["env_steps"])) for r in rows if float(r["success_rate"]) >= 0.9), None),
+        "updates": learner.updates,
+        "wall_time_s": wall,
+        "pretrain_dir": str(cfg.run_dir),
+        "config": config,
+    }
+    (train_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    plot_learning_curve(rows, train_dir / "learning_curve.png", f"{cfg.benchmark.name} {cfg.algo.name} seed {seed}")
+    print(
+        f"{cfg.benchmark.name} {cfg.algo.name}: final success rate {summary['final_success_rate']:.2f} "
+        f"after {env_steps} env steps ({wall / 60:.1f} min); curve: {train_dir / 'learning_curve.png'}"
+    )
+    env.close(raise_if_closed=False)
+    eval_env.close(raise_if_closed=False)
+    return summary
+
+
+def load_run(train_dir: str | Path) -> SimpleNamespace:
+    """A finished (or checkpointed) egrpo-train run, for notebooks and analysis.
+
+    Returns a namespace with ``cfg`` (the resolved config), ``stage`` (V and
+    pi_h), ``layout``, ``learner`` (pi_l and the critics, trained weights),
+    ``metrics`` (the rows of metrics.csv) and ``summary`` (summary.json, when
+    the run finished), plus ``make_env(num_envs)`` and ``max_episode_steps`` for rollouts.
+    """
+    train_dir = Path(train_dir)
+    if not (train_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"{train_dir} is not an egrpo-train run directory (no config.yaml)")
+    cfg = OmegaConf.load(train_dir / "config.yaml")
+    stage, layout = offline_stage(cfg)
+    learner = make_learner(cfg, stage, make_goal_env(cfg.benchmark.name, maze_map=_maze_map(cfg)))
+    state = torch.load(train_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+    learner.load_state_dict(state["learner"])
+    summary_path = train_dir / "summary.json"
+    return SimpleNamespace(
+        cfg=cfg,
+        stage=stage,
+        layout=layout,
+        learner=learner,
+        metrics=_read_metrics(train_dir / METRICS, int(state["env_steps"])),
+        summary=json.loads(summary_path.read_text()) if summary_path.exists() else None,
+        make_env=lambda num_envs=1, seed=0: make_env(cfg, stage, num_envs, seed, guide=False),
+        max_episode_steps=int(cfg.online.max_episode_steps or POINTMAZE_BENCHMARKS[cfg.benchmark.name][2]),
+    )
+
+
+def _count_episodes(data: TensorDictBase, counter: dict) -> None:
+    done = data.get(("next", "done")).squeeze(-1)
+    counter["n"] += int(done.sum())
+    counter["success"] += int((done & data.get(("next", "success")).squeeze(-1)).sum())
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="train")
+def main(cfg: DictConfig) -> None:
+    run(cfg)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,135 @@
+"""GuidedSACLoss: the c schedule, gradient routing, keys; the low-level networks."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import Bounded
+
+from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss, guide_coefficient
+from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
+
+SPEC = Bounded(-1.0, 1.0, shape=(2,))
+
+
+def _batch(n=16, reward_key="guide_reward"):
+    g = torch.Generator().manual_seed(0)
+    r = lambda *s: torch.randn(*s, generator=g)  # noqa: E731
+    return TensorDict(
+        {
+            "observation": r(n, 4),
+            "subgoal": r(n, 2),
+            "action": torch.rand(n, 2, generator=g) * 2 - 1,
+            "next": {
+                "observation": r(n, 4),
+                "subgoal": r(n, 2),
+                "reward": -torch.ones(n, 1),
+                "done": torch.zeros(n, 1, dtype=torch.bool),
+                "terminated": torch.zeros(n, 1, dtype=torch.bool),
+                reward_key: torch.tanh(r(n, 1)),
+            },
+        },
+        [n],
+    )
+
+
+def _loss(**kw):
+    cfg = LowLevelConfig(hidden=16, depth=2)
+    actor, qnet, guide = make_low_level_networks(4, 2, SPEC, cfg)
+    loss = GuidedSACLoss(actor, qnet, guide, action_spec=SPEC, **kw)
+    loss.make_value_estimator(gamma=0.99)
+    return loss
+
+
+def test_guide_schedule():
+    assert guide_coefficient(0) == 1.0
+    assert guide_coefficient(50_000) == pytest.approx(0.5)
+    assert guide_coefficient(90_000) == pytest.approx(0.3)  # floored at c_min
+    assert guide_coefficient(10, constant=0.7) == 0.7
+    loss = _loss(guide_decay=10, guide_coef_min=0.2)
+    coefs = []
+    for _ in range(12):
+        coefs.append(loss.guide_coef)
+        loss.step_schedule()
+    assert coefs[:3] == pytest.approx([1.0, 0.9, 0.8]) and coefs[-1] == pytest.approx(0.2)
+    # the counter is a buffer: it travels with the state dict
+    other = _loss(guide_decay=10, guide_coef_min=0.2)
+    other.load_state_dict(loss.state_dict())
+    assert other.guide_coef == pytest.approx(0.2)
+
+
+def test_loss_outputs_and_the_guided_actor_objective():
+    loss = _loss(guide_coef=0.5)
+    out = loss(_batch())
+    for key in ("loss_actor", "loss_qvalue", "loss_guide", "loss_alpha", "guide_coef", "q_mean", "guide_q_mean"):
+        assert key in out.keys(), key
+    assert out["guide_coef"] == 0.5 and out["alpha"] == pytest.approx(0.04)
+    # Q_g regression target: the stored r_g
+    batch = _batch()
+    with loss.guide_network_params.to_module(loss.guide_network):
+        pred = loss.guide_network(batch.clone())["guide_value"].squeeze(-1)
+    assert loss.guide_loss(batch)[0].item() == pytest.approx((pred - batch["next", "guide_reward"].squeeze(-1)).pow(2).mean().item(), rel=1e-5)
+
+
+def _grads(params):
+    return [p.grad for p in params.values(True, True)]
+
+
+def test_actor_loss_sends_no_gradient_into_the_critics():
+    loss = _loss(guide_coef=1.0)
+    out = loss(_batch())
+    out["loss_actor"].backward()
+    assert all(g is None or g.abs().sum() == 0 for g in _grads(loss.qvalue_network_params))
+    assert all(g is None or g.abs().sum() == 0 for g in _grads(loss.guide_network_params))
+    assert any(g is not None and g.abs().sum() > 0 for g in _grads(loss.actor_network_params))
+
+
+def test_guide_loss_trains_only_the_guiding_critic_and_guidance_moves_the_actor():
+    loss = _loss(guide_coef=1.0)
+    loss(_batch())["loss_guide"].backward()
+    assert any(g is not None and g.abs().sum() > 0 for g in _grads(loss.guide_network_params))
+    assert all(g is None for g in _grads(loss.actor_network_params))
+    assert all(g is None for g in _grads(loss.qvalue_network_params))
+    # with c = 0 the actor loss does not depend on Q_g; with c = 1 it does
+    torch.manual_seed(0)
+    a0 = _loss(guide_coef=0.0)
+    state = a0.state_dict()
+    with torch.no_grad():
+        for p in a0.guide_network_params.values(True, True):
+            p.add_(1.0)
+    torch.manual_seed(1)
+    l0 = a0.actor_loss(_batch())[0]
+    a1 = _loss(guide_coef=0.0)
+    a1.load_state_dict(state)
+    torch.manual_seed(1)
+    assert torch.allclose(a1.actor_loss(_batch())[0], l0)
+    a1.guide_coef_constant = 1.0
+    torch.manual_seed(1)
+    assert not torch.allclose(a1.actor_loss(_batch())[0], l0)
+
+
+def test_set_keys_remaps_the_guide_reward():
+    loss = _loss()
+    loss.set_keys(guide_reward="r_g")
+    assert ("next", "r_g") in loss.in_keys
+    out = loss(_batch(reward_key="r_g"))
+    assert torch.isfinite(out["loss_guide"])
+    with pytest.raises(KeyError, match="r_g"):
+        loss(_batch(reward_key="guide_reward"))
+
+
+def test_learner_update_and_bad_config():
+    cfg = LowLevelConfig(hidden=16, depth=2)
+    learner = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
+    before = [p.clone() for p in learner.loss.qvalue_network_params.values(True, True)]
+    target_before = [p.clone() for p in learner.loss.target_qvalue_network_params.values(True, True)]
+    m = learner.update(_batch())
+    assert learner.updates == 1 and int(learner.loss.num_updates) == 1 and "loss_qvalue" in m
+    after = list(learner.loss.qvalue_network_params.values(True, True))
+    assert any(not torch.equal(a, b) for a, b in zip(after, before))
+    # the Polyak target moved, by a small step
+    target_after = list(learner.loss.target_qvalue_network_params.values(True, True))
+    assert any(not torch.equal(a, b) for a, b in zip(target_after, target_before))
+    with pytest.raises(ValueError, match="low_level.hidden"):
+        LowLevelConfig(hidden=0)
+    with pytest.raises(ValueError, match="guide_coef_min"):
+        _loss(guide_coef_min=1.5)

@@ -1,0 +1,106 @@
+"""Hindsight replay on the subgoal task and whole-episode writing."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.data import LazyTensorStorage
+
+from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
+
+
+def _episodes(lengths, env_of=None):
+    """Steps whose achieved goal encodes (episode, step): next achieved goal = [10 e + t + 1, 0]."""
+    tds = []
+    for e, n in enumerate(lengths):
+        t = torch.arange(n, dtype=torch.float32)
+        ag = torch.stack([10 * e + t, torch.zeros(n)], -1)
+        done = torch.zeros(n, 1, dtype=torch.bool)
+        done[-1] = True
+        tds.append(
+            TensorDict(
+                {
+                    "observation": torch.cat([ag, torch.full((n, 1), float(e)), t[:, None]], -1),
+                    "achieved_goal": ag,
+                    "subgoal": torch.full((n, 2), 1000.0),  # never reached: reward -1 unless relabelled
+                    "next": {
+                        "achieved_goal": ag + torch.tensor([1.0, 0.0]),
+                        "subgoal": torch.full((n, 2), 1000.0),
+                        "reward": torch.zeros(n, 1),
+                        "done": done,
+                        "terminated": done.clone(),
+                        "truncated": torch.zeros(n, 1, dtype=torch.bool),
+                    },
+                },
+                [n],
+            )
+        )
+    return tds
+
+
+@pytest.mark.parametrize("offsets", ["exponential", "future"])
+def test_relabelled_goals_rewards_and_dones(offsets):
+    rb = HindsightReplayBuffer(
+        storage=LazyTensorStorage(1000), batch_size=4000, threshold=0.5, her_ratio=0.8, offsets=offsets,
+        offset_scale=3.0, generator=torch.Generator().manual_seed(0),
+    )
+    for ep in _episodes([8, 9, 7]):
+        rb.extend(ep)
+    b = rb.sample()
+    goal, ag_next = b["subgoal"], b["next", "achieved_goal"]
+    relabelled = goal[:, 0] < 1000
+    assert relabelled.float().mean() == pytest.approx(0.8, abs=0.01)
+    # a relabelled goal is a future achieved goal of the same episode: same tens digit, not earlier
+    ep = b["observation"][:, 2]
+    assert (torch.div(goal[relabelled, 0] - 1, 10, rounding_mode="floor") == ep[relabelled]).all()
+    assert (goal[relabelled, 0] >= ag_next[relabelled, 0]).all()
+    # reward -1, or 0 with terminated = done = True when reached; next goal = goal
+    reached = (ag_next - goal).norm(dim=-1) < 0.5
+    assert torch.equal(b["next", "reward"].squeeze(-1), reached.float() - 1)
+    assert torch.equal(b["next", "terminated"].squeeze(-1), reached)
+    assert torch.equal(b["next", "done"].squeeze(-1), reached)
+    assert torch.equal(b["next", "subgoal"], goal)
+    assert (~reached[~relabelled]).all()
+    if offsets == "exponential":  # 30% zero offsets (+ clipped ones): reached right away
+        assert reached[relabelled].float().mean() > 0.3
+
+
+def test_exponential_offsets_follow_their_distribution():
+    rb = HindsightReplayBuffer(storage=LazyTensorStorage(10), batch_size=1, threshold=0.5, offset_scale=5.0,
+                               zero_offset_prob=0.3, generator=torch.Generator().manual_seed(1))
+    n = 200_000
+    idx = torch.zeros(n, dtype=torch.long)
+    goal = rb._sample_goal_indices(idx, idx, torch.full((n,), 10**6), 10**6)
+    assert (goal == 0).float().mean().item() == pytest.approx(0.3 + 0.7 * (1 - torch.exp(torch.tensor(-0.2)).item()), abs=0.01)
+    # floor(Exp(5)) has mean 1 / (e^(1/5) - 1) ~ 4.52
+    nonzero_mean = 0.7 * (1 / (torch.exp(torch.tensor(0.2)).item() - 1))
+    assert goal.float().mean().item() == pytest.approx(nonzero_mean, rel=0.03)
+    # never past the episode's end
+    assert (rb._sample_goal_indices(idx, idx, torch.full((n,), 3), 10) <= 3).all()
+
+
+def test_bad_hindsight_arguments():
+    with pytest.raises(ValueError, match="offsets must be"):
+        HindsightReplayBuffer(storage=LazyTensorStorage(10), threshold=0.5, offsets="final-ish")
+    with pytest.raises(ValueError, match="threshold"):
+        HindsightReplayBuffer(storage=LazyTensorStorage(10), threshold=0.0)
+
+
+def test_episode_writer_makes_interleaved_batches_contiguous():
+    a, b = _episodes([5, 7])
+    rb = HindsightReplayBuffer(storage=LazyTensorStorage(100), batch_size=8, threshold=0.5)
+    writer = EpisodeWriter(rb)
+    # two envs, batches of 3 steps: env 0 runs episode a (5 steps), env 1 episode b (7 steps)
+    extra = a[:2].clone()  # env 0 starts a new episode after its done, unfinished at the end
+    both = torch.stack([torch.cat([a, extra]), b])
+    for start in range(0, 7, 3):
+        writer.extend(both[:, start : start + 3])
+    stored = rb.storage[: len(rb)]
+    assert len(rb) == 12  # a (5) then b (7), each in one piece
+    assert torch.equal(stored["observation"][:5], a["observation"])
+    assert torch.equal(stored["observation"][5:], b["observation"])
+    assert writer.num_pending == 2  # env 0's two padded steps
+    state = writer.state_dict()
+    other = EpisodeWriter(rb)
+    other.load_state_dict(state)
+    assert other.flush() == 2 and len(rb) == 14
+    assert rb.storage[13]["next", "truncated"].item() and rb.storage[13]["next", "done"].item()

@@ -1,0 +1,100 @@
+"""egrpo-train end to end at the tiny preset, in a subprocess, as a user runs it."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+
+def _cmd(tmp_path, *args):
+    return [
+        sys.executable, "-m", "egrpo_recipes.train", "benchmark=pointmaze_umaze", "preset=tiny",
+        f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / 'train'}", "progress=false", *args,
+    ]  # fmt: skip
+
+
+def _run(tmp_path, minari_root, *args):
+    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
+    return subprocess.run(_cmd(tmp_path, *args), capture_output=True, text=True, env=env, timeout=600)
+
+
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_root):
+    first = _run(tmp_path, minari_root, "online.env_steps=320")
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert "final success rate" in first.stdout
+    train = tmp_path / "train"
+    rows = _rows(train / "metrics.csv")
+    assert [int(r["env_steps"]) for r in rows] == [0, 320]
+    for key in ("success_rate", "train/loss_qvalue", "train/loss_guide", "guide_coef", "subgoal_time_share"):
+        assert key in rows[-1], key
+    assert 0.0 <= float(rows[-1]["success_rate"]) <= 1.0
+    summary = json.loads((train / "summary.json").read_text())
+    assert summary["env_steps"] == 320 and summary["updates"] > 0 and "config" in summary
+    assert (train / "learning_curve.png").stat().st_size > 5_000
+    assert (tmp_path / "pretrain" / "checkpoint.pt").exists()  # the offline stage ran first
+
+    # a longer budget continues the same run: same step count, metrics appended, buffer restored
+    second = _run(tmp_path, minari_root, "online.env_steps=640")
+    assert second.returncode == 0, second.stderr[-3000:]
+    assert "Resuming" in second.stdout and "at 320 env steps (320 transitions" in second.stdout
+    assert [int(r["env_steps"]) for r in _rows(train / "metrics.csv")] == [0, 320, 640]
+    summary = json.loads((train / "summary.json").read_text())
+    assert summary["env_steps"] == 640 and summary["updates"] > 320 - 80
+
+
+def test_train_resumes_after_a_kill(tmp_path, minari_root):
+    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
+    args = ["online.env_steps=1280", "online.checkpoint_every=160", "online.eval_every=160"]
+    proc = subprocess.Popen(_cmd(tmp_path, *args), env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ckpt = tmp_path / "train" / "checkpoint.pt"
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if ckpt.exists() and len(_rows(tmp_path / "train" / "metrics.csv")) >= 3:
+            break
+        time.sleep(0.2)
+    assert proc.poll() is None, "the run ended before it could be killed"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    import torch
+
+    saved = torch.load(ckpt, map_location="cpu", weights_only=False)["env_steps"]
+    assert 0 < saved < 1280
+    out = _run(tmp_path, minari_root, *args)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert f"at {saved} env steps" in out.stdout
+    steps = [int(r["env_steps"]) for r in _rows(tmp_path / "train" / "metrics.csv")]
+    assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 1280  # nothing lost, nothing twice
+    assert steps == list(range(0, 1281, 160))
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["algo=ppo"], "algo"),
+        (["benchmark=pointmaze_spiral"], "pointmaze_spiral"),
+        (["online.frames_per_batch=41"], "multiple of num_envs"),
+        (["online.batch_size=0"], "online.batch_size must be >= 1"),
+        (["subgoal.interval=0"], "subgoal_interval must be >= 1"),
+    ],
+)
+def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
+    out = _run(tmp_path, minari_root, *args)
+    assert out.returncode != 0
+    assert message in out.stderr + out.stdout
+
+
+def test_dataset_of_another_maze_is_refused(tmp_path, minari_root, umaze_tiny):
+    dataset_id = umaze_tiny[0]
+    out = _run(tmp_path, minari_root, "benchmark=pointmaze_medium", f"dataset.id={dataset_id}")
+    assert out.returncode != 0
+    assert "was generated on maze 'umaze'" in out.stderr + out.stdout

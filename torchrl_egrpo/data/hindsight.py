@@ -1,0 +1,195 @@
+"""Hindsight replay of the online stage (SPEC Stage 2).
+
+The low-level policy is trained on the subgoal task: the stored goal is the
+subgoal in force at each step. At sample time, ``her_ratio`` (0.8) of the
+batch gets its goal replaced by an achieved goal of the same episode, a
+future one; then *every* sample's reward and done are recomputed against
+its goal: reward -1, or 0 with ``terminated = done = True`` when
+``||achieved_goal(s') - g|| < threshold``.
+
+:class:`HindsightReplayBuffer` extends torchrl's :class:`HERReplayBuffer`
+rather than rewriting it (episode-boundary cache, wrap-around handling,
+``her_ratio`` split and the relabelling itself are its own). It adds what
+HERReplayBuffer cannot do:
+
+- the official code's offset distribution, ``offsets="exponential"``:
+  Exponential(scale = k) future offsets, a fraction of them 0
+  (HERReplayBuffer only has uniform "future");
+- reward *and* termination recomputed on the whole batch, with the goal of
+  ``next`` set to the same goal (a TD target must bootstrap on the goal it
+  is scored against; HERReplayBuffer only rewrites the reward of the
+  relabelled part).
+
+HERReplayBuffer finds episodes as contiguous storage runs ending in ``done``;
+a collector over batched envs interleaves envs and cuts episodes at batch
+edges. :class:`EpisodeWriter` holds each env's steps until its episode ends
+and then writes the episode in one piece.
+
+Example:
+    >>> rb = HindsightReplayBuffer(storage=LazyTensorStorage(100_000), batch_size=256,
+    ...                            threshold=0.5, offsets="exponential", offset_scale=25)
+    >>> writer = EpisodeWriter(rb)
+    >>> for data in collector:          # [num_envs, T]
+    ...     writer.extend(data)
+    ...     batch = rb.sample()
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import HERReplayBuffer
+
+
+class HindsightReplayBuffer(HERReplayBuffer):
+    """HER over the subgoal task with EGR-PO's reward, done and offset rules.
+
+    Keyword Args:
+        threshold: success radius in goal space.
+        her_ratio: fraction of each batch relabelled to a future achieved goal (0.8).
+        offsets: ``"exponential"`` (official: Exponential(scale=``offset_scale``),
+            ``zero_offset_prob`` of them 0) or ``"future"`` (HER: uniform
+            over the rest of the episode).
+        offset_scale: the scale k of exponential offsets (the subgoal steps).
+        zero_offset_prob: fraction of exponential offsets set to 0.
+        goal_key: the stored goal (``"subgoal"``).
+        achieved_goal_key: where relabelled goals come from
+            (``("next", "achieved_goal")``: offset 0 is the goal reached by this step).
+        generator: ``torch.Generator`` for the offsets (HERReplayBuffer's own
+            split uses the global RNG).
+        Other keyword arguments go to :class:`HERReplayBuffer` (``storage``,
+        ``batch_size``, ``sampler``, ``transform``...).
+    """
+
+    def __init__(
+        self,
+        *,
+        threshold: float,
+        her_ratio: float = 0.8,
+        offsets: str = "exponential",
+        offset_scale: float = 25.0,
+        zero_offset_prob: float = 0.3,
+        goal_key: NestedKey = "subgoal",
+        achieved_goal_key: NestedKey = ("next", "achieved_goal"),
+        generator: torch.Generator | None = None,
+        **kwargs,
+    ):
+        if offsets not in ("exponential", "future"):
+            raise ValueError(f"offsets must be 'exponential' or 'future', got {offsets!r}")
+        if not threshold > 0:
+            raise ValueError(f"threshold must be > 0, got {threshold}")
+        if not offset_scale > 0 or not 0 <= zero_offset_prob <= 1:
+            raise ValueError("offset_scale must be > 0 and zero_offset_prob in [0, 1]")
+        super().__init__(
+            self._goal_reward,
+            her_ratio=her_ratio,
+            strategy="future",
+            goal_key=goal_key,
+            achieved_goal_key=achieved_goal_key,
+            **kwargs,
+        )
+        self.threshold, self.offsets = float(threshold), offsets
+        self.offset_scale, self.zero_offset_prob = float(offset_scale), float(zero_offset_prob)
+        self.generator = generator
+        self._next_goal_key = ("next", *((goal_key,) if isinstance(goal_key, str) else goal_key))
+
+    # ----------------------------------------------------------- the rules
+    def _success(self, td: TensorDictBase) -> torch.Tensor:
+        reached = td.get(("next", "achieved_goal"))
+        return (reached - td.get(self.goal_key)).norm(dim=-1, keepdim=True) < self.threshold
+
+    def _goal_reward(self, td: TensorDictBase) -> torch.Tensor:
+        return self._success(td).float() - 1.0
+
+    def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
+        if self.offsets != "exponential":
+            return super()._sample_goal_indices(her_idx, ep_starts, ep_ends, storage_len)
+        n = her_idx.shape[0]
+        u = torch.rand(n, generator=self.generator)
+        offsets = torch.floor(-self.offset_scale * torch.log1p(-u)).long()  # Exponential(scale) by inverse CDF
+        zero = torch.rand(n, generator=self.generator) < self.zero_offset_prob
+        offsets = torch.where(zero, torch.zeros_like(offsets), offsets)
+        return torch.minimum(her_idx + offsets, ep_ends)
+
+    def _sample(self, batch_size: int):
+        data, info = super()._sample(batch_size)
+        with data.unlock_():
+            goal = data.get(self.goal_key)
+            data.set(self._next_goal_key, goal)
+            success = self._success(data)
+            data.set(("next", "reward"), success.float() - 1.0)
+            data.set(("next", "terminated"), success)
+            data.set(("next", "done"), success | data.get(("next", "truncated"), torch.zeros_like(success)))
+        return data, info
+
+
+class EpisodeWriter:
+    """Write a batched collector's steps into a buffer one whole episode at a time.
+
+    ``extend(data)`` takes a ``[num_envs, T]`` batch (or ``[T]`` for one env),
+    keeps each env's steps until a step with ``next.done``, then writes that
+    env's episode contiguously. :meth:`flush` writes the unfinished episodes
+    as truncated (e.g. before the envs are reset on resume); ``state_dict``
+    keeps them in a checkpoint.
+    """
+
+    def __init__(self, buffer):
+        self.buffer = buffer
+        self.pending: dict[int, list[TensorDictBase]] = {}
+        self.episodes_written = 0
+
+    def extend(self, data: TensorDictBase) -> int:
+        """Returns the number of transitions written."""
+        data = data.detach()  # e.g. an env.rollout outside no_grad: the buffer must not keep graphs
+        if data.ndim == 1:
+            data = data.unsqueeze(0)
+        done = data.get(("next", "done")).reshape(data.shape)
+        written = 0
+        for env in range(data.shape[0]):
+            start = 0
+            ends = done[env].nonzero().flatten().tolist()
+            for end in ends:
+                written += self._write(env, data[env, start : end + 1])
+                start = end + 1
+            if start < data.shape[1]:
+                self.pending.setdefault(env, []).append(data[env, start:].clone())
+        return written
+
+    def _write(self, env: int, tail: TensorDictBase) -> int:
+        parts = self.pending.pop(env, []) + [tail]
+        episode = torch.cat(parts) if len(parts) > 1 else parts[0]
+        self.buffer.extend(episode)
+        self.episodes_written += 1
+        return episode.shape[0]
+
+    def flush(self) -> int:
+        """Write every unfinished episode, marked truncated at its last step."""
+        written = 0
+        for env in sorted(self.pending):
+            parts = self.pending.pop(env)
+            episode = torch.cat(parts).clone()
+            for key in ("truncated", "done"):
+                if ("next", key) in episode.keys(True):
+                    episode[-1].set_(("next", key), torch.ones_like(episode[-1].get(("next", key))))
+            self.buffer.extend(episode)
+            self.episodes_written += 1
+            written += episode.shape[0]
+        return written
+
+    @property
+    def num_pending(self) -> int:
+        return sum(sum(p.shape[0] for p in parts) for parts in self.pending.values())
+
+    def state_dict(self) -> dict:
+        return {
+            "pending": {env: torch.cat(parts) for env, parts in self.pending.items()},
+            "episodes_written": self.episodes_written,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        self.pending = {int(env): [td] for env, td in state["pending"].items()}
+        self.episodes_written = int(state["episodes_written"])
+
+
+__all__ = ["EpisodeWriter", "HindsightReplayBuffer"]

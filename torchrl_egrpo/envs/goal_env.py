@@ -1,0 +1,154 @@
+"""Goal-conditioned TorchRL environments for the online stage (SPEC Stage 2).
+
+Every env produced here has the same TensorDict layout, whatever the task:
+
+- ``observation`` (float32): the state the agent sees,
+- ``achieved_goal`` / ``desired_goal`` (float32): goal-space position now / target,
+- ``success`` (bool, ``[1]``): the env's own success test (PointMaze: within
+  0.45 of the goal), read from gymnasium's ``info``,
+- ``done`` / ``terminated`` / ``truncated``: the episode ends at success or
+  after ``max_episode_steps``.
+
+Each episode starts on an evaluation task: a fixed start cell and goal cell
+(:attr:`MazeLayout.eval_tasks`: the long-horizon pairs D4RL and OGBench
+evaluate). The start is jittered within its cell by PointMaze's own reset
+noise. Training and evaluation use the same tasks: EGR-PO learns one hard
+task online, helped by the prior observations.
+
+Example:
+    >>> from torchrl.envs.utils import check_env_specs
+    >>> env = make_goal_env("pointmaze_umaze", num_envs=2, seed=0)
+    >>> check_env_specs(env)
+    >>> env.rollout(3)["next", "achieved_goal"].shape
+    torch.Size([2, 3, 2])
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+import torch
+from torchrl.data import Categorical
+from torchrl.envs import DoubleToFloat, EnvBase, GymWrapper, SerialEnv, TransformedEnv
+from torchrl.envs.libs.gym import default_info_dict_reader
+
+from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
+
+# benchmark name -> (maze name, gymnasium-robotics id, max episode steps); the
+# step limits are gymnasium-robotics' own for these maps (giant/ultra: OGBench's 1000).
+POINTMAZE_BENCHMARKS = {
+    "pointmaze_umaze": ("umaze", "PointMaze_UMaze-v3", 300),
+    "pointmaze_medium": ("medium", "PointMaze_Medium-v3", 600),
+    "pointmaze_large": ("large", "PointMaze_Large-v3", 800),
+    "pointmaze_giant": ("giant", "PointMaze_Large-v3", 1000),
+    "pointmaze_ultra": ("ultra", "PointMaze_Large-v3", 1000),
+}
+
+
+class MazeTaskWrapper(gym.Wrapper):
+    """Reset every episode onto one of ``tasks`` (start cell, goal cell), in turn.
+
+    gymnasium-robotics' maze envs take ``options={"reset_cell", "goal_cell"}``
+    on reset; this wrapper supplies them (and reports ``info["success"]`` as an array) so that a TorchRL wrapper (or a
+    collector, which resets without options) always lands on a task.
+    ``offset`` shifts which task a copy starts with, so batched copies spread
+    over several tasks.
+    """
+
+    def __init__(self, env: gym.Env, tasks: Sequence[MazeTask], offset: int = 0):
+        super().__init__(env)
+        if not tasks:
+            raise ValueError("MazeTaskWrapper needs at least one task")
+        self.tasks = list(tasks)
+        self._next = int(offset)
+
+    def reset(self, *, seed=None, options=None):
+        options = dict(options or {})
+        if "reset_cell" not in options:
+            task = self.tasks[self._next % len(self.tasks)]
+            self._next += 1
+            options["reset_cell"] = np.array(task.start)
+            options["goal_cell"] = np.array(task.goal)
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._info(info)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        return obs, reward, terminated, truncated, self._info(info)
+
+    @staticmethod
+    def _info(info: dict) -> dict:
+        # gymnasium-robotics reports success as a Python bool; TorchRL's info reader wants arrays
+        return {**info, "success": np.array([bool(info.get("success", False))])}
+
+
+def benchmark_layout(benchmark: str, maze_map: Sequence[Sequence[int]] | None = None) -> MazeLayout:
+    try:
+        maze = POINTMAZE_BENCHMARKS[benchmark][0]
+    except KeyError:
+        raise ValueError(f"unknown benchmark {benchmark!r}; choose from {sorted(POINTMAZE_BENCHMARKS)}") from None
+    return MazeLayout.from_name(maze, maze_map)
+
+
+def make_goal_env(
+    benchmark: str,
+    *,
+    num_envs: int = 1,
+    seed: int | None = None,
+    maze_map: Sequence[Sequence[int]] | None = None,
+    tasks: Sequence[MazeTask] | None = None,
+    max_episode_steps: int | None = None,
+    device: str = "cpu",
+) -> EnvBase:
+    """The goal-conditioned TorchRL env of ``benchmark`` (see the module docstring).
+
+    Args:
+        benchmark: a key of :data:`POINTMAZE_BENCHMARKS` (``pointmaze_umaze``, ...).
+
+    Keyword Args:
+        num_envs: > 1 gives a :class:`~torchrl.envs.SerialEnv` of that many
+            copies (batch ``[num_envs]``, partial resets), whose copies start on
+            different tasks when there are several.
+        seed: seeds the env (copy ``i`` gets ``seed + i``).
+        maze_map: a custom map (1 wall, 0 free) instead of the benchmark's.
+        tasks: start/goal cell pairs (default: the layout's evaluation tasks).
+        max_episode_steps: default: the benchmark's.
+    """
+    if num_envs < 1:
+        raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+    layout = benchmark_layout(benchmark, maze_map)
+    _, env_id, default_steps = POINTMAZE_BENCHMARKS[benchmark]
+    steps = int(max_episode_steps or default_steps)
+    task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
+
+    def factory(offset: int):
+        def make() -> EnvBase:
+            import gymnasium_robotics  # noqa: F401  (registers the maze ids)
+
+            env = gym.make(
+                env_id,
+                maze_map=layout.maze_map,
+                continuing_task=False,
+                reset_target=False,
+                max_episode_steps=steps,
+            )
+            env = GymWrapper(MazeTaskWrapper(env, task_list, offset), device=device)
+            env.set_info_dict_reader(
+                default_info_dict_reader(["success"], spec={"success": Categorical(2, shape=(1,), dtype=torch.bool)})
+            )
+            return TransformedEnv(env, DoubleToFloat())
+
+        return make
+
+    if num_envs == 1:
+        env = factory(0)()
+    else:
+        env = SerialEnv(num_envs, [factory(i) for i in range(num_envs)])
+    if seed is not None:
+        env.set_seed(int(seed))
+    return env
+
+
+__all__ = ["MAZE_MAPS", "MazeTaskWrapper", "POINTMAZE_BENCHMARKS", "benchmark_layout", "make_goal_env"]

@@ -1,0 +1,188 @@
+"""EGR-PO's online stage as one object: low-level actor, critics, guided SAC loss, optimiser.
+
+SPEC Stage 2 / Algorithm 1 lines 8-16. The pieces are public and composable
+(:func:`make_low_level_networks`, :class:`GuidedSACLoss`,
+:class:`SoftUpdate`); :class:`OnlineLearner` wires them the way the
+``egrpo-train`` recipe uses them and makes one update a single call.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import NormalParamExtractor, TensorDictModule
+from torch import nn
+from torchrl.data import TensorSpec
+from torchrl.modules import ProbabilisticActor, TanhNormal
+from torchrl.objectives import SoftUpdate
+
+from torchrl_egrpo.modules.networks import ConcatMLP
+from torchrl_egrpo.modules.normalization import Normalizer
+from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
+
+
+@dataclass
+class LowLevelConfig:
+    """The low-level SAC learner (official code defaults; the cpu preset shrinks the nets).
+
+    Attributes:
+        hidden, depth, act: actor and critic MLPs (official 3x512 ReLU + LayerNorm).
+        actor_lr, critic_lr: Adam learning rates (official 3e-4 / 8e-4); Q and Q_g share critic_lr.
+        alpha: SAC temperature (official 0.04); ``fixed_alpha=False`` tunes it to -|A|.
+        gamma: discount of the hindsight TD target.
+        polyak: target-critic Polyak rate.
+        guide_coef_min, guide_decay: c = max(c_min, 1 - update / c_decay).
+        guide_coef: a constant c instead (the paper's beta); 0 disables the guidance term.
+    """
+
+    hidden: int = 512
+    depth: int = 3
+    act: str = "relu"
+    actor_lr: float = 3e-4
+    critic_lr: float = 8e-4
+    alpha: float = 0.04
+    fixed_alpha: bool = True
+    gamma: float = 0.99
+    polyak: float = 0.005
+    guide_coef_min: float = 0.3
+    guide_decay: float = 1e5
+    guide_coef: float | None = None
+
+    def __post_init__(self):
+        for name in ("hidden", "depth"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"low_level.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("actor_lr", "critic_lr", "alpha", "polyak"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"low_level.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"low_level.gamma must be in (0, 1], got {self.gamma}")
+
+
+def make_low_level_networks(
+    obs_dim: int,
+    goal_dim: int,
+    action_spec: TensorSpec,
+    cfg: LowLevelConfig,
+    *,
+    obs_normalizer: Normalizer | None = None,
+    goal_normalizer: Normalizer | None = None,
+    observation_key: str = "observation",
+    goal_key: str = "subgoal",
+) -> tuple[ProbabilisticActor, TensorDictModule, TensorDictModule]:
+    """pi_l(a | s, g_sub) (tanh-Gaussian), Q(s, a, g_sub) and Q_g(s, a, g_sub).
+
+    The normalisers (fitted on the prior dataset, e.g. the offline stage's)
+    are copied into each network, so each is self-contained in its state dict.
+    """
+    action_dim = action_spec.shape[-1]
+
+    def norms(with_action: bool):
+        o = Normalizer(obs_dim) if obs_normalizer is None else _copy(obs_normalizer)
+        g = Normalizer(goal_dim) if goal_normalizer is None else _copy(goal_normalizer)
+        return [o, None, g] if with_action else [o, g]
+
+    kw = dict(hidden=cfg.hidden, depth=cfg.depth, act=cfg.act)
+    actor_net = _GaussianHead(ConcatMLP([obs_dim, goal_dim], 2 * action_dim, normalizers=norms(False), **kw))
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=[observation_key, goal_key], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=False,
+    )
+    qnet = TensorDictModule(
+        ConcatMLP([obs_dim, action_dim, goal_dim], 1, normalizers=norms(True), **kw),
+        in_keys=[observation_key, "action", goal_key],
+        out_keys=["state_action_value"],
+    )
+    guide = TensorDictModule(
+        ConcatMLP([obs_dim, action_dim, goal_dim], 1, normalizers=norms(True), **kw),
+        in_keys=[observation_key, "action", goal_key],
+        out_keys=["guide_value"],
+    )
+    return actor, qnet, guide
+
+
+class _GaussianHead(nn.Module):
+    """(loc, scale) of the tanh-Gaussian from a ConcatMLP (nn.Sequential would take one input only)."""
+
+    def __init__(self, net: ConcatMLP):
+        super().__init__()
+        self.net, self.split = net, NormalParamExtractor()
+
+    def forward(self, *inputs):
+        return self.split(self.net(*inputs))
+
+
+def _copy(module: nn.Module) -> nn.Module:
+    import copy
+
+    return copy.deepcopy(module)
+
+
+class OnlineLearner:
+    """Loss, target updater and optimiser of the low-level learner; ``update(batch)`` is one step."""
+
+    def __init__(self, actor, qnet, guide, cfg: LowLevelConfig):
+        self.cfg = cfg
+        self.actor = actor
+        self.loss = GuidedSACLoss(
+            actor,
+            qnet,
+            guide,
+            alpha_init=cfg.alpha,
+            fixed_alpha=cfg.fixed_alpha,
+            guide_coef_min=cfg.guide_coef_min,
+            guide_decay=cfg.guide_decay,
+            guide_coef=cfg.guide_coef,
+            action_spec=actor.spec,
+        )
+        self.loss.make_value_estimator(gamma=cfg.gamma)
+        self.target_updater = SoftUpdate(self.loss, tau=cfg.polyak)
+        critic_params = list(self.loss.qvalue_network_params.flatten_keys().values()) + list(
+            self.loss.guide_network_params.flatten_keys().values()
+        )
+        groups = [
+            {"params": list(self.loss.actor_network_params.flatten_keys().values()), "lr": cfg.actor_lr},
+            {"params": critic_params, "lr": cfg.critic_lr},
+        ]
+        if not cfg.fixed_alpha:
+            groups.append({"params": [self.loss.log_alpha], "lr": cfg.actor_lr})
+        self.optim = torch.optim.Adam(groups)
+        self.updates = 0
+
+    def update(self, batch: TensorDictBase) -> dict[str, float]:
+        out = self.loss(batch)
+        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_guide"]
+        if not self.cfg.fixed_alpha:
+            total = total + out["loss_alpha"]
+        self.optim.zero_grad(set_to_none=True)
+        total.backward()
+        self.optim.step()
+        self.target_updater.step()
+        self.loss.step_schedule()
+        self.updates += 1
+        metrics = {k: float(v.detach()) for k, v in out.items() if v.numel() == 1}
+        for key in ("loss_actor", "loss_qvalue", "loss_guide"):
+            if not torch.isfinite(out[key]):
+                raise FloatingPointError(
+                    f"non-finite {key} ({metrics[key]}) at online update {self.updates}: "
+                    "lower low_level.actor_lr / critic_lr or check the environment"
+                )
+        return metrics
+
+    def state_dict(self) -> dict:
+        return {"loss": self.loss.state_dict(), "optim": self.optim.state_dict(), "updates": self.updates}
+
+    def load_state_dict(self, state: Mapping) -> None:
+        self.loss.load_state_dict(state["loss"])
+        self.optim.load_state_dict(state["optim"])
+        self.updates = int(state["updates"])
+
+
+__all__ = ["LowLevelConfig", "OnlineLearner", "make_low_level_networks"]
