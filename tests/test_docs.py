@@ -45,7 +45,6 @@ def test_notebook_runs_on_a_tiny_run(name, tiny_run, monkeypatch):
     from nbclient import NotebookClient
 
     monkeypatch.setenv("EGRPO_RUN", str(tiny_run))
-    monkeypatch.setenv("MPLBACKEND", "Agg")
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
     images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})]

@@ -15,7 +15,7 @@ online:
   utd: 1.0                    # updates per env step (official: 20 updates every 20 steps)
   batch_size: ${preset.online.batch_size}
   buffer_size: 1000000
-  max_episode_steps: null     # default: the benchmark env's own limit (umaze 300, medium 600, large 800)
+  max_episode_steps: ${oc.select:preset.online.max_episode_steps,null}   # null: the env's own limit (umaze 300, medium 600, large 800)
   eval_every: ${preset.online.eval_every}         # env steps
   eval_episodes: ${preset.online.eval_episodes}
   checkpoint_every: ${preset.online.checkpoint_every}

@@ -25,3 +25,4 @@ online:                     # egrpo-train (seconds)
   eval_episodes: 2
   num_samples: 4            # pi_h samples averaged per query
   checkpoint_every: 320
+  max_episode_steps: 100    # short episodes, so a few hundred steps complete some
