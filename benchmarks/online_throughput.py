@@ -13,7 +13,8 @@ low-level policy then reads the final goal instead of the subgoal).
 
     python benchmarks/online_throughput.py --part loss --size cpu
     python benchmarks/online_throughput.py --part loss --size paper
-    python benchmarks/online_throughput.py --part collect
+    python benchmarks/online_throughput.py --part collect                     # official: M=32, every step
+    python benchmarks/online_throughput.py --part collect --interval 5 --num-samples 8
 """
 
 from __future__ import annotations
@@ -128,7 +129,7 @@ def bench_loss(size: str, n: int, windows: int) -> None:
         print(f"| {name} | {r:.1f} | {r / med['plain PyTorch']:.2f} |")
 
 
-def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: int, num_samples: int) -> None:
+def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: int, num_samples: int, interval: int) -> None:
     from torchrl_egrpo.data.datasets import load_observations
 
     try:
@@ -145,7 +146,7 @@ def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: i
     cfg = LowLevelConfig(hidden=256, depth=2)
     guided = TransformedEnv(
         make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0),
-        Compose(SubgoalTransform(stage.policy, subgoal_interval=1), ExplorationRewardTransform(stage.value_loss.estimate_value)),
+        Compose(SubgoalTransform(stage.policy, subgoal_interval=interval), ExplorationRewardTransform(stage.value_loss.frozen_value())),
     )
     plain = make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0)
     actor = make_low_level_networks(4, 2, SPEC, cfg)[0]
@@ -159,7 +160,7 @@ def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: i
     iters = {k: iter(c) for k, c in collectors.items()}
     med = interleaved_rates({k: (lambda it=it: next(it)) for k, it in iters.items()}, batches, windows)
     sub = guided.transform[0]
-    print(f"# collection: {num_envs} batched PointMaze UMaze envs (SerialEnv), {frames_per_batch} frames per batch, pi_h M={num_samples}; {_machine()}")
+    print(f"# collection: {num_envs} batched PointMaze UMaze envs (SerialEnv), {frames_per_batch} frames per batch, pi_h M={num_samples} every {interval} steps; {_machine()}")
     print("| variant | env steps/s | ratio to no transforms |")
     print("| --- | --- | --- |")
     base = med["Collector, no transforms"]
@@ -181,11 +182,12 @@ def main() -> None:
     parser.add_argument("--windows", type=int, default=5)
     parser.add_argument("--updates", type=int, default=None, help="updates per timing window (loss)")
     parser.add_argument("--num-samples", type=int, default=32, help="pi_h samples per query (collect)")
+    parser.add_argument("--interval", type=int, default=1, help="subgoal_interval (collect; official 1)")
     args = parser.parse_args()
     if args.part == "loss":
         bench_loss(args.size, args.updates or (40 if args.size == "cpu" else 6), args.windows)
     else:
-        bench_collect(8, 160, 4, args.windows, args.num_samples)
+        bench_collect(8, 160, 4, args.windows, args.num_samples, args.interval)
 
 
 if __name__ == "__main__":

@@ -101,7 +101,7 @@ def make_env(cfg: DictConfig, stage: OfflineStage, num_envs: int, seed: int, gui
     policy.num_samples = int(cfg.subgoal.num_samples)
     transforms = [SubgoalTransform(policy, subgoal_interval=int(cfg.subgoal.interval))]
     if guide:
-        transforms.append(ExplorationRewardTransform(stage.value_loss.estimate_value, eta=float(cfg.subgoal.eta)))
+        transforms.append(ExplorationRewardTransform(stage.value_loss.frozen_value(), eta=float(cfg.subgoal.eta)))
     env = make_goal_env(
         cfg.benchmark.name,
         num_envs=num_envs,

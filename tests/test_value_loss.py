@@ -162,3 +162,23 @@ def test_observation_selection_ignores_other_entries():
     assert "select.index" in net.state_dict()
     with pytest.raises(ValueError, match="subset"):
         GoalValueNetwork(4, 2, obs_dims=[0, 4])
+
+
+def test_frozen_value_matches_the_loss_heads_and_is_detached():
+    net = TensorDictModule(GoalValueNetwork(4, 2, hidden=16, depth=2), in_keys=["observation", "goal"], out_keys=["state_value"])
+    loss = GoalValueLoss(net)
+    with torch.no_grad():  # make the two heads differ
+        for p in loss.value_network_params.values(True, True):
+            if p.is_floating_point():
+                p.add_(torch.randn_like(p) * 0.1)
+    td = TensorDict({"observation": torch.randn(7, 4), "goal": torch.randn(7, 2)}, [7])
+    frozen = loss.frozen_value()
+    assert torch.allclose(frozen(td.clone())["state_value"], loss.estimate_value(td), atol=1e-6)
+    assert all(not p.requires_grad for p in frozen.parameters())
+    # a copy: later updates of the loss do not move it
+    before = frozen.module(td["observation"], td["goal"]).clone()
+    with torch.no_grad():
+        for p in loss.value_network_params.values(True, True):
+            if p.is_floating_point():
+                p.add_(1.0)
+    assert torch.equal(frozen.module(td["observation"], td["goal"]), before)

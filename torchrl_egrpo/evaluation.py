@@ -29,7 +29,7 @@ def evaluate_success(env: EnvBase, policy, max_steps: int) -> tuple[dict, Tensor
     reached = (success & first).any(-1)
     steps = first.sum(-1).float()
     metrics = {
-        "success_rate": reached.float().mean().item(),
+        "success_rate": int(reached.sum()) / reached.numel(),  # exact (0.9, not float32 0.89999)
         "episode_steps": steps.mean().item(),
         "episodes": int(reached.numel()),
     }

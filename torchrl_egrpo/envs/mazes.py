@@ -116,8 +116,22 @@ class MazeTask:
 # OGBench task 1 for giant, the far corner for ultra).
 _EVAL_TASKS = {
     "umaze": [MazeTask((3, 1), (1, 1))],
-    "medium": [MazeTask((1, 1), (6, 6))],
-    "large": [MazeTask((1, 1), (7, 9))],
+    # OGBench's five evaluation tasks per maze (task1 is D4RL's): several, because a constant
+    # diagonal push already solves task1 of medium and large most of the time (BENCHMARKS.md).
+    "medium": [
+        MazeTask((1, 1), (6, 6)),
+        MazeTask((6, 1), (1, 6)),
+        MazeTask((5, 3), (4, 2)),
+        MazeTask((6, 5), (6, 1)),
+        MazeTask((2, 6), (1, 1)),
+    ],
+    "large": [
+        MazeTask((1, 1), (7, 10)),
+        MazeTask((5, 4), (7, 1)),
+        MazeTask((7, 4), (1, 10)),
+        MazeTask((3, 8), (5, 4)),
+        MazeTask((1, 1), (5, 4)),
+    ],
     "giant": [MazeTask((1, 1), (10, 14))],
     "ultra": [MazeTask((1, 1), (10, 14))],
 }

@@ -24,7 +24,7 @@ from collections.abc import Callable
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
@@ -154,9 +154,12 @@ class ExplorationRewardTransform(Transform):
     tensordict's), not the refreshed one in ``next``.
 
     Args:
-        value_fn: maps a TensorDict with ``observation`` and ``goal`` entries
-            to V, ``[*batch]`` or ``[*batch, 1]``, e.g.
-            :meth:`GoalValueLoss.estimate_value` (mean of the twin heads).
+        value_fn: V(s, g). Either a ``TensorDictModule`` reading (observation,
+            goal) — its inner module is then called on the tensors directly,
+            e.g. :meth:`GoalValueLoss.frozen_value` (the fast path: a frozen
+            copy of the twin heads) — or any callable mapping a TensorDict with
+            ``observation`` and ``goal`` entries to V, ``[*batch]`` or
+            ``[*batch, 1]``, e.g. :meth:`GoalValueLoss.estimate_value`.
 
     Keyword Args:
         eta: the temperature.
@@ -185,8 +188,11 @@ class ExplorationRewardTransform(Transform):
         flat = lambda x: x.reshape(-1, x.shape[-1])  # noqa: E731
         obs = torch.cat([flat(next_observation), flat(observation)])
         goal = flat(subgoal).repeat(2, 1)
-        td = TensorDict({"observation": obs, "goal": goal}, batch_size=[obs.shape[0]])
-        v = self.value_fn(td).reshape(2, *batch)
+        if isinstance(self.value_fn, TensorDictModule):
+            v = self.value_fn.module(obs, goal)
+        else:
+            v = self.value_fn(TensorDict({"observation": obs, "goal": goal}, batch_size=[obs.shape[0]]))
+        v = v.reshape(2, *batch)
         return torch.tanh(self.eta * (v[0] - v[1])).unsqueeze(-1)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass
 
 import torch
+from torch import nn
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
@@ -35,6 +37,19 @@ def expectile_loss(adv: torch.Tensor, diff: torch.Tensor, expectile: float) -> t
     """
     weight = torch.where(adv < 0, 1.0 - expectile, expectile)
     return weight * diff.pow(2)
+
+
+class _MeanOfHeads(nn.Module):
+    def __init__(self, heads):
+        super().__init__()
+        self.heads = nn.ModuleList(heads)
+
+    @torch.no_grad()
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        out = self.heads[0](observation, goal)
+        for head in self.heads[1:]:
+            out = out + head(observation, goal)
+        return out / len(self.heads)
 
 
 class GoalValueLoss(LossModule):
@@ -176,6 +191,23 @@ class GoalValueLoss(LossModule):
         k = self.tensor_keys
         obs = require(tensordict, observation_key or k.observation, "GoalValueLoss")
         return self._heads(obs, require(tensordict, k.goal, "GoalValueLoss"), self.value_network_params).mean(0)
+
+    def frozen_value(self) -> TensorDictModule:
+        """A standalone, frozen copy of V (mean of the online heads) as a plain module.
+
+        For acting with a pretrained V (the online stage's exploration reward
+        queries it at every env step): the heads are ordinary modules with
+        their own weights, so a call swaps no parameters. Reads and writes the
+        same keys as the value network; ``.module(observation, goal)`` skips
+        the TensorDict.
+        """
+        heads = []
+        for i in range(self.num_value_nets):
+            head = copy.deepcopy(self.value_network.module)
+            self.value_network_params[i].detach().clone()["module"].to_module(head)
+            heads.append(head.requires_grad_(False))
+        obs_key, goal_key, out_key = self._net_keys
+        return TensorDictModule(_MeanOfHeads(heads), in_keys=[obs_key, goal_key], out_keys=[out_key])
 
     # ------------------------------------------------------------ the loss
     def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:

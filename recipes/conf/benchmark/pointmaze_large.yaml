@@ -11,4 +11,4 @@ subgoal_steps: 25           # k (SPEC 1b)
 # at Spearman ~0.75 (the ball's 4 m/s velocity dominates it); on positions it reaches 0.93-0.96
 # in 4-6k updates (BENCHMARKS.md). null gives them the whole 4-d state.
 offline_obs_dims: [0, 1]
-cpu_online_env_steps: 40000  # the cpu preset's online budget here (default 200000): ~25 min on 2 cores
+cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 200000): ~18 min on 2 cores
