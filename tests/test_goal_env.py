@@ -12,14 +12,18 @@ from torchrl_egrpo.envs import ExplorationRewardTransform, MazeLayout, MazeTask,
 
 def test_env_layout_and_tasks():
     env = make_goal_env("pointmaze_medium", seed=0)
-    check_env_specs(env)
     td = env.reset()
     assert td["observation"].dtype == torch.float32 and td["observation"].shape == (4,)
     assert td["success"].shape == (1,) and td["success"].dtype == torch.bool
-    # medium's task: (1, 1) -> (6, 6); the start is jittered within its cell, the goal too (gym's noise)
+    # OGBench's five medium tasks, one per episode in turn (start jittered in its cell by gym's reset noise)
     lay = MazeLayout.from_name("medium")
-    assert torch.allclose(td["achieved_goal"], torch.tensor(lay.cell_center((1, 1)), dtype=torch.float32), atol=0.5)
-    assert torch.allclose(td["desired_goal"], torch.tensor(lay.cell_center((6, 6)), dtype=torch.float32), atol=0.5)
+    seen = set()
+    for _ in range(5):
+        cells = [tuple(lay.rowcol_of(td[k].numpy()).tolist()) for k in ("achieved_goal", "desired_goal")]
+        seen.add(tuple(cells))
+        td = env.reset()
+    assert seen == {(t.start, t.goal) for t in lay.eval_tasks}
+    check_env_specs(env)
 
 
 def test_batched_env_spreads_tasks_and_passes_specs():
@@ -28,7 +32,8 @@ def test_batched_env_spreads_tasks_and_passes_specs():
     check_env_specs(env)
     td = env.reset()
     assert td.batch_size == (2,)
-    assert td["achieved_goal"][0, 1] < 0 < td["achieved_goal"][1, 1]  # copy 0 starts at (3, 1), copy 1 at (1, 1)
+    # the copies start on different tasks: one at (3, 1) (y = -1), one at (1, 1) (y = +1)
+    assert sorted(td["achieved_goal"][:, 1].sign().tolist()) == [-1.0, 1.0]
     rollout = env.rollout(25, break_when_any_done=False)
     assert rollout["next", "truncated"][:, 19].all()  # the step limit applies
 
