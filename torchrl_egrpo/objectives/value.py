@@ -6,10 +6,10 @@ import copy
 from dataclasses import dataclass
 
 import torch
-from torch import nn
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule
 from tensordict.utils import NestedKey
+from torch import nn
 from torchrl.objectives import LossModule, ValueEstimators
 from torchrl.objectives.utils import _vmap_func
 from torchrl.objectives.value import TD0Estimator
