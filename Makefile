@@ -32,8 +32,13 @@ test-slow: $(STAMP)
 lint: $(STAMP)
 	$(BIN)/ruff check torchrl_egrpo recipes tests benchmarks
 
+## Speed benchmarks (about 10 minutes); results and their commands are in BENCHMARKS.md.
 bench: $(STAMP)
 	$(BIN)/python benchmarks/data_throughput.py
+	$(BIN)/python benchmarks/pretrain_throughput.py --size cpu
+	$(BIN)/python benchmarks/online_throughput.py --part loss --size cpu
+	$(BIN)/python benchmarks/online_throughput.py --part collect
+	$(BIN)/python benchmarks/constant_actions.py
 
 clean:
 	rm -rf $(VENV) runs outputs
