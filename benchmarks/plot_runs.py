@@ -23,7 +23,7 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for run in args.runs:
         metrics = pd.read_csv(run / "metrics.csv")
-        ax.plot(metrics["env_steps"], metrics["success_rate"], marker="o", label=run.name.split("__")[0])
+        ax.plot(metrics["env_steps"], metrics["success_rate"], marker="o", label=" ".join(run.name.split("__")[::3]))  # benchmark and seed
     ax.set(xlabel="env steps", ylabel="success rate (evaluation tasks)", ylim=(-0.03, 1.03))
     ax.grid(alpha=0.3)
     ax.legend()
