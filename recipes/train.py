@@ -42,11 +42,11 @@ from tqdm.auto import tqdm
 from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
 from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
-from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS
+from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, benchmark_layout
 from torchrl_egrpo.evaluation import evaluate_success
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
-from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage
+from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, atomic_save
 
 from . import pretrain as pretrain_recipe
 
@@ -62,17 +62,21 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     run_dir = Path(cfg.run_dir)
     if dataset_exists(cfg.dataset.id):
         check_dataset_maze(cfg)  # before any training on it
-    done = 0
+    state = None
     if (run_dir / CHECKPOINT).exists():
         state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
         pretrain_recipe._check_same_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
-        done = int(state["step"])
+    done = int(state["step"]) if state is not None else 0
     if done < int(cfg.pretrain.updates):
         print(f"Offline stage {run_dir}: {done}/{cfg.pretrain.updates} updates, training it first.")
         pretrain_recipe.run(cfg)
+        state = None  # a new checkpoint now
     td, layout = pretrain_recipe.load_dataset(cfg)
     stage = pretrain_recipe.build_stage(cfg, td)
-    stage.load(run_dir)
+    if state is None:
+        stage.load(run_dir)
+    else:
+        stage.load_state_dict(state)
     return stage, layout
 
 
@@ -81,8 +85,6 @@ def check_dataset_maze(cfg: DictConfig) -> None:
     stored = read_generator_metadata(cfg.dataset.id)
     if not stored or "maze_map" not in stored:
         return  # a dataset from elsewhere (e.g. D4RL): only its dimensions were checked
-    from torchrl_egrpo.envs.goal_env import benchmark_layout
-
     layout = benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
     if [list(map(int, r)) for r in stored["maze_map"]] != [list(map(int, r)) for r in layout.maze_map]:
         raise DatasetError(
@@ -209,12 +211,6 @@ class _Means:
         return out
 
 
-def _save(path: Path, state: dict) -> None:
-    tmp = path.with_suffix(".tmp")
-    torch.save(state, tmp)
-    os.replace(tmp, path)
-
-
 # --------------------------------------------------------------------- run
 def run(cfg: DictConfig) -> dict:
     _check_config(cfg)
@@ -286,8 +282,7 @@ def run(cfg: DictConfig) -> dict:
         return row
 
     def checkpoint() -> None:
-        _save(
-            ckpt_path,
+        atomic_save(
             {
                 "learner": learner.state_dict(),
                 "buffer": buffer.state_dict(),
@@ -297,6 +292,7 @@ def run(cfg: DictConfig) -> dict:
                 "rng": {"torch": torch.get_rng_state(), "buffer": buffer_gen.get_state(), "policy": stage.policy.generator.get_state()},
                 "config": config,
             },
+            ckpt_path,
         )
         _write_metrics(train_dir / METRICS, rows)
 
@@ -376,7 +372,9 @@ def load_run(train_dir: str | Path) -> SimpleNamespace:
         raise FileNotFoundError(f"{train_dir} is not an egrpo-train run directory (no config.yaml)")
     cfg = OmegaConf.load(train_dir / "config.yaml")
     stage, layout = offline_stage(cfg)
-    learner = make_learner(cfg, stage, make_goal_env(cfg.benchmark.name, maze_map=_maze_map(cfg)))
+    spec_env = make_goal_env(cfg.benchmark.name, maze_map=_maze_map(cfg))  # for the action spec
+    learner = make_learner(cfg, stage, spec_env)
+    spec_env.close()
     state = torch.load(train_dir / CHECKPOINT, map_location="cpu", weights_only=False)
     learner.load_state_dict(state["learner"])
     summary_path = train_dir / "summary.json"

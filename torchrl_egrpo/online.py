@@ -8,6 +8,7 @@ SPEC Stage 2 / Algorithm 1 lines 8-16. The pieces are public and composable
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Mapping
 from dataclasses import dataclass
 
@@ -81,8 +82,8 @@ def make_low_level_networks(
     action_dim = action_spec.shape[-1]
 
     def norms(with_action: bool):
-        o = Normalizer(obs_dim) if obs_normalizer is None else _copy(obs_normalizer)
-        g = Normalizer(goal_dim) if goal_normalizer is None else _copy(goal_normalizer)
+        o = Normalizer(obs_dim) if obs_normalizer is None else copy.deepcopy(obs_normalizer)
+        g = Normalizer(goal_dim) if goal_normalizer is None else copy.deepcopy(goal_normalizer)
         return [o, None, g] if with_action else [o, g]
 
     kw = dict(hidden=cfg.hidden, depth=cfg.depth, act=cfg.act)
@@ -117,12 +118,6 @@ class _GaussianHead(nn.Module):
 
     def forward(self, *inputs):
         return self.split(self.net(*inputs))
-
-
-def _copy(module: nn.Module) -> nn.Module:
-    import copy
-
-    return copy.deepcopy(module)
 
 
 class OnlineLearner:

@@ -71,6 +71,15 @@ class PolicyConfig:
     subgoal_steps: int = 25
 
 
+def atomic_save(obj, path: str | Path) -> Path:
+    """``torch.save`` to a temporary file, then rename: a kill mid-write leaves the previous file intact."""
+    path = Path(path)
+    tmp = path.with_suffix(".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+    return path
+
+
 @dataclass
 class OfflineStage:
     """Networks, losses, optimisers and RNG streams of the offline stage."""
@@ -236,11 +245,7 @@ class OfflineStage:
 
     def save(self, run_dir: str | Path, config: Mapping | None = None) -> Path:
         """Write ``checkpoint.pt`` atomically (a kill mid-write leaves the previous one intact)."""
-        path = Path(run_dir) / CHECKPOINT
-        tmp = path.with_suffix(".tmp")
-        torch.save({**self.state_dict(), "config": dict(config or {})}, tmp)
-        os.replace(tmp, path)
-        return path
+        return atomic_save({**self.state_dict(), "config": dict(config or {})}, Path(run_dir) / CHECKPOINT)
 
     def load(self, run_dir: str | Path) -> dict:
         path = Path(run_dir) / CHECKPOINT

@@ -124,7 +124,7 @@ class GuidedSACLoss(SACLoss):
     # ----------------------------------------------------------------- keys
     def _set_in_keys(self):
         super()._set_in_keys()
-        if "guide_network" in self.__dict__.get("_modules", {}) or hasattr(self, "guide_network_params"):
+        if hasattr(self, "guide_network_params"):
             keys = set(self._in_keys) | set(self.guide_network.in_keys) | {("next", self.tensor_keys.guide_reward)}
             self._in_keys = list(keys)
         # else: called from SACLoss.__init__, before Q_g is registered; __init__ calls it again
