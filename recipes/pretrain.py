@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.data.corruptions import apply_corruptions
-from torchrl_egrpo.data.datasets import dataset_exists, load_observations
+from torchrl_egrpo.data.datasets import dataset_exists, load_transitions
 from torchrl_egrpo.data.pointmaze import make_pointmaze_env
 from torchrl_egrpo.diagnostics import plot_offline_diagnostics, subgoal_quality, value_spearman
 from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, PolicyConfig, ValueConfig
@@ -75,15 +75,18 @@ def _logger(kind: str, run_dir: Path):
     raise ValueError(f"logger must be 'csv' or 'tensorboard', got {kind!r}")
 
 
-def load_dataset(cfg: DictConfig):
-    """The benchmark's action-free dataset (generated first if missing), corruptions applied."""
+def load_dataset(cfg: DictConfig, with_actions: bool = False):
+    """The benchmark's action-free dataset (generated first if missing), corruptions applied.
+
+    ``with_actions=True`` keeps the dataset's actions (baselines that need action labels only).
+    """
     gen = data_recipe.data_config(cfg)
     layout = gen.layout()
     if not dataset_exists(cfg.dataset.id):
         print(f"Dataset {cfg.dataset.id} not found: generating it first.")
         data_recipe.run(cfg, out_dir=None)
     env = make_pointmaze_env(layout, gen.episode_length, gen.env_id)
-    td = load_observations(cfg.dataset.id, expected_dims=env.observation_space)
+    td = load_transitions(cfg.dataset.id, with_actions=with_actions, expected_dims=env.observation_space)
     env.close()
     corruption = {k: v for k, v in OmegaConf.to_container(cfg.dataset.corruption).items() if v is not None}
     return apply_corruptions(td, corruption, layout=layout, seed=int(cfg.seed)), layout

@@ -1,6 +1,19 @@
-"""egrpo-train: EGR-PO's online stage on a benchmark, after its offline stage.
+"""egrpo-train: EGR-PO's online stage on a benchmark, after its offline stage; and the baselines.
 
     egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
+    egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=1
+
+``algo`` picks the method (``conf/algo/*.yaml``): ``egrpo`` and its ablations
+``egrpo_no_subgoal`` / ``egrpo_no_guidance``, and the baselines ``sac``,
+``sac_her``, ``sac_rnd``, ``gcsl`` and ``explore``. All share the env,
+collector, hindsight buffer, low-level networks, budget and evaluation below;
+an algo config says which prior data it uses (none, the offline stage on
+observations, or the dataset's transitions with actions), what the low-level
+policy is conditioned on (pi_h's subgoal or the final goal), whether the
+guiding critic is on, the learner (SAC or GCSL), an RND bonus and the
+hindsight settings.
+
+For EGR-PO:
 
 1. Offline stage: loads ``run_dir`` (egrpo-pretrain's run for the same
    benchmark, dataset, preset and seed); trains it first when it is missing
@@ -32,13 +45,14 @@ from types import SimpleNamespace
 
 import hydra
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
 from torchrl.data import LazyTensorStorage
 from torchrl.envs import Compose, TransformedEnv
 from tqdm.auto import tqdm
 
+from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, final_goal_policy
 from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
 from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
@@ -50,15 +64,34 @@ from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, atomic_save
 
 from . import pretrain as pretrain_recipe
 
-ALGOS = ("egrpo",)
+ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore")
+_PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = ("none", "observations", "transitions"), ("subgoal", "final"), ("sac", "gcsl"), (
+    "next_state",
+    "state_action",
+)
 METRICS = "metrics.csv"
 # What must match for a checkpoint to be continued (online.env_steps may grow; logging may change).
-_RUN_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy", "algo", "subgoal", "hindsight", "low_level")
+_RUN_IDENTITY = ("seed", "pretrain_seed", "benchmark", "dataset", "value", "policy", "algo", "subgoal", "hindsight", "low_level")
 
 
 # ------------------------------------------------------------------ stages
+def offline_config(cfg: DictConfig) -> DictConfig:
+    """The offline stage's config: the run's own, with ``seed = pretrain_seed`` when that is set.
+
+    ``pretrain_seed`` lets several online seeds share one offline stage (a
+    sweep on a small machine); null (default) gives each seed its own.
+    """
+    if cfg.get("pretrain_seed") is None or int(cfg.pretrain_seed) == int(cfg.seed):
+        return cfg
+    offline = cfg.copy()
+    with open_dict(offline):
+        offline.seed = int(cfg.pretrain_seed)  # run_dir's ${seed} follows
+    return offline
+
+
 def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     """The pretrained V and pi_h of ``cfg.run_dir`` (trained now if missing or short)."""
+    cfg = offline_config(cfg)
     run_dir = Path(cfg.run_dir)
     if dataset_exists(cfg.dataset.id):
         check_dataset_maze(cfg)  # before any training on it
@@ -80,6 +113,36 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     return stage, layout
 
 
+def prior_stage(cfg: DictConfig) -> tuple[OfflineStage | None, object]:
+    """(offline stage, maze layout): the stage only for algos that use it (``algo.prior=observations``)."""
+    if cfg.algo.prior == "observations":
+        return offline_stage(cfg)
+    return None, benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
+
+
+def _num_prior(cfg: DictConfig) -> int:
+    return round(int(cfg.online.batch_size) * float(cfg.algo.prior_ratio))
+
+
+def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generator):
+    """``sample()``: a replay batch, or (ExPLORe) online rows plus ``n_prior`` prior rows.
+
+    The prior rows get goals drawn from the online rows' task goals (``desired_goal``).
+    """
+    if prior is None:
+        return buffer.sample
+
+    def sample() -> TensorDictBase:
+        online = buffer.sample()
+        tasks = online.get("desired_goal")
+        mixed = prior.sample(tasks[torch.randint(tasks.shape[0], (n_prior,), generator=generator)])
+        online = online.select(*mixed.keys(True, True), strict=False)
+        online.set("optimistic", torch.zeros((*online.shape, 1), dtype=torch.bool))
+        return torch.cat([online, mixed])
+
+    return sample
+
+
 def check_dataset_maze(cfg: DictConfig) -> None:
     """The dataset must come from the benchmark's maze: same dims is not enough (every PointMaze is 4-d)."""
     stored = read_generator_metadata(cfg.dataset.id)
@@ -97,12 +160,15 @@ def _maze_map(cfg: DictConfig):
     return OmegaConf.to_container(cfg.benchmark.maze_map) if cfg.benchmark.maze_map is not None else None
 
 
-def make_env(cfg: DictConfig, stage: OfflineStage, num_envs: int, seed: int, guide: bool) -> TransformedEnv:
-    """The benchmark env with pi_h's subgoals (and, for training, the exploration reward)."""
-    policy = stage.policy
-    policy.num_samples = int(cfg.subgoal.num_samples)
-    transforms = [SubgoalTransform(policy, subgoal_interval=int(cfg.subgoal.interval))]
-    if guide:
+def make_env(cfg: DictConfig, stage: OfflineStage | None, num_envs: int, seed: int, guide: bool) -> TransformedEnv:
+    """The benchmark env with the low-level goal (pi_h's subgoals or the final goal) and, for training, r_g."""
+    if cfg.algo.goal == "subgoal":
+        policy = stage.policy
+        policy.num_samples = int(cfg.subgoal.num_samples)
+        transforms = [SubgoalTransform(policy, subgoal_interval=int(cfg.subgoal.interval))]
+    else:
+        transforms = [SubgoalTransform(final_goal_policy())]
+    if guide and cfg.algo.guidance:
         transforms.append(ExplorationRewardTransform(stage.value_loss.frozen_value(), eta=float(cfg.subgoal.eta)))
     env = make_goal_env(
         cfg.benchmark.name,
@@ -114,25 +180,64 @@ def make_env(cfg: DictConfig, stage: OfflineStage, num_envs: int, seed: int, gui
     return TransformedEnv(env, Compose(*transforms))
 
 
-def make_learner(cfg: DictConfig, stage: OfflineStage, env) -> OnlineLearner:
+def _geometry_normalizers(layout, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
+    """Normalisers from the maze alone (free-cell centres), for methods that get no prior data.
+
+    PointMaze: observation = (x, y, vx, vy), goal = (x, y); positions are
+    scaled by the spread of the free cells' centres, velocities left as they are.
+    """
+    loc = torch.as_tensor(layout.centers.mean(0), dtype=torch.float32)
+    scale = torch.as_tensor(layout.centers.std(0), dtype=torch.float32).clamp_min(0.5)
+    obs, goal = Normalizer(obs_dim), Normalizer(goal_dim)
+    for norm in (obs, goal):
+        norm.loc[:2], norm.scale[:2] = loc, scale
+    return obs, goal
+
+
+def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, prior: PriorTransitions | None = None):
+    """The algo's low-level learner: :class:`OnlineLearner` (SAC, +Q_g, +RND) or :class:`GCSLLearner`."""
     llc = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
-    observations, goals = stage.data.observations, stage.data.achieved_goals
+    obs_dim = env.observation_spec_unbatched["observation"].shape[-1]
+    goal_dim = env.observation_spec_unbatched["desired_goal"].shape[-1]
+    if stage is not None:
+        data = stage.data.observations, stage.data.achieved_goals
+    elif prior is not None:
+        data = prior.data.get("observation"), prior.data.get(("next", "achieved_goal"))
+    else:
+        data = None
+    if data is not None:
+        obs_norm, goal_norm = Normalizer(obs_dim).fit(data[0]), Normalizer(goal_dim).fit(data[1])
+    else:
+        obs_norm, goal_norm = _geometry_normalizers(layout, obs_dim, goal_dim)
+    action_spec = env.action_spec_unbatched
     actor, qnet, guide = make_low_level_networks(
-        observations.shape[-1],
-        goals.shape[-1],
-        env.action_spec_unbatched,
-        llc,
-        obs_normalizer=Normalizer(observations.shape[-1]).fit(observations),
-        goal_normalizer=Normalizer(goals.shape[-1]).fit(goals),
+        obs_dim, goal_dim, action_spec, llc, obs_normalizer=obs_norm, goal_normalizer=goal_norm
     )
-    return OnlineLearner(actor, qnet, guide, llc)
+    if cfg.algo.learner == "gcsl":
+        return GCSLLearner(actor, lr=llc.actor_lr)
+    rnd = None
+    if float(cfg.algo.rnd_coef) > 0:
+        if cfg.algo.rnd_input == "next_state":
+            keys, dims, norms = [("next", "observation")], [obs_dim], [obs_norm]
+        else:
+            keys, dims, norms = ["observation", "action"], [obs_dim, action_spec.shape[-1]], [obs_norm, None]
+        rnd = RNDBonus(keys, dims, norms, coef=float(cfg.algo.rnd_coef))
+    return OnlineLearner(actor, qnet, guide if cfg.algo.guidance else None, llc, rnd=rnd)
+
+
+def load_prior(cfg: DictConfig, generator: torch.Generator) -> PriorTransitions:
+    """The dataset's transitions with their actions (ExPLORe's prior data), corruptions applied."""
+    if dataset_exists(cfg.dataset.id):
+        check_dataset_maze(cfg)
+    td, _ = pretrain_recipe.load_dataset(cfg, with_actions=True)
+    return PriorTransitions(td, threshold=float(cfg.benchmark.goal_threshold), generator=generator)
 
 
 def make_buffer(cfg: DictConfig, generator: torch.Generator) -> HindsightReplayBuffer:
     h = cfg.hindsight
     return HindsightReplayBuffer(
         storage=LazyTensorStorage(int(cfg.online.buffer_size)),
-        batch_size=int(cfg.online.batch_size),
+        batch_size=int(cfg.online.batch_size) - _num_prior(cfg),  # the online part of each batch
         threshold=float(cfg.benchmark.goal_threshold),
         her_ratio=float(h.her_ratio),
         offsets=str(h.offsets),
@@ -146,6 +251,18 @@ def make_buffer(cfg: DictConfig, generator: torch.Generator) -> HindsightReplayB
 def _check_config(cfg: DictConfig) -> None:
     if cfg.algo.name not in ALGOS:
         raise ValueError(f"unknown algo {cfg.algo.name!r}; egrpo-train knows {ALGOS}")
+    a = cfg.algo
+    for key, allowed in (("prior", _PRIORS), ("goal", _GOALS), ("learner", _LEARNERS), ("rnd_input", _RND_INPUTS)):
+        if a[key] not in allowed:
+            raise ValueError(f"algo.{key} must be one of {allowed}, got {a[key]!r}")
+    if (a.goal == "subgoal" or a.guidance) and a.prior != "observations":
+        raise ValueError("pi_h's subgoals and the guiding critic need the offline stage: algo.prior=observations")
+    if not 0 <= float(a.prior_ratio) < 1 or (float(a.prior_ratio) > 0) != (a.prior == "transitions"):
+        raise ValueError(f"algo.prior_ratio must be in (0, 1) with prior=transitions and 0 otherwise, got {a.prior_ratio}")
+    if float(a.rnd_coef) < 0 or (a.learner == "gcsl" and float(a.rnd_coef) > 0):
+        raise ValueError(f"algo.rnd_coef must be >= 0 (and 0 for the gcsl learner), got {a.rnd_coef}")
+    if not 0 <= float(cfg.hindsight.her_ratio) <= 1:
+        raise ValueError(f"hindsight.her_ratio must be in [0, 1], got {cfg.hindsight.her_ratio}")
     if cfg.benchmark.name not in POINTMAZE_BENCHMARKS:
         raise ValueError(f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r} yet")
     o = cfg.online
@@ -159,6 +276,20 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"online.frames_per_batch ({o.frames_per_batch}) must be a multiple of num_envs ({o.num_envs})")
     if not float(o.utd) > 0:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
+
+
+def _complete_summary(train_dir: Path, config: dict) -> dict | None:
+    """summary.json of a finished run of this same config with at least ``online.env_steps``, else None.
+
+    What lets a sweep accumulate over several sittings: finished runs are not redone.
+    """
+    path = train_dir / "summary.json"
+    if not path.exists():
+        return None
+    summary = json.loads(path.read_text())
+    stored = summary.get("config", {})
+    same = all(pretrain_recipe._identity(stored, k) == pretrain_recipe._identity(config, k) for k in _RUN_IDENTITY)
+    return summary if same and int(summary["env_steps"]) >= int(config["online"]["env_steps"]) else None
 
 
 def _read_metrics(path: Path, up_to: int) -> list[dict]:
@@ -219,15 +350,25 @@ def run(cfg: DictConfig) -> dict:
     config = OmegaConf.to_container(cfg, resolve=True)
     seed = int(cfg.seed)
 
-    stage, layout = offline_stage(cfg)
+    done = _complete_summary(train_dir, config)
+    if done is not None:
+        print(f"{train_dir} is complete ({done['env_steps']} env steps, final success {done['final_success_rate']:.2f}): skipped.")
+        return done
+    stage, layout = prior_stage(cfg)
     torch.manual_seed(seed)
     env = make_env(cfg, stage, int(cfg.online.num_envs), seed, guide=True)
     eval_env = make_env(cfg, stage, int(cfg.online.eval_episodes), seed + 10_000, guide=False)
     max_steps = int(cfg.online.max_episode_steps or POINTMAZE_BENCHMARKS[cfg.benchmark.name][2])
-    learner = make_learner(cfg, stage, env)
+    prior_gen = torch.Generator().manual_seed(seed + 5)
+    prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
+    learner = make_learner(cfg, stage, env, layout, prior)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
     buffer = make_buffer(cfg, buffer_gen)
     writer = EpisodeWriter(buffer)
+    rngs = {"buffer": buffer_gen, "prior": prior_gen}
+    if stage is not None:
+        rngs["policy"] = stage.policy.generator
+    sample = _batch_sampler(buffer, prior, _num_prior(cfg), prior_gen)
 
     env_steps, t_spent, rows = 0, 0.0, []
     ckpt_path = train_dir / CHECKPOINT
@@ -242,13 +383,13 @@ def run(cfg: DictConfig) -> dict:
         writer.load_state_dict(state["writer"])
         writer.flush()  # the envs restart: unfinished episodes end here (truncated)
         torch.set_rng_state(state["rng"]["torch"])
-        buffer_gen.set_state(state["rng"]["buffer"])
-        stage.policy.generator.set_state(state["rng"]["policy"])
+        for name, gen in rngs.items():
+            gen.set_state(state["rng"][name])
         env_steps, t_spent = int(state["env_steps"]), float(state["wall_time"])
         rows = _read_metrics(train_dir / METRICS, env_steps)
         print(f"Resuming {train_dir} at {env_steps} env steps ({len(buffer)} transitions in the buffer).")
     # absolute directories, so load_run works from any working directory (e.g. a notebook's)
-    saved = {**config, "run_dir": str(Path(cfg.run_dir).resolve()), "train_dir": str(train_dir.resolve())}
+    saved = {**config, "run_dir": str(Path(offline_config(cfg).run_dir).resolve()), "train_dir": str(train_dir.resolve())}
     (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
     logger = pretrain_recipe._logger(cfg.logger, train_dir)
 
@@ -270,7 +411,7 @@ def run(cfg: DictConfig) -> dict:
             "success_rate": m["success_rate"],
             "eval_episode_steps": m["episode_steps"],
             "train_success_rate": train_episodes["success"] / max(train_episodes["n"], 1),
-            "guide_coef": learner.loss.guide_coef,
+            "guide_coef": learner.guide_coef,
             "wall_time": t_spent + time.perf_counter() - t_start,
             "eval_seconds": time.perf_counter() - t0,
             **means.pop(),
@@ -289,7 +430,7 @@ def run(cfg: DictConfig) -> dict:
                 "writer": writer.state_dict(),
                 "env_steps": env_steps,
                 "wall_time": t_spent + time.perf_counter() - t_start,
-                "rng": {"torch": torch.get_rng_state(), "buffer": buffer_gen.get_state(), "policy": stage.policy.generator.get_state()},
+                "rng": {"torch": torch.get_rng_state(), **{name: gen.get_state() for name, gen in rngs.items()}},
                 "config": config,
             },
             ckpt_path,
@@ -320,7 +461,7 @@ def run(cfg: DictConfig) -> dict:
                 bar.update(data.numel())
                 if env_steps > warmup and len(buffer) >= int(cfg.online.batch_size):
                     for _ in range(updates_per_batch):
-                        means.add(learner.update(buffer.sample()))
+                        means.add(learner.update(sample()))
                 if env_steps // eval_every > (env_steps - data.numel()) // eval_every or env_steps >= total:
                     rows.append(evaluate())
                     rows[-1]["subgoal_time_share"] = subgoal_tf.query_seconds / max(time.perf_counter() - t_loop, 1e-9)
@@ -345,7 +486,7 @@ def run(cfg: DictConfig) -> dict:
         "steps_to_0.9": next((int(float(r["env_steps"])) for r in rows if float(r["success_rate"]) >= 0.9), None),
         "updates": learner.updates,
         "wall_time_s": wall,
-        "pretrain_dir": str(cfg.run_dir),
+        "pretrain_dir": str(offline_config(cfg).run_dir) if stage is not None else None,
         "config": config,
     }
     (train_dir / "summary.json").write_text(json.dumps(summary, indent=2))
@@ -371,9 +512,9 @@ def load_run(train_dir: str | Path) -> SimpleNamespace:
     if not (train_dir / "config.yaml").exists():
         raise FileNotFoundError(f"{train_dir} is not an egrpo-train run directory (no config.yaml)")
     cfg = OmegaConf.load(train_dir / "config.yaml")
-    stage, layout = offline_stage(cfg)
-    spec_env = make_goal_env(cfg.benchmark.name, maze_map=_maze_map(cfg))  # for the action spec
-    learner = make_learner(cfg, stage, spec_env)
+    stage, layout = prior_stage(cfg)
+    spec_env = make_goal_env(cfg.benchmark.name, maze_map=_maze_map(cfg))  # for the specs
+    learner = make_learner(cfg, stage, spec_env, layout)  # normalisers come with the checkpoint
     spec_env.close()
     state = torch.load(train_dir / CHECKPOINT, map_location="cpu", weights_only=False)
     learner.load_state_dict(state["learner"])

@@ -18,7 +18,7 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.modules import ProbabilisticActor, TanhNormal
-from torchrl.objectives import SoftUpdate
+from torchrl.objectives import SACLoss, SoftUpdate
 
 from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.modules.normalization import Normalizer
@@ -121,50 +121,84 @@ class _GaussianHead(nn.Module):
 
 
 class OnlineLearner:
-    """Loss, target updater and optimiser of the low-level learner; ``update(batch)`` is one step."""
+    """Loss, target updater and optimiser of the low-level learner; ``update(batch)`` is one step.
 
-    def __init__(self, actor, qnet, guide, cfg: LowLevelConfig):
+    With ``guide=None`` the loss is torchrl's plain :class:`SACLoss` (the
+    baselines and the ``egrpo_no_guidance`` ablation). With an ``rnd``
+    (:class:`~torchrl_egrpo.baselines.RNDBonus`), its bonus is added to the
+    batch's reward before the TD target (to every row, or only to the rows
+    flagged ``optimistic``, ExPLORe's prior data, when the batch has that
+    flag) and its predictor is trained in the same step.
+    """
+
+    def __init__(self, actor, qnet, guide, cfg: LowLevelConfig, *, rnd=None, rnd_lr: float = 1e-4):
         self.cfg = cfg
         self.actor = actor
-        self.loss = GuidedSACLoss(
-            actor,
-            qnet,
-            guide,
-            alpha_init=cfg.alpha,
-            fixed_alpha=cfg.fixed_alpha,
-            guide_coef_min=cfg.guide_coef_min,
-            guide_decay=cfg.guide_decay,
-            guide_coef=cfg.guide_coef,
-            action_spec=actor.spec,
-        )
+        common = dict(alpha_init=cfg.alpha, fixed_alpha=cfg.fixed_alpha, loss_function="l2", action_spec=actor.spec)
+        if guide is None:
+            self.loss = SACLoss(actor, qnet, **common)
+        else:
+            self.loss = GuidedSACLoss(
+                actor,
+                qnet,
+                guide,
+                guide_coef_min=cfg.guide_coef_min,
+                guide_decay=cfg.guide_decay,
+                guide_coef=cfg.guide_coef,
+                **common,
+            )
         self.loss.make_value_estimator(gamma=cfg.gamma)
         self.target_updater = SoftUpdate(self.loss, tau=cfg.polyak)
-        critic_params = list(self.loss.qvalue_network_params.flatten_keys().values()) + list(
-            self.loss.guide_network_params.flatten_keys().values()
-        )
+        critic_params = list(self.loss.qvalue_network_params.flatten_keys().values())
+        if guide is not None:
+            critic_params += list(self.loss.guide_network_params.flatten_keys().values())
         groups = [
             {"params": list(self.loss.actor_network_params.flatten_keys().values()), "lr": cfg.actor_lr},
             {"params": critic_params, "lr": cfg.critic_lr},
         ]
         if not cfg.fixed_alpha:
             groups.append({"params": [self.loss.log_alpha], "lr": cfg.actor_lr})
+        self.rnd = rnd
+        if rnd is not None:
+            groups.append({"params": list(rnd.predictor.parameters()), "lr": rnd_lr})
         self.optim = torch.optim.Adam(groups)
         self.updates = 0
 
+    @property
+    def guide_coef(self) -> float:
+        return getattr(self.loss, "guide_coef", 0.0)
+
+    def _add_bonus(self, batch: TensorDictBase) -> dict[str, float]:
+        bonus = self.rnd(batch)
+        flag = batch.get("optimistic", None)
+        if flag is not None:
+            bonus = bonus * flag.to(bonus.dtype)
+        batch.set(("next", "reward"), batch.get(("next", "reward")) + bonus)
+        return {"rnd_bonus_mean": float(bonus.mean())}
+
     def update(self, batch: TensorDictBase) -> dict[str, float]:
+        extra = self._add_bonus(batch) if self.rnd is not None else {}
         out = self.loss(batch)
-        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_guide"]
+        total = out["loss_actor"] + out["loss_qvalue"]
+        if "loss_guide" in out.keys():
+            total = total + out["loss_guide"]
         if not self.cfg.fixed_alpha:
             total = total + out["loss_alpha"]
+        if self.rnd is not None:
+            # ExPLORe trains RND on online rows only: prior data the agent has not visited stays novel
+            flag = batch.get("optimistic", None)
+            out.set("loss_rnd", self.rnd.loss(batch if flag is None else batch[~flag.reshape(batch.shape)]))
+            total = total + out["loss_rnd"]
         self.optim.zero_grad(set_to_none=True)
         total.backward()
         self.optim.step()
         self.target_updater.step()
-        self.loss.step_schedule()
+        if isinstance(self.loss, GuidedSACLoss):
+            self.loss.step_schedule()
         self.updates += 1
-        metrics = {k: float(v.detach()) for k, v in out.items() if v.numel() == 1}
-        for key in ("loss_actor", "loss_qvalue", "loss_guide"):
-            if not torch.isfinite(out[key]):
+        metrics = {**extra, **{k: float(v.detach()) for k, v in out.items() if v.numel() == 1}}
+        for key in ("loss_actor", "loss_qvalue", "loss_guide", "loss_rnd"):
+            if key in out.keys() and not torch.isfinite(out[key]):
                 raise FloatingPointError(
                     f"non-finite {key} ({metrics[key]}) at online update {self.updates}: "
                     "lower low_level.actor_lr / critic_lr or check the environment"
@@ -172,10 +206,15 @@ class OnlineLearner:
         return metrics
 
     def state_dict(self) -> dict:
-        return {"loss": self.loss.state_dict(), "optim": self.optim.state_dict(), "updates": self.updates}
+        state = {"loss": self.loss.state_dict(), "optim": self.optim.state_dict(), "updates": self.updates}
+        if self.rnd is not None:
+            state["rnd"] = self.rnd.state_dict()
+        return state
 
     def load_state_dict(self, state: Mapping) -> None:
         self.loss.load_state_dict(state["loss"])
+        if self.rnd is not None:
+            self.rnd.load_state_dict(state["rnd"])
         self.optim.load_state_dict(state["optim"])
         self.updates = int(state["updates"])
 

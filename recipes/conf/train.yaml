@@ -1,12 +1,16 @@
-# egrpo-train: the online stage (Algorithm 1, lines 8-16), after the offline stage.
+# egrpo-train: the online stage (Algorithm 1, lines 8-16), after the offline stage; and the baselines.
 #   egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
+#   egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=0
 # The offline stage is egrpo-pretrain's run in run_dir (trained first when missing or short).
+# algo: egrpo | egrpo_no_subgoal | egrpo_no_guidance | sac | sac_her | sac_rnd | gcsl | explore
+# (conf/algo/*.yaml: each sets `algo` and may override hindsight.*; it comes after this file).
 defaults:
   - pretrain
-  - algo: egrpo
   - _self_
+  - algo: egrpo
 
 train_dir: runs/train/${benchmark.name}__${algo.name}__${preset.name}__seed${seed}
+pretrain_seed: null          # the offline stage's seed (null: the run's seed); a sweep may share one
 online:
   env_steps: ${preset.online.env_steps}
   num_envs: ${preset.online.num_envs}
@@ -45,3 +49,6 @@ low_level:
 hydra:
   run:
     dir: ${train_dir}
+  sweep:                      # egrpo-train -m ...: Hydra's own per-job records; the runs still go to train_dir
+    dir: runs/sweeps/${now:%Y-%m-%d_%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,2 +1,12 @@
+# @package _global_
 # EGR-PO (Huang et al., CoRL 2024): pi_h subgoals for the low-level policy plus the guiding critic Q_g.
-name: egrpo
+# Low-level SAC, hindsight and subgoal settings: the official code's (train.yaml).
+algo:
+  name: egrpo
+  prior: observations     # none | observations (the offline stage: V and pi_h, action-free) | transitions (with actions)
+  goal: subgoal           # subgoal: pi_h's | final: the task's goal
+  guidance: true          # the guiding critic Q_g on r_g = tanh(eta dV)
+  learner: sac            # sac | gcsl
+  rnd_coef: 0.0           # > 0: an RND novelty bonus on the reward
+  rnd_input: next_state   # next_state (Burda et al. 2019) | state_action (ExPLORe)
+  prior_ratio: 0.0        # fraction of each batch drawn from the prior transitions (ExPLORe)

@@ -1,0 +1,12 @@
+# @package _global_
+# Ablation: no subgoals. pi_l, its hindsight task and the guidance all use the final goal
+# (r_g = tanh(eta (V(s', g) - V(s, g))) with the pretrained V); everything else as egrpo.
+algo:
+  name: egrpo_no_subgoal
+  prior: observations
+  goal: final
+  guidance: true
+  learner: sac
+  rnd_coef: 0.0
+  rnd_input: next_state
+  prior_ratio: 0.0
