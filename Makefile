@@ -38,6 +38,7 @@ bench: $(STAMP)
 	$(BIN)/python benchmarks/pretrain_throughput.py --size cpu
 	$(BIN)/python benchmarks/online_throughput.py --part loss --size cpu
 	$(BIN)/python benchmarks/online_throughput.py --part collect
+	$(BIN)/python benchmarks/throughput.py
 	$(BIN)/python benchmarks/constant_actions.py
 
 clean:

@@ -62,21 +62,49 @@ def random_batch(n: int, g: torch.Generator) -> TensorDict:
     )
 
 
-class PlainGuidedSAC:
-    """GuidedSACLoss's math in plain PyTorch: nn.Sequential nets, no TensorDict, no vmap."""
+class PlainRND:
+    """RNDBonus's math in plain PyTorch: bonus = coef * clamp(err / running std, 5), predictor MSE on 25%."""
 
-    def __init__(self, hidden: int, depth: int, cfg: LowLevelConfig):
+    def __init__(self, in_dim: int, coef: float, hidden: int = 256, depth: int = 2, features: int = 64):
+        self.predictor = mlp(in_dim, features, hidden, depth, "relu", layer_norm=False)
+        self.target = mlp(in_dim, features, hidden, depth, "relu", layer_norm=False).requires_grad_(False)
+        self.coef, self.mean, self.var, self.count = coef, torch.zeros(()), torch.ones(()), torch.tensor(1e-4)
+
+    @torch.no_grad()
+    def bonus(self, x: torch.Tensor) -> torch.Tensor:
+        err = (self.predictor(x) - self.target(x)).pow(2).mean(-1)
+        n, m, v = err.numel(), err.mean(), err.var(unbiased=False)  # Welford merge of the batch
+        delta, total = m - self.mean, self.count + n
+        self.var = (self.var * self.count + v * n + delta.pow(2) * self.count * n / total) / total
+        self.mean, self.count = self.mean + delta * n / total, total
+        return self.coef * (err / self.var.clamp_min(1e-8).sqrt()).clamp_max(5.0)
+
+    def loss(self, x: torch.Tensor) -> torch.Tensor:
+        err = (self.predictor(x) - self.target(x)).pow(2).mean(-1)
+        mask = torch.rand_like(err) < 0.25
+        return (err * mask).sum() / mask.sum().clamp_min(1)
+
+
+class PlainGuidedSAC:
+    """GuidedSACLoss's math in plain PyTorch: nn.Sequential nets, no TensorDict, no vmap.
+
+    ``guide=False``: plain SAC (the baselines). ``rnd``: an RND bonus on the
+    next state (``"next_state"``) or on (s, a) for the rows flagged
+    ``optimistic`` with the predictor trained on the others (``"state_action"``, ExPLORe).
+    """
+
+    def __init__(self, hidden: int, depth: int, cfg: LowLevelConfig, guide: bool = True, rnd: str | None = None, rnd_coef: float = 0.1):
         self.actor = mlp(6, 4, hidden, depth, "relu")
         self.qs = nn.ModuleList(mlp(8, 1, hidden, depth, "relu") for _ in range(2))
         self.q_targets = copy.deepcopy(self.qs).requires_grad_(False)
-        self.guide = mlp(8, 1, hidden, depth, "relu")
+        self.guide = mlp(8, 1, hidden, depth, "relu") if guide else None
+        self.rnd = None if rnd is None else (rnd, PlainRND(4 if rnd == "next_state" else 6, rnd_coef))
         self.cfg, self.updates = cfg, 0
-        self.opt = torch.optim.Adam(
-            [
-                {"params": self.actor.parameters(), "lr": cfg.actor_lr},
-                {"params": [*self.qs.parameters(), *self.guide.parameters()], "lr": cfg.critic_lr},
-            ]
-        )
+        critics = [*self.qs.parameters(), *(self.guide.parameters() if guide else [])]
+        groups = [{"params": self.actor.parameters(), "lr": cfg.actor_lr}, {"params": critics, "lr": cfg.critic_lr}]
+        if self.rnd is not None:
+            groups.append({"params": self.rnd[1].predictor.parameters(), "lr": 1e-4})
+        self.opt = torch.optim.Adam(groups)
 
     def policy(self, s, g):
         loc, scale = self.actor(torch.cat([s, g], -1)).chunk(2, -1)
@@ -90,23 +118,34 @@ class PlainGuidedSAC:
         s, g, a = b["observation"], b["subgoal"], b["action"]
         ns, ng = b["next", "observation"], b["next", "subgoal"]
         alpha, gamma = self.cfg.alpha, self.cfg.gamma
+        reward, loss_rnd = b["next", "reward"].squeeze(-1), 0.0
+        if self.rnd is not None:
+            kind, rnd = self.rnd
+            x = ns if kind == "next_state" else torch.cat([s, a], -1)
+            if kind == "next_state":
+                reward, loss_rnd = reward + rnd.bonus(x), rnd.loss(x)
+            else:
+                flag = b["optimistic"].squeeze(-1)
+                reward, loss_rnd = reward + rnd.bonus(x) * flag, rnd.loss(x[~flag])
         with torch.no_grad():
             na, nlogp = self.policy(ns, ng)
             x = torch.cat([ns, na, ng], -1)
             nq = torch.stack([q(x) for q in self.q_targets]).squeeze(-1) - alpha * nlogp
-            y = b["next", "reward"].squeeze(-1) + gamma * (~b["next", "terminated"].squeeze(-1)) * nq.min(0).values
+            y = reward + gamma * (~b["next", "terminated"].squeeze(-1)) * nq.min(0).values
         xa = torch.cat([s, a, g], -1)
         loss_q = sum((q(xa).squeeze(-1) - y).pow(2) for q in self.qs).mean()
-        loss_g = (self.guide(xa).squeeze(-1) - b["next", "guide_reward"].squeeze(-1)).pow(2).mean()
         pa, logp = self.policy(s, g)
         xp = torch.cat([s, pa, g], -1)
         frozen = lambda m: {k: v.detach() for k, v in m.named_parameters()}  # noqa: E731
         q_pi = torch.stack([functional_call(q, frozen(q), (xp,)) for q in self.qs]).squeeze(-1).min(0).values
-        c = max(self.cfg.guide_coef_min, 1 - self.updates / self.cfg.guide_decay)
-        g_pi = functional_call(self.guide, frozen(self.guide), (xp,)).squeeze(-1)
-        loss_pi = (alpha * logp - (q_pi + c * g_pi)).mean()
+        loss_g, objective = 0.0, q_pi
+        if self.guide is not None:
+            loss_g = (self.guide(xa).squeeze(-1) - b["next", "guide_reward"].squeeze(-1)).pow(2).mean()
+            c = max(self.cfg.guide_coef_min, 1 - self.updates / self.cfg.guide_decay)
+            objective = q_pi + c * functional_call(self.guide, frozen(self.guide), (xp,)).squeeze(-1)
+        loss_pi = (alpha * logp - objective).mean()
         self.opt.zero_grad(set_to_none=True)
-        (loss_q + loss_g + loss_pi).backward()
+        (loss_q + loss_g + loss_pi + loss_rnd).backward()
         self.opt.step()
         with torch.no_grad():
             for t, q in zip(self.q_targets.parameters(), self.qs.parameters()):

@@ -40,6 +40,7 @@ import csv
 import json
 import os
 import time
+import traceback
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -539,7 +540,12 @@ def _count_episodes(data: TensorDictBase, counter: dict) -> None:
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")
 def main(cfg: DictConfig) -> None:
-    run(cfg)
+    try:
+        run(cfg)
+    except Exception:
+        # Hydra's multirun reports a job's exception only after the whole sweep: print it now
+        traceback.print_exc()
+        raise
 
 
 if __name__ == "__main__":

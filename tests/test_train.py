@@ -85,6 +85,11 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["online.frames_per_batch=41"], "multiple of num_envs"),
         (["online.batch_size=0"], "online.batch_size must be >= 1"),
         (["subgoal.interval=0"], "subgoal_interval must be >= 1"),
+        (["algo=sac", "algo.goal=subgoal"], "need the offline stage: algo.prior=observations"),
+        (["algo=explore", "algo.prior_ratio=0"], "algo.prior_ratio must be in (0, 1) with prior=transitions"),
+        (["algo=gcsl", "algo.rnd_coef=0.5"], "0 for the gcsl learner"),
+        (["algo=sac", "algo.learner=dqn"], "algo.learner must be one of"),
+        (["algo=sac_her", "hindsight.her_ratio=1.5"], "hindsight.her_ratio must be in [0, 1]"),
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
@@ -98,3 +103,33 @@ def test_dataset_of_another_maze_is_refused(tmp_path, minari_root, umaze_tiny):
     out = _run(tmp_path, minari_root, "benchmark=pointmaze_medium", f"dataset.id={dataset_id}")
     assert out.returncode != 0
     assert "was generated on maze 'umaze'" in out.stderr + out.stdout
+
+
+# what each algorithm must show in its metrics (beyond success_rate), and whether it uses the offline stage
+_ALGO_METRICS = {
+    "sac": (["train/loss_qvalue"], ["train/loss_guide", "train/loss_rnd"], False),
+    "sac_her": (["train/loss_qvalue"], ["train/loss_guide"], False),
+    "sac_rnd": (["train/loss_rnd", "train/rnd_bonus_mean"], ["train/loss_guide"], False),
+    "gcsl": (["train/loss_actor"], ["train/loss_qvalue"], False),
+    "explore": (["train/loss_rnd", "train/rnd_bonus_mean"], ["train/loss_guide"], False),
+    "egrpo_no_subgoal": (["train/loss_guide"], [], True),
+    "egrpo_no_guidance": (["train/loss_qvalue"], ["train/loss_guide"], True),
+}
+
+
+@pytest.mark.parametrize("algo", sorted(_ALGO_METRICS))
+def test_every_algorithm_runs_at_the_tiny_preset(tmp_path, minari_root, algo):
+    has, lacks, offline = _ALGO_METRICS[algo]
+    out = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads((tmp_path / "train" / "summary.json").read_text())
+    assert summary["algo"] == algo and summary["env_steps"] == 320 and summary["updates"] > 0
+    assert 0.0 <= summary["final_success_rate"] <= 1.0
+    row = _rows(tmp_path / "train" / "metrics.csv")[-1]
+    for key in has:
+        assert key in row and float(row[key]) == float(row[key]), key  # present and not NaN
+    for key in lacks:
+        assert key not in row, key
+    assert (tmp_path / "pretrain" / "checkpoint.pt").exists() == offline
+    again = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
+    assert again.returncode == 0 and "is complete" in again.stdout  # a sweep skips finished runs

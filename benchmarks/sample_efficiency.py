@@ -1,0 +1,145 @@
+"""Sample efficiency: algorithms x seeds on one benchmark, same budget, same evaluation.
+
+    # run the sweep (Hydra multirun; finished runs are skipped, so it accumulates over sittings)
+    python benchmarks/sample_efficiency.py run --benchmark pointmaze_medium --seeds 0-4
+    # what is done, partial or missing
+    python benchmarks/sample_efficiency.py status --benchmark pointmaze_medium --seeds 0-4
+    # curves with 95% CIs across seeds, the summary table, a CSV and a PNG
+    python benchmarks/sample_efficiency.py aggregate --benchmark pointmaze_medium
+
+``run`` launches ``egrpo-train -m benchmark=<b> preset=<p> seed=<seeds> algo=<algos>``
+with Hydra's basic launcher: one job after another in one process, each job
+using both cores (torch's intra-op threads), which is what a 2-core machine
+can do (two concurrent trainings only slow each other down). Every job
+writes to its own ``runs/train/<benchmark>__<algo>__<preset>__seed<s>`` and
+a finished job is skipped when the sweep is run again. The order is seed
+first, so an interrupted sweep has whole seeds of every algorithm.
+
+On a cluster, the same sweep runs with Hydra's submitit launcher (one SLURM
+job per run; ``pip install hydra-submitit-launcher``)::
+
+    python benchmarks/sample_efficiency.py run --benchmark pointmaze_medium --seeds 0-9 \\
+        --launcher submitit_slurm -- hydra.launcher.partition=<p> hydra.launcher.cpus_per_task=4 \\
+        hydra.launcher.timeout_min=120
+
+or on Ray with ``--launcher ray`` (``pip install hydra-ray-launcher``). The
+aggregation only reads the run directories, so it works on results copied
+back from anywhere.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+from torchrl_egrpo.analysis import aggregate_curves, load_runs, plot_comparison, summarize, write_csv
+
+ALGOS = ["egrpo", "sac_her", "explore", "sac", "sac_rnd", "gcsl", "egrpo_no_subgoal", "egrpo_no_guidance"]
+RESULTS = Path(__file__).parent / "results"
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"0-4"`` -> [0, 1, 2, 3, 4]; ``"0,2,5"`` -> [0, 2, 5]."""
+    seeds: list[int] = []
+    for part in text.split(","):
+        if "-" in part:
+            lo, hi = part.split("-")
+            seeds.extend(range(int(lo), int(hi) + 1))
+        else:
+            seeds.append(int(part))
+    if not seeds or min(seeds) < 0:
+        raise argparse.ArgumentTypeError(f"bad seeds {text!r}: use e.g. 0-4 or 0,2,5")
+    return seeds
+
+
+def sweep_command(args) -> list[str]:
+    exe = shutil.which("egrpo-train") or str(Path(sys.executable).with_name("egrpo-train"))
+    cmd = [
+        exe,
+        "-m",
+        f"benchmark={args.benchmark}",
+        f"preset={args.preset}",
+        "progress=false",
+        f"seed={','.join(map(str, args.seeds))}",  # before algo: seeds vary slowest
+        f"algo={','.join(args.algos)}",
+    ]
+    if args.pretrain_seed is not None:
+        cmd.append(f"pretrain_seed={args.pretrain_seed}")
+    if args.launcher != "basic":
+        cmd.append(f"hydra/launcher={args.launcher}")
+    return cmd + list(args.overrides)
+
+
+def status(args) -> dict[str, list[tuple[str, int]]]:
+    runs = {(r.algo, r.seed): r for r in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, complete_only=False)}
+    out: dict[str, list[tuple[str, int]]] = {"complete": [], "partial": [], "missing": []}
+    for seed in args.seeds:
+        for algo in args.algos:
+            run = runs.get((algo, seed))
+            state = "missing" if run is None else "complete" if run.complete else "partial"
+            out[state].append((algo, seed))
+    for state, items in out.items():
+        print(f"{state:9s} {len(items):3d}  " + " ".join(f"{a}/{s}" for a, s in items))
+    return out
+
+
+def aggregate(args) -> tuple[list[dict], list[dict]]:
+    runs = load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=args.algos, seeds=args.seeds)
+    if not runs:
+        raise SystemExit(f"no finished runs of {args.benchmark} ({args.preset}) under {args.root}")
+    order = {a: i for i, a in enumerate(args.algos)}
+    runs.sort(key=lambda r: (order.get(r.algo, len(order)), r.seed))
+    curves = aggregate_curves(runs, reps=args.reps)
+    summary = summarize(runs, threshold=args.threshold, reps=args.reps)
+    stem = args.out / f"{args.benchmark}__{args.preset}"
+    write_csv(curves, f"{stem}__curves.csv")
+    write_csv(summary, f"{stem}__summary.csv")
+    budget = max(r["env_steps"] for r in summary)
+    plot_comparison(curves, summary, f"{stem}.png", f"{args.benchmark}, {args.preset} preset, {budget} env steps")
+    key = f"median_steps_to_{args.threshold}"
+    print(f"| algo | seeds | final success, mean [95% CI] | final IQM [95% CI] | seeds reaching {args.threshold} | median env steps to {args.threshold} |")
+    print("| --- | --- | --- | --- | --- | --- |")
+    for r in summary:
+        steps = "never" if r[key] == float("inf") else f"{r[key]:,.0f}"
+        print(
+            f"| {r['algo']} | {r['seeds']} | {r['final_mean']:.2f} [{r['final_mean_ci_low']:.2f}, {r['final_mean_ci_high']:.2f}] "
+            f"| {r['final_iqm']:.2f} [{r['final_iqm_ci_low']:.2f}, {r['final_iqm_ci_high']:.2f}] "
+            f"| {r[f'reached_{args.threshold}']}/{r['seeds']} | {steps} |"
+        )
+    print(f"wrote {stem}__curves.csv, {stem}__summary.csv, {stem}.png")
+    return curves, summary
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("command", choices=["run", "status", "aggregate"])
+    p.add_argument("--benchmark", default="pointmaze_medium")
+    p.add_argument("--preset", default="cpu")
+    p.add_argument("--algos", type=lambda s: s.split(","), default=ALGOS)
+    p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
+    p.add_argument("--pretrain-seed", type=int, default=None, help="share one offline stage across seeds (see README)")
+    p.add_argument("--launcher", default="basic", help="Hydra launcher: basic | submitit_slurm | submitit_local | ray")
+    p.add_argument("--root", type=Path, default=Path("runs/train"))
+    p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--threshold", type=float, default=0.5)
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
+    p.add_argument("--dry-run", action="store_true", help="print the sweep command only")
+    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run (after --)")
+    args = p.parse_args(argv)
+    if args.command == "run":
+        cmd = sweep_command(args)
+        print(" ".join(cmd))
+        if not args.dry_run:
+            subprocess.run(cmd, check=False)  # a failed job must not hide the others: status says what is missing
+            status(args)
+    elif args.command == "status":
+        status(args)
+    else:
+        aggregate(args)
+
+
+if __name__ == "__main__":
+    main()

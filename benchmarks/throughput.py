@@ -1,0 +1,204 @@
+"""Per-algorithm speed at the cpu preset, each against a plain PyTorch loop of the same math, in one run.
+
+    python benchmarks/throughput.py                 # updates/s and env steps/s of every algorithm
+    python benchmarks/throughput.py --part updates  # or --part collect
+
+Updates: the algorithm's learner (``OnlineLearner`` with GuidedSACLoss or
+torchrl's SACLoss, + ``RNDBonus``; ``GCSLLearner``) on one fixed batch of
+256, 2x256 networks, against the same math in plain PyTorch
+(``online_throughput.PlainGuidedSAC`` / ``PlainRND``, ``PlainGCSL`` here).
+Algorithms with the same update share a row (HER only changes the buffer).
+
+Collection: env steps/s of a TorchRL ``Collector`` over 8 batched PointMaze
+medium envs with the algorithm's transforms (pi_h's subgoal or the final
+goal, r_g from V when it is guided) and the tanh-Gaussian actor, against a
+plain loop: gymnasium's ``SyncVectorEnv`` of the same 8 envs, the same pi_h
+sampler and V called on tensors, and the actor's MLP.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+import gymnasium as gym
+import numpy as np
+import torch
+from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
+from online_throughput import SIZES, SPEC, PlainGuidedSAC, _machine, random_batch
+from torch import nn
+from torchrl.collectors import Collector
+from torchrl.envs import Compose, TransformedEnv
+
+from torchrl_egrpo.baselines import GCSLLearner, RNDBonus, final_goal_policy
+from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
+from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, MazeTaskWrapper, benchmark_layout
+from torchrl_egrpo.modules.networks import mlp
+from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
+from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
+
+# algo -> (update kind, collection kind)
+ALGOS = {
+    "egrpo": ("guided SAC", "subgoal + r_g"),
+    "egrpo_no_subgoal": ("guided SAC", "final goal + r_g"),
+    "egrpo_no_guidance": ("SAC", "subgoal"),
+    "sac": ("SAC", "final goal"),
+    "sac_her": ("SAC", "final goal"),
+    "sac_rnd": ("SAC + RND(s')", "final goal"),
+    "explore": ("SAC + RND(s, a) on prior rows", "final goal"),
+    "gcsl": ("GCSL", "final goal"),
+}
+
+
+class PlainGCSL:
+    """GCSLLearner's math in plain PyTorch: tanh-Gaussian NLL of the (clamped) stored action."""
+
+    def __init__(self, hidden: int, depth: int, lr: float = 3e-4):
+        self.actor = mlp(6, 4, hidden, depth, "relu")
+        self.opt = torch.optim.Adam(self.actor.parameters(), lr=lr)
+
+    def update(self, b) -> None:
+        loc, scale = self.actor(torch.cat([b["observation"], b["subgoal"]], -1)).chunk(2, -1)
+        scale = nn.functional.softplus(scale + math.log(math.e - 1)).clamp_min(1e-4)
+        a = b["action"].clamp(-1 + 2e-3, 1 - 2e-3)
+        u = torch.atanh(a)
+        logp = torch.distributions.Normal(loc, scale).log_prob(u).sum(-1) - torch.log1p(-a.pow(2)).sum(-1)
+        loss = -logp.mean()
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        self.opt.step()
+
+
+def bench_updates(n: int, windows: int) -> dict[str, float]:
+    batch, hidden, depth = SIZES["cpu"]
+    cfg = LowLevelConfig(hidden=hidden, depth=depth)
+    torch.manual_seed(0)
+    b = random_batch(batch, torch.Generator().manual_seed(0))
+    flag = torch.zeros(batch, 1, dtype=torch.bool)
+    flag[batch // 2 :] = True
+    b_prior = b.clone().set("optimistic", flag)
+    nets = lambda: make_low_level_networks(4, 2, SPEC, cfg)  # noqa: E731
+    kinds = {
+        "guided SAC": (OnlineLearner(*nets(), cfg), PlainGuidedSAC(hidden, depth, cfg), b),
+        "SAC": (OnlineLearner(*nets()[:2], None, cfg), PlainGuidedSAC(hidden, depth, cfg, guide=False), b),
+        "SAC + RND(s')": (
+            OnlineLearner(*nets()[:2], None, cfg, rnd=RNDBonus([("next", "observation")], [4], coef=0.1)),
+            PlainGuidedSAC(hidden, depth, cfg, guide=False, rnd="next_state", rnd_coef=0.1),
+            b,
+        ),
+        "SAC + RND(s, a) on prior rows": (
+            OnlineLearner(*nets()[:2], None, cfg, rnd=RNDBonus(["observation", "action"], [4, 2], coef=0.5)),
+            PlainGuidedSAC(hidden, depth, cfg, guide=False, rnd="state_action", rnd_coef=0.5),
+            b_prior,
+        ),
+        "GCSL": (GCSLLearner(nets()[0]), PlainGCSL(hidden, depth), b),
+    }
+    variants = {}
+    for kind, (ours, plain, data) in kinds.items():
+        # the learners add their bonus to the batch's reward in place: give each call its own copy
+        variants[f"{kind} | ours"] = lambda o=ours, d=data: o.update(d.clone())
+        variants[f"{kind} | plain"] = lambda p=plain, d=data: p.update(d.clone())
+    med = interleaved_rates(variants, n, windows)
+    print(f"# updates at the cpu preset: batch {batch}, {depth}x{hidden} ReLU+LN actor and critics; {_machine()}")
+    print("| update | algorithms | ours updates/s | plain PyTorch updates/s | ratio |")
+    print("| --- | --- | --- | --- | --- |")
+    out = {}
+    for kind in kinds:
+        ours, plain = med[f"{kind} | ours"], med[f"{kind} | plain"]
+        algos = ", ".join(a for a, (u, _) in ALGOS.items() if u == kind)
+        print(f"| {kind} | {algos} | {ours:.1f} | {plain:.1f} | {ours / plain:.2f} |")
+        out[kind] = ours / plain
+    return out
+
+
+def _stage(benchmark: str) -> OfflineStage:
+    from pretrain_throughput import synthetic_maze_data
+
+    return OfflineStage.build(
+        synthetic_maze_data(20_000), ValueConfig(hidden=256, depth=3, obs_dims=[0, 1]),
+        PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1], num_samples=32),
+        batch_size=64, success_threshold=0.5, seed=0,
+    )  # fmt: skip  (random weights: only the time matters)
+
+
+class PlainCollect:
+    """gymnasium SyncVectorEnv + the same pi_h sampler / V / actor MLP called on tensors."""
+
+    def __init__(self, benchmark: str, num_envs: int, stage: OfflineStage | None, subgoal: bool, guide: bool, actor_mlp):
+        import gymnasium_robotics  # noqa: F401
+
+        layout = benchmark_layout(benchmark)
+        _, env_id, steps = POINTMAZE_BENCHMARKS[benchmark]
+
+        def make(i):
+            return lambda: MazeTaskWrapper(
+                gym.make(env_id, maze_map=layout.maze_map, continuing_task=False, reset_target=False, max_episode_steps=steps),
+                list(layout.eval_tasks),
+                i,
+            )
+
+        self.env = gym.vector.SyncVectorEnv([make(i) for i in range(num_envs)])
+        self.obs, _ = self.env.reset(seed=0)
+        self.stage, self.subgoal, self.guide, self.actor = stage, subgoal, guide, actor_mlp
+        self.value = stage.value_loss.frozen_value().module if guide else None
+
+    @torch.no_grad()
+    def step(self, n: int) -> None:
+        for _ in range(n):
+            o = torch.as_tensor(self.obs["observation"], dtype=torch.float32)
+            g = torch.as_tensor(self.obs["desired_goal"], dtype=torch.float32)
+            sg = self.stage.policy.sample(o, g).mean(-2) if self.subgoal else g
+            loc = self.actor(torch.cat([o, sg], -1))[..., :2]
+            self.obs, _, _, _, _ = self.env.step(torch.tanh(loc).numpy().astype(np.float64))
+            if self.guide:
+                o2 = torch.as_tensor(self.obs["observation"], dtype=torch.float32)
+                torch.tanh(0.5 * (self.value(o2, sg) - self.value(o, sg)))
+
+
+def bench_collect(benchmark: str, num_envs: int, frames: int, batches: int, windows: int) -> dict[str, float]:
+    stage = _stage(benchmark)
+    cfg = LowLevelConfig(hidden=256, depth=2)
+    kinds = {"subgoal + r_g": (True, True), "final goal + r_g": (False, True), "subgoal": (True, False), "final goal": (False, False)}
+    variants, collectors = {}, []
+    for kind, (subgoal, guide) in kinds.items():
+        transforms = [SubgoalTransform(stage.policy if subgoal else final_goal_policy())]
+        if guide:
+            transforms.append(ExplorationRewardTransform(stage.value_loss.frozen_value()))
+        env = TransformedEnv(make_goal_env(benchmark, num_envs=num_envs, seed=0), Compose(*transforms))
+        actor = make_low_level_networks(4, 2, SPEC, cfg)[0]
+        c = Collector(env, actor, frames_per_batch=frames, total_frames=-1, auto_register_policy_transforms=False)
+        collectors.append(c)
+        it = iter(c)
+        variants[f"{kind} | ours"] = lambda it=it: next(it)
+        plain = PlainCollect(benchmark, num_envs, stage, subgoal, guide, mlp(6, 4, 256, 2, "relu"))
+        variants[f"{kind} | plain"] = lambda p=plain: p.step(frames // num_envs)
+    med = interleaved_rates(variants, batches, windows, warmup=1)
+    print(f"# collection: {num_envs} {benchmark} envs, {frames} frames per batch, pi_h M=32 every step; {_machine()}")
+    print("| low-level goal | algorithms | ours env steps/s | plain loop env steps/s | ratio |")
+    print("| --- | --- | --- | --- | --- |")
+    out = {}
+    for kind in kinds:
+        ours, plain = med[f"{kind} | ours"] * frames, med[f"{kind} | plain"] * frames
+        algos = ", ".join(a for a, (_, c) in ALGOS.items() if c == kind)
+        print(f"| {kind} | {algos} | {ours:.0f} | {plain:.0f} | {ours / plain:.2f} |")
+        out[kind] = ours / plain
+    for c in collectors:
+        c.shutdown()
+    return out
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--part", choices=["updates", "collect", "all"], default="all")
+    p.add_argument("--benchmark", default="pointmaze_medium")
+    p.add_argument("--windows", type=int, default=5)
+    p.add_argument("--updates", type=int, default=30, help="updates per timing window")
+    args = p.parse_args()
+    if args.part in ("updates", "all"):
+        bench_updates(args.updates, args.windows)
+    if args.part in ("collect", "all"):
+        bench_collect(args.benchmark, 8, 160, 2, args.windows)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,117 @@
+"""Aggregation across seeds: IQM, stratified bootstrap CIs, steps to a threshold, the harness."""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from torchrl_egrpo.analysis import (
+    aggregate_curves,
+    iqm,
+    load_runs,
+    mean,
+    plot_comparison,
+    steps_to_threshold,
+    stratified_bootstrap_ci,
+    summarize,
+)
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+import sample_efficiency  # noqa: E402
+
+
+def test_iqm_is_the_mean_of_the_middle_half():
+    assert iqm([1.0, 0.0, 0.4, 0.2, 0.6]) == pytest.approx(0.4)  # drops one from each end
+    assert iqm(np.arange(8.0)) == pytest.approx(3.5)  # drops two from each end: mean(2, 3, 4, 5)
+    assert iqm([0.0, 0.0, 0.0, 100.0]) == 0.0  # robust to one outlier, unlike the mean
+    with pytest.raises(ValueError):
+        iqm([])
+
+
+def test_bootstrap_ci_matches_the_normal_approximation_of_the_mean():
+    rng = np.random.default_rng(1)
+    x = rng.normal(0.5, 0.1, size=400)
+    low, high = stratified_bootstrap_ci(x, mean, reps=4000, seed=0)
+    half = 1.96 * x.std() / math.sqrt(x.size)
+    assert low < x.mean() < high
+    assert (high - low) / 2 == pytest.approx(half, rel=0.1)
+
+
+def test_bootstrap_is_stratified_by_task():
+    # task 0 always 1, task 1 always 0: resampling within tasks keeps the mean at 0.5 exactly;
+    # resampling runs across tasks would not
+    scores = np.stack([np.ones(6), np.zeros(6)], axis=1)
+    assert stratified_bootstrap_ci(scores, mean, reps=500) == (0.5, 0.5)
+    assert stratified_bootstrap_ci(np.full(5, 0.7), iqm) == pytest.approx((0.7, 0.7))
+    low, high = stratified_bootstrap_ci([0.0, 1.0, 0.0, 1.0, 1.0], mean, reps=2000)
+    assert 0.0 <= low < 0.6 < high <= 1.0
+
+
+def test_steps_to_threshold():
+    assert steps_to_threshold([0, 5000, 10000], [0.0, 0.6, 0.2], 0.5) == 5000
+    assert steps_to_threshold([0, 5000], [0.0, 0.4], 0.5) == math.inf
+
+
+def _fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000)):
+    d = root / f"pointmaze_medium__{algo}__cpu__seed{seed}"
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text(
+        f"seed: {seed}\nbenchmark:\n  name: pointmaze_medium\nalgo:\n  name: {algo}\nonline:\n  env_steps: {steps[-1]}\n"
+    )
+    rows = ["env_steps,updates,success_rate"] + [f"{s},{s},{v}" for s, v in zip(steps, curve)]
+    (d / "metrics.csv").write_text("\n".join(rows) + "\n")
+    if complete:
+        (d / "summary.json").write_text(json.dumps({"env_steps": steps[len(curve) - 1]}))
+    return d
+
+
+@pytest.fixture
+def sweep(tmp_path):
+    finals = [0.0, 0.2, 0.4, 0.6, 1.0]
+    for seed, final in enumerate(finals):
+        _fake_run(tmp_path, "egrpo", seed, [0.0, final / 2, final])
+        _fake_run(tmp_path, "sac", seed, [0.0, 0.0, 0.0])
+    _fake_run(tmp_path, "sac", 9, [0.0, 0.5], complete=False)  # partial: left out
+    return tmp_path
+
+
+def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
+    runs = load_runs(sweep, benchmark="pointmaze_medium", preset="cpu")
+    assert sorted({(r.algo, r.seed) for r in runs}) == sorted({(a, s) for a in ("egrpo", "sac") for s in range(5)})
+    summary = {r["algo"]: r for r in summarize(runs, threshold=0.5, reps=500)}
+    e, s = summary["egrpo"], summary["sac"]
+    assert e["seeds"] == 5 and e["env_steps"] == 10000
+    assert e["final_mean"] == pytest.approx(0.44) and e["final_iqm"] == pytest.approx(0.4)
+    assert e["final_mean_ci_low"] < 0.44 < e["final_mean_ci_high"]
+    assert e["reached_0.5"] == 2  # 0.6 and 1.0 at 10k; 1.0 / 2 = 0.5 reaches it at 5k
+    assert e["median_steps_to_0.5"] == math.inf  # 3 of 5 never reach it
+    assert s["final_mean"] == 0 and (s["final_mean_ci_low"], s["final_mean_ci_high"]) == (0.0, 0.0)
+    curves = aggregate_curves(runs, reps=200)
+    egrpo = [r for r in curves if r["algo"] == "egrpo"]
+    assert [r["env_steps"] for r in egrpo] == [0, 5000, 10000]
+    assert egrpo[-1]["iqm"] == pytest.approx(0.4) and egrpo[0]["ci_high"] == 0.0
+    out = plot_comparison(curves, list(summary.values()), tmp_path / "cmp.png", "test")
+    assert out.stat().st_size > 10_000
+
+
+def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
+    args = sample_efficiency.main.__globals__["argparse"].Namespace(
+        benchmark="pointmaze_medium", preset="cpu", seeds=[0, 1], algos=["egrpo", "sac"],
+        pretrain_seed=0, launcher="basic", overrides=["online.env_steps=10000"],
+    )  # fmt: skip
+    cmd = sample_efficiency.sweep_command(args)
+    assert cmd[1] == "-m" and cmd.index("seed=0,1") < cmd.index("algo=egrpo,sac")
+    assert "pretrain_seed=0" in cmd and cmd[-1] == "online.env_steps=10000"
+    assert sample_efficiency.parse_seeds("0-2,5") == [0, 1, 2, 5]
+    out = tmp_path / "results"
+    sample_efficiency.main(["status", "--root", str(sweep), "--seeds", "0-4,9", "--algos", "egrpo,sac"])
+    printed = capsys.readouterr().out
+    assert "partial     1  sac/9" in printed and "missing     1  egrpo/9" in printed
+    sample_efficiency.main(["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac"])
+    table = capsys.readouterr().out
+    assert "| egrpo | 5 | 0.44 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
+    for name in ("__curves.csv", "__summary.csv", ".png"):
+        assert (out / f"pointmaze_medium__cpu{name}").exists()

@@ -1,0 +1,282 @@
+"""Aggregate learning curves across seeds: IQM, mean and 95% stratified-bootstrap CIs.
+
+The statistics follow Agarwal et al. (2021, "Deep RL at the edge of the
+statistical precipice", the ``rliable`` library): the interquartile mean
+(mean of the middle 50% of runs) as the point estimate and percentile
+confidence intervals from a *stratified* bootstrap, which resamples runs
+with replacement independently within each task (benchmark), so every task
+keeps its number of runs.
+
+Why not ``rliable`` itself: rliable 1.2.0 requires ``arch<8``, and arch 7.x
+fails to import with pandas 3 (``deprecate_kwarg`` changed signature), while
+arch 8 breaks rliable's bootstrap call (``random_state=None`` is rejected).
+The two statistics are a few lines of numpy; they are tested against
+closed-form values (``tests/test_analysis.py``).
+
+Example:
+    >>> runs = load_runs("runs/train", benchmark="pointmaze_medium", preset="cpu")
+    >>> curves = aggregate_curves(runs)          # one row per (algo, env_steps)
+    >>> table = summarize(runs, threshold=0.5)  # final success with CI, steps to 0.5
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+# ------------------------------------------------------------- statistics
+def iqm(scores: np.ndarray) -> float:
+    """Interquartile mean of all entries: the mean of the middle 50% (``trim_mean(x, 0.25)``)."""
+    x = np.sort(np.asarray(scores, dtype=float).ravel())
+    if x.size == 0:
+        raise ValueError("iqm of no scores")
+    cut = int(0.25 * x.size)  # scipy.stats.trim_mean's rule: floor(proportion * n) from each end
+    return float(x[cut : x.size - cut].mean())
+
+
+def mean(scores: np.ndarray) -> float:
+    return float(np.mean(scores))
+
+
+def stratified_bootstrap_ci(
+    scores: np.ndarray,
+    statistic: Callable[[np.ndarray], float] = iqm,
+    *,
+    reps: int = 2000,
+    confidence: float = 0.95,
+    seed: int = 0,
+) -> tuple[float, float]:
+    """Percentile CI of ``statistic(scores)`` by resampling runs within each task.
+
+    Args:
+        scores: ``[num_runs]`` (one task) or ``[num_runs, num_tasks]``.
+        statistic: maps a resampled ``[num_runs, num_tasks]`` array to a number.
+        reps: bootstrap replicates. confidence: e.g. 0.95.
+
+    Returns ``(low, high)``; with a single run, both equal the statistic.
+    """
+    x = np.asarray(scores, dtype=float)
+    if x.ndim == 1:
+        x = x[:, None]
+    if x.ndim != 2 or x.shape[0] == 0:
+        raise ValueError(f"scores must be [num_runs] or [num_runs, num_tasks], got shape {np.shape(scores)}")
+    if not 0 < confidence < 1:
+        raise ValueError(f"confidence must be in (0, 1), got {confidence}")
+    rng = np.random.default_rng(seed)
+    n, t = x.shape
+    idx = rng.integers(0, n, size=(reps, n, t))  # per task (column), runs drawn with replacement
+    samples = np.take_along_axis(np.broadcast_to(x, (reps, n, t)), idx, axis=1)
+    stats = np.array([statistic(s) for s in samples])
+    a = (1 - confidence) / 2
+    return float(np.quantile(stats, a)), float(np.quantile(stats, 1 - a))
+
+
+def steps_to_threshold(env_steps: Sequence[float], success: Sequence[float], threshold: float) -> float:
+    """The first evaluated env step with success >= ``threshold`` (``inf`` if never)."""
+    for step, value in zip(env_steps, success):
+        if value >= threshold:
+            return float(step)
+    return math.inf
+
+
+# -------------------------------------------------------------------- runs
+@dataclass
+class Run:
+    """One finished (or partial) egrpo-train run: its curve and identity."""
+
+    path: Path
+    benchmark: str
+    algo: str
+    seed: int
+    env_steps: list[float] = field(default_factory=list)
+    success: list[float] = field(default_factory=list)
+    target_steps: int = 0
+    complete: bool = False
+
+    def value_at(self, step: float) -> float:
+        """Success of the last evaluation at or before ``step`` (curves are step functions)."""
+        i = int(np.searchsorted(np.asarray(self.env_steps), step, side="right")) - 1
+        if i < 0:
+            raise ValueError(f"{self.path} has no evaluation at or before {step} env steps")
+        return self.success[i]
+
+
+def read_run(path: str | Path) -> Run:
+    """A run directory of egrpo-train (config.yaml + metrics.csv; summary.json when finished)."""
+    from omegaconf import OmegaConf
+
+    path = Path(path)
+    if not (path / "config.yaml").exists():
+        raise FileNotFoundError(f"{path} is not an egrpo-train run (no config.yaml)")
+    cfg = OmegaConf.load(path / "config.yaml")
+    run = Run(path, str(cfg.benchmark.name), str(cfg.algo.name), int(cfg.seed), target_steps=int(cfg.online.env_steps))
+    if (path / "metrics.csv").exists():
+        with open(path / "metrics.csv") as f:
+            for row in csv.DictReader(f):
+                run.env_steps.append(float(row["env_steps"]))
+                run.success.append(float(row["success_rate"]))
+    if (path / "summary.json").exists():
+        summary = json.loads((path / "summary.json").read_text())
+        run.complete = int(summary["env_steps"]) >= run.target_steps
+    return run
+
+
+def load_runs(
+    root: str | Path,
+    *,
+    benchmark: str | None = None,
+    preset: str | None = None,
+    algos: Iterable[str] | None = None,
+    seeds: Iterable[int] | None = None,
+    complete_only: bool = True,
+) -> list[Run]:
+    """Runs under ``root`` (``<benchmark>__<algo>__<preset>__seed<s>`` directories), filtered."""
+    runs = []
+    algos = set(algos) if algos is not None else None
+    seeds = set(int(s) for s in seeds) if seeds is not None else None
+    for path in sorted(Path(root).glob("*__*__*__seed*")):
+        if not (path / "config.yaml").exists():
+            continue
+        parts = path.name.split("__")
+        if len(parts) != 4 or (preset is not None and parts[2] != preset):
+            continue  # tagged variants (e.g. __d4rl_task) are not part of a sweep
+        run = read_run(path)
+        if benchmark is not None and run.benchmark != benchmark:
+            continue
+        if (algos is not None and run.algo not in algos) or (seeds is not None and run.seed not in seeds):
+            continue
+        if complete_only and not run.complete:
+            continue
+        runs.append(run)
+    return runs
+
+
+def _by_algo(runs: Sequence[Run]) -> dict[str, list[Run]]:
+    out: dict[str, list[Run]] = {}
+    for run in runs:
+        out.setdefault(run.algo, []).append(run)
+    return out
+
+
+def aggregate_curves(runs: Sequence[Run], *, reps: int = 2000, confidence: float = 0.95) -> list[dict]:
+    """Per algo and evaluation step: seeds, mean, IQM and the IQM's stratified-bootstrap CI.
+
+    Steps are the evaluation steps shared by all of an algo's runs (runs with
+    the same schedule evaluate at the same steps); a run is read as a step
+    function between its evaluations.
+    """
+    rows = []
+    for algo, group in _by_algo(runs).items():
+        last = min(r.env_steps[-1] for r in group)
+        steps = sorted({s for r in group for s in r.env_steps if s <= last})
+        for step in steps:
+            scores = np.array([r.value_at(step) for r in group])
+            low, high = stratified_bootstrap_ci(scores, iqm, reps=reps, confidence=confidence)
+            rows.append(
+                {
+                    "algo": algo,
+                    "env_steps": step,
+                    "seeds": len(group),
+                    "mean": mean(scores),
+                    "iqm": iqm(scores),
+                    "ci_low": low,
+                    "ci_high": high,
+                }
+            )
+    return rows
+
+
+def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, confidence: float = 0.95) -> list[dict]:
+    """Per algo: final success (mean, IQM, CI of the mean and of the IQM) and env steps to ``threshold``."""
+    rows = []
+    for algo, group in _by_algo(runs).items():
+        final = np.array([r.success[-1] for r in group])
+        reach = np.array([steps_to_threshold(r.env_steps, r.success, threshold) for r in group])
+        reached = np.isfinite(reach)
+        m_low, m_high = stratified_bootstrap_ci(final, mean, reps=reps, confidence=confidence)
+        i_low, i_high = stratified_bootstrap_ci(final, iqm, reps=reps, confidence=confidence)
+        rows.append(
+            {
+                "algo": algo,
+                "seeds": len(group),
+                "seed_list": " ".join(str(r.seed) for r in sorted(group, key=lambda r: r.seed)),
+                "env_steps": int(max(r.env_steps[-1] for r in group)),
+                "final_mean": float(final.mean()),
+                "final_mean_ci_low": m_low,
+                "final_mean_ci_high": m_high,
+                "final_iqm": iqm(final),
+                "final_iqm_ci_low": i_low,
+                "final_iqm_ci_high": i_high,
+                f"reached_{threshold}": int(reached.sum()),
+                # median over seeds, never-reached counted as infinite (so inf when half or more never reach it)
+                f"median_steps_to_{threshold}": float(np.median(reach)),
+            }
+        )
+    return rows
+
+
+def write_csv(rows: Sequence[dict], path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def plot_comparison(curves: Sequence[dict], summary: Sequence[dict], path: str | Path, title: str) -> Path:
+    """Left: IQM success vs env steps with 95% CI bands; right: final success (mean) with its 95% CI."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [1.6, 1]})
+    algos = list(dict.fromkeys(r["algo"] for r in curves))
+    colors = {a: plt.cm.tab10(i % 10) for i, a in enumerate(algos)}
+    for algo in algos:
+        rows = [r for r in curves if r["algo"] == algo]
+        x = [r["env_steps"] for r in rows]
+        ax.plot(x, [r["iqm"] for r in rows], marker="o", ms=3, color=colors[algo], label=f"{algo} ({rows[0]['seeds']})")
+        ax.fill_between(x, [r["ci_low"] for r in rows], [r["ci_high"] for r in rows], color=colors[algo], alpha=0.15)
+    ax.set(xlabel="env steps", ylabel="success rate (IQM over seeds)", ylim=(-0.03, 1.03), title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left")
+    order = sorted(summary, key=lambda r: -r["final_mean"])
+    y = np.arange(len(order))
+    means = np.array([r["final_mean"] for r in order])
+    err = np.array([[m - r["final_mean_ci_low"], r["final_mean_ci_high"] - m] for m, r in zip(means, order)]).T
+    bx.barh(y, means, xerr=err, color=[colors.get(r["algo"], "gray") for r in order], alpha=0.8, capsize=3)
+    bx.set_yticks(y, [f"{r['algo']} (n={r['seeds']})" for r in order], fontsize=8)
+    bx.invert_yaxis()
+    bx.set(xlim=(0, 1.05), xlabel="final success (mean, 95% CI)")
+    bx.grid(alpha=0.3, axis="x")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+__all__ = [
+    "Run",
+    "aggregate_curves",
+    "iqm",
+    "load_runs",
+    "plot_comparison",
+    "read_run",
+    "steps_to_threshold",
+    "stratified_bootstrap_ci",
+    "summarize",
+    "write_csv",
+]
