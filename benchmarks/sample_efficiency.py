@@ -68,16 +68,23 @@ def sweep_command(args) -> list[str]:
     ]
     if args.pretrain_seed is not None:
         cmd.append(f"pretrain_seed={args.pretrain_seed}")
+    if args.tag:
+        cmd.append(f"tag={args.tag}")
     if args.launcher != "basic":
         cmd.append(f"hydra/launcher={args.launcher}")
     return cmd + list(args.overrides)
+
+
+def labels(args) -> list[str]:
+    """The run labels: algo names, with ``--tag`` appended (``egrpo_k25``)."""
+    return [a + (args.tag or "") for a in args.algos]
 
 
 def status(args) -> dict[str, list[tuple[str, int]]]:
     runs = {(r.algo, r.seed): r for r in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, complete_only=False)}
     out: dict[str, list[tuple[str, int]]] = {"complete": [], "partial": [], "missing": []}
     for seed in args.seeds:
-        for algo in args.algos:
+        for algo in labels(args):
             run = runs.get((algo, seed))
             state = "missing" if run is None else "complete" if run.complete else "partial"
             out[state].append((algo, seed))
@@ -87,10 +94,10 @@ def status(args) -> dict[str, list[tuple[str, int]]]:
 
 
 def aggregate(args) -> tuple[list[dict], list[dict]]:
-    runs = load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=args.algos, seeds=args.seeds)
+    runs = load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds)
     if not runs:
         raise SystemExit(f"no finished runs of {args.benchmark} ({args.preset}) under {args.root}")
-    order = {a: i for i, a in enumerate(args.algos)}
+    order = {a: i for i, a in enumerate(labels(args))}
     runs.sort(key=lambda r: (order.get(r.algo, len(order)), r.seed))
     curves = aggregate_curves(runs, reps=args.reps)
     summary = summarize(runs, threshold=args.threshold, reps=args.reps)
@@ -121,6 +128,7 @@ def main(argv=None):
     p.add_argument("--algos", type=lambda s: s.split(","), default=ALGOS)
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
     p.add_argument("--pretrain-seed", type=int, default=None, help="share one offline stage across seeds (see README)")
+    p.add_argument("--tag", default="", help="a variant's label (e.g. _k25 with -- subgoal.interval=25)")
     p.add_argument("--launcher", default="basic", help="Hydra launcher: basic | submitit_slurm | submitit_local | ray")
     p.add_argument("--root", type=Path, default=Path("runs/train"))
     p.add_argument("--out", type=Path, default=RESULTS)

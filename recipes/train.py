@@ -262,6 +262,8 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"algo.prior_ratio must be in (0, 1) with prior=transitions and 0 otherwise, got {a.prior_ratio}")
     if float(a.rnd_coef) < 0 or (a.learner == "gcsl" and float(a.rnd_coef) > 0):
         raise ValueError(f"algo.rnd_coef must be >= 0 (and 0 for the gcsl learner), got {a.rnd_coef}")
+    if "__" in str(cfg.get("tag", "")):
+        raise ValueError(f"tag must not contain '__' (it separates the run directory's fields), got {cfg.tag!r}")
     if not 0 <= float(cfg.hindsight.her_ratio) <= 1:
         raise ValueError(f"hindsight.her_ratio must be in [0, 1], got {cfg.hindsight.her_ratio}")
     if cfg.benchmark.name not in POINTMAZE_BENCHMARKS:

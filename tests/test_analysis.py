@@ -55,11 +55,12 @@ def test_steps_to_threshold():
     assert steps_to_threshold([0, 5000], [0.0, 0.4], 0.5) == math.inf
 
 
-def _fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000)):
-    d = root / f"pointmaze_medium__{algo}__cpu__seed{seed}"
+def _fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000), tag=""):
+    d = root / f"pointmaze_medium__{algo}{tag}__cpu__seed{seed}"
     d.mkdir(parents=True)
     (d / "config.yaml").write_text(
-        f"seed: {seed}\nbenchmark:\n  name: pointmaze_medium\nalgo:\n  name: {algo}\nonline:\n  env_steps: {steps[-1]}\n"
+        f"seed: {seed}\ntag: '{tag}'\nbenchmark:\n  name: pointmaze_medium\nalgo:\n  name: {algo}\n"
+        f"online:\n  env_steps: {steps[-1]}\n"
     )
     rows = ["env_steps,updates,success_rate"] + [f"{s},{s},{v}" for s, v in zip(steps, curve)]
     (d / "metrics.csv").write_text("\n".join(rows) + "\n")
@@ -75,11 +76,13 @@ def sweep(tmp_path):
         _fake_run(tmp_path, "egrpo", seed, [0.0, final / 2, final])
         _fake_run(tmp_path, "sac", seed, [0.0, 0.0, 0.0])
     _fake_run(tmp_path, "sac", 9, [0.0, 0.5], complete=False)  # partial: left out
+    _fake_run(tmp_path, "egrpo", 0, [0.0, 1.0, 1.0], tag="_k25")  # a tagged variant: its own label
     return tmp_path
 
 
 def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
-    runs = load_runs(sweep, benchmark="pointmaze_medium", preset="cpu")
+    assert [r.algo for r in load_runs(sweep, algos=["egrpo_k25"])] == ["egrpo_k25"]
+    runs = load_runs(sweep, benchmark="pointmaze_medium", preset="cpu", algos=["egrpo", "sac"])
     assert sorted({(r.algo, r.seed) for r in runs}) == sorted({(a, s) for a in ("egrpo", "sac") for s in range(5)})
     summary = {r["algo"]: r for r in summarize(runs, threshold=0.5, reps=500)}
     e, s = summary["egrpo"], summary["sac"]
@@ -100,11 +103,12 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
 def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     args = sample_efficiency.main.__globals__["argparse"].Namespace(
         benchmark="pointmaze_medium", preset="cpu", seeds=[0, 1], algos=["egrpo", "sac"],
-        pretrain_seed=0, launcher="basic", overrides=["online.env_steps=10000"],
+        pretrain_seed=0, launcher="basic", tag="_k25", overrides=["subgoal.interval=25"],
     )  # fmt: skip
     cmd = sample_efficiency.sweep_command(args)
     assert cmd[1] == "-m" and cmd.index("seed=0,1") < cmd.index("algo=egrpo,sac")
-    assert "pretrain_seed=0" in cmd and cmd[-1] == "online.env_steps=10000"
+    assert "pretrain_seed=0" in cmd and "tag=_k25" in cmd and cmd[-1] == "subgoal.interval=25"
+    assert sample_efficiency.labels(args) == ["egrpo_k25", "sac_k25"]
     assert sample_efficiency.parse_seeds("0-2,5") == [0, 1, 2, 5]
     out = tmp_path / "results"
     sample_efficiency.main(["status", "--root", str(sweep), "--seeds", "0-4,9", "--algos", "egrpo,sac"])

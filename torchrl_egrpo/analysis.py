@@ -116,7 +116,8 @@ def read_run(path: str | Path) -> Run:
     if not (path / "config.yaml").exists():
         raise FileNotFoundError(f"{path} is not an egrpo-train run (no config.yaml)")
     cfg = OmegaConf.load(path / "config.yaml")
-    run = Run(path, str(cfg.benchmark.name), str(cfg.algo.name), int(cfg.seed), target_steps=int(cfg.online.env_steps))
+    label = str(cfg.algo.name) + str(cfg.get("tag", "") or "")  # e.g. egrpo_k25 for a tagged variant
+    run = Run(path, str(cfg.benchmark.name), label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
     if (path / "metrics.csv").exists():
         with open(path / "metrics.csv") as f:
             for row in csv.DictReader(f):
@@ -146,7 +147,7 @@ def load_runs(
             continue
         parts = path.name.split("__")
         if len(parts) != 4 or (preset is not None and parts[2] != preset):
-            continue  # tagged variants (e.g. __d4rl_task) are not part of a sweep
+            continue  # directories with a suffix (e.g. __d4rl_task) are one-off runs, not part of a sweep
         run = read_run(path)
         if benchmark is not None and run.benchmark != benchmark:
             continue
