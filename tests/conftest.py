@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
+from pathlib import Path
 
 import pytest
 import torch
@@ -75,3 +77,18 @@ def umaze_tiny(minari_root):
         overwrite=True,
     )
     return dataset_id, cfg, episodes
+
+
+def write_fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000), tag=""):
+    """A run directory as egrpo-train writes it (config.yaml, metrics.csv, summary.json when complete)."""
+    d = root / f"pointmaze_medium__{algo}{tag}__cpu__seed{seed}"
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text(
+        f"seed: {seed}\ntag: '{tag}'\nbenchmark:\n  name: pointmaze_medium\nalgo:\n  name: {algo}\n"
+        f"online:\n  env_steps: {steps[-1]}\n"
+    )
+    rows = ["env_steps,updates,success_rate"] + [f"{s},{s},{v}" for s, v in zip(steps, curve)]
+    (d / "metrics.csv").write_text("\n".join(rows) + "\n")
+    if complete:
+        (d / "summary.json").write_text(json.dumps({"env_steps": steps[len(curve) - 1]}))
+    return d

@@ -1,12 +1,12 @@
 """Aggregation across seeds: IQM, stratified bootstrap CIs, steps to a threshold, the harness."""
 
-import json
 import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import write_fake_run
 
 from torchrl_egrpo.analysis import (
     aggregate_curves,
@@ -55,28 +55,14 @@ def test_steps_to_threshold():
     assert steps_to_threshold([0, 5000], [0.0, 0.4], 0.5) == math.inf
 
 
-def _fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000), tag=""):
-    d = root / f"pointmaze_medium__{algo}{tag}__cpu__seed{seed}"
-    d.mkdir(parents=True)
-    (d / "config.yaml").write_text(
-        f"seed: {seed}\ntag: '{tag}'\nbenchmark:\n  name: pointmaze_medium\nalgo:\n  name: {algo}\n"
-        f"online:\n  env_steps: {steps[-1]}\n"
-    )
-    rows = ["env_steps,updates,success_rate"] + [f"{s},{s},{v}" for s, v in zip(steps, curve)]
-    (d / "metrics.csv").write_text("\n".join(rows) + "\n")
-    if complete:
-        (d / "summary.json").write_text(json.dumps({"env_steps": steps[len(curve) - 1]}))
-    return d
-
-
 @pytest.fixture
 def sweep(tmp_path):
     finals = [0.0, 0.2, 0.4, 0.6, 1.0]
     for seed, final in enumerate(finals):
-        _fake_run(tmp_path, "egrpo", seed, [0.0, final / 2, final])
-        _fake_run(tmp_path, "sac", seed, [0.0, 0.0, 0.0])
-    _fake_run(tmp_path, "sac", 9, [0.0, 0.5], complete=False)  # partial: left out
-    _fake_run(tmp_path, "egrpo", 0, [0.0, 1.0, 1.0], tag="_k25")  # a tagged variant: its own label
+        write_fake_run(tmp_path, "egrpo", seed, [0.0, final / 2, final])
+        write_fake_run(tmp_path, "sac", seed, [0.0, 0.0, 0.0])
+    write_fake_run(tmp_path, "sac", 9, [0.0, 0.5], complete=False)  # partial: left out
+    write_fake_run(tmp_path, "egrpo", 0, [0.0, 1.0, 1.0], tag="_k25")  # a tagged variant: its own label
     return tmp_path
 
 

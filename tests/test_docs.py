@@ -39,13 +39,36 @@ def tiny_run(tmp_path_factory, minari_root):
     return tmp / "train"
 
 
-@pytest.mark.parametrize("name", sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")))
-def test_notebook_runs_on_a_tiny_run(name, tiny_run, monkeypatch):
+@pytest.fixture(scope="module")
+def fake_sweep(tmp_path_factory):
+    from conftest import write_fake_run
+
+    root = tmp_path_factory.mktemp("sweep")
+    for seed in range(3):
+        write_fake_run(root, "egrpo", seed, [0.0, 0.5 + 0.1 * seed, 1.0])
+        write_fake_run(root, "sac_her", seed, [0.0, 0.0, 0.2 * seed])
+    return root
+
+
+def _execute(name):
     import nbformat
     from nbclient import NotebookClient
 
-    monkeypatch.setenv("EGRPO_RUN", str(tiny_run))
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
     NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
-    images = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
-    assert len(images) >= 5  # dataset, value heatmap, subgoal chain, rollout, learning curve
+    return [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+
+
+def test_notebooks_are_all_tested():
+    assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == ["01_pointmaze_walkthrough.ipynb", "02_sample_efficiency.ipynb"]
+
+
+def test_walkthrough_notebook_runs_on_a_tiny_run(tiny_run, monkeypatch):
+    monkeypatch.setenv("EGRPO_RUN", str(tiny_run))
+    assert len(_execute("01_pointmaze_walkthrough.ipynb")) >= 5  # dataset, value heatmap, subgoal chain, rollout, curve
+
+
+def test_sample_efficiency_notebook_runs_on_a_sweep(fake_sweep, monkeypatch):
+    monkeypatch.setenv("EGRPO_SWEEP_ROOT", str(fake_sweep))
+    monkeypatch.setenv("EGRPO_BENCHMARK", "pointmaze_medium")
+    assert len(_execute("02_sample_efficiency.ipynb")) == 3  # aggregate curves, per-seed curves, steps to 0.5
