@@ -71,8 +71,11 @@ _PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = ("none", "observations", "transitions"
     "state_action",
 )
 METRICS = "metrics.csv"
-# What must match for a checkpoint to be continued (online.env_steps may grow; logging may change).
-_RUN_IDENTITY = ("seed", "pretrain_seed", "benchmark", "dataset", "value", "policy", "algo", "subgoal", "hindsight", "low_level")
+# online settings that may change between sittings of one run (the budget grows; evaluation / checkpoint cadence)
+_ONLINE_FREE = ("env_steps", "eval_every", "checkpoint_every")
+# Runs written before the baselines existed stored algo = {name: egrpo}: EGR-PO with these settings.
+_LEGACY_EGRPO = {"prior": "observations", "goal": "subgoal", "guidance": True, "learner": "sac", "rnd_coef": 0.0,
+                 "rnd_input": "next_state", "prior_ratio": 0.0}  # fmt: skip
 
 
 # ------------------------------------------------------------------ stages
@@ -230,7 +233,7 @@ def load_prior(cfg: DictConfig, generator: torch.Generator) -> PriorTransitions:
     """The dataset's transitions with their actions (ExPLORe's prior data), corruptions applied."""
     if dataset_exists(cfg.dataset.id):
         check_dataset_maze(cfg)
-    td, _ = pretrain_recipe.load_dataset(cfg, with_actions=True)
+    td, _ = pretrain_recipe.load_dataset(offline_config(cfg), with_actions=True)  # corruptions seeded as EGR-PO's
     return PriorTransitions(td, threshold=float(cfg.benchmark.goal_threshold), generator=generator)
 
 
@@ -262,6 +265,14 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"algo.prior_ratio must be in (0, 1) with prior=transitions and 0 otherwise, got {a.prior_ratio}")
     if float(a.rnd_coef) < 0 or (a.learner == "gcsl" and float(a.rnd_coef) > 0):
         raise ValueError(f"algo.rnd_coef must be >= 0 (and 0 for the gcsl learner), got {a.rnd_coef}")
+    if a.learner == "gcsl" and (a.prior == "transitions" or a.guidance):
+        raise ValueError("the gcsl learner fits its own actions: it takes no prior transitions and no guidance")
+    n_prior = _num_prior(cfg)
+    if a.prior == "transitions" and not 1 <= n_prior < int(cfg.online.batch_size):
+        raise ValueError(
+            f"algo.prior_ratio {a.prior_ratio} leaves {n_prior} prior and "
+            f"{int(cfg.online.batch_size) - n_prior} online rows per batch; both must be >= 1"
+        )
     if "__" in str(cfg.get("tag", "")):
         raise ValueError(f"tag must not contain '__' (it separates the run directory's fields), got {cfg.tag!r}")
     if not 0 <= float(cfg.hindsight.her_ratio) <= 1:
@@ -281,6 +292,53 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
 
 
+def _algo(config: dict) -> dict:
+    algo = dict(config.get("algo") or {})
+    if set(algo) == {"name"} and algo["name"] == "egrpo":
+        algo.update(_LEGACY_EGRPO)
+    return algo
+
+
+def run_identity(config: dict) -> dict:
+    """What must match for a run to be continued, or counted as finished: all that changes its results.
+
+    Only the parts the algo uses count: a baseline without prior data does not
+    depend on the dataset or the offline stage, one on the final goal not on
+    pi_h's sampling. ``online.env_steps`` may grow between sittings.
+    """
+    algo = _algo(config)
+    ident = {
+        "seed": config.get("seed"),
+        "algo": algo,
+        "benchmark": pretrain_recipe._identity(config, "benchmark"),
+        "hindsight": config.get("hindsight"),
+        "low_level": config.get("low_level"),
+        "online": {k: v for k, v in (config.get("online") or {}).items() if k not in _ONLINE_FREE},
+    }
+    if algo.get("prior") != "none":
+        ident["dataset"] = config.get("dataset")
+    if algo.get("prior") == "observations":
+        pretrain = config.get("pretrain") or {}
+        ident["offline"] = {
+            "seed": config.get("pretrain_seed") if config.get("pretrain_seed") is not None else config.get("seed"),
+            "value": config.get("value"),
+            "policy": config.get("policy"),
+            "updates": pretrain.get("updates"),
+            "batch_size": pretrain.get("batch_size"),
+        }
+    subgoal = config.get("subgoal") or {}
+    ident["subgoal"] = {
+        **({"interval": subgoal.get("interval"), "num_samples": subgoal.get("num_samples")} if algo.get("goal") == "subgoal" else {}),
+        **({"eta": subgoal.get("eta")} if algo.get("guidance") else {}),
+    }
+    return ident
+
+
+def _changed(stored: dict, config: dict) -> list[str]:
+    old, new = run_identity(stored), run_identity(config)
+    return [k for k in new if old.get(k) != new[k]]
+
+
 def _complete_summary(train_dir: Path, config: dict) -> dict | None:
     """summary.json of a finished run of this same config with at least ``online.env_steps``, else None.
 
@@ -290,8 +348,7 @@ def _complete_summary(train_dir: Path, config: dict) -> dict | None:
     if not path.exists():
         return None
     summary = json.loads(path.read_text())
-    stored = summary.get("config", {})
-    same = all(pretrain_recipe._identity(stored, k) == pretrain_recipe._identity(config, k) for k in _RUN_IDENTITY)
+    same = not _changed(summary.get("config", {}), config)
     return summary if same and int(summary["env_steps"]) >= int(config["online"]["env_steps"]) else None
 
 
@@ -377,17 +434,20 @@ def run(cfg: DictConfig) -> dict:
     ckpt_path = train_dir / CHECKPOINT
     if cfg.resume and ckpt_path.exists():
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        stored = state.get("config", {})
-        if stored.get("online", {}).get("batch_size") not in (None, config["online"]["batch_size"]):
-            raise ValueError(f"{train_dir} holds a run with a different online.batch_size; pass another train_dir=...")
-        pretrain_recipe._check_same_run(train_dir, stored, config, _RUN_IDENTITY, dir_key="train_dir")
+        changed = _changed(state.get("config", {}), config)
+        if changed:
+            raise ValueError(
+                f"{train_dir} holds a run with a different {', '.join(changed)}; "
+                "pass another train_dir=... or resume=false to start over there"
+            )
         learner.load_state_dict(state["learner"])
         buffer.load_state_dict(state["buffer"])
         writer.load_state_dict(state["writer"])
         writer.flush()  # the envs restart: unfinished episodes end here (truncated)
         torch.set_rng_state(state["rng"]["torch"])
         for name, gen in rngs.items():
-            gen.set_state(state["rng"][name])
+            if name in state["rng"]:  # runs from before the baselines have no "prior" stream
+                gen.set_state(state["rng"][name])
         env_steps, t_spent = int(state["env_steps"]), float(state["wall_time"])
         rows = _read_metrics(train_dir / METRICS, env_steps)
         print(f"Resuming {train_dir} at {env_steps} env steps ({len(buffer)} transitions in the buffer).")
@@ -515,6 +575,7 @@ def load_run(train_dir: str | Path) -> SimpleNamespace:
     if not (train_dir / "config.yaml").exists():
         raise FileNotFoundError(f"{train_dir} is not an egrpo-train run directory (no config.yaml)")
     cfg = OmegaConf.load(train_dir / "config.yaml")
+    cfg.algo = _algo(OmegaConf.to_container(cfg, resolve=True))  # a run from before the baselines: EGR-PO
     stage, layout = prior_stage(cfg)
     spec_env = make_goal_env(cfg.benchmark.name, maze_map=_maze_map(cfg))  # for the specs
     learner = make_learner(cfg, stage, spec_env, layout)  # normalisers come with the checkpoint

@@ -76,7 +76,8 @@ def test_online_learner_without_guide_is_plain_sac_and_bonus_goes_to_optimistic_
     reward = batch.get(("next", "reward"))
     assert torch.equal(reward[:32], -torch.ones(32, 1))  # online rows keep the task reward
     assert (reward[32:] > -1).all()  # prior rows get the optimistic bonus
-    assert "loss_guide" not in metrics and metrics["loss_rnd"] > 0 and metrics["rnd_bonus_mean"] > 0
+    assert "loss_guide" not in metrics and metrics["loss_rnd"] > 0
+    assert metrics["rnd_bonus_mean"] == pytest.approx(float((reward[32:] + 1).mean()), rel=1e-5)  # prior rows only
     assert any(not torch.equal(a, b) for a, b in zip(before, rnd.predictor.parameters()))
     state = learner.state_dict()
     assert "rnd" in state
@@ -122,3 +123,14 @@ def test_prior_transitions_get_the_task_reward_for_the_given_goals():
     assert td["optimistic"].all()
     with pytest.raises(KeyError, match="with_actions=True"):
         PriorTransitions(data.exclude("action"), threshold=0.5)
+
+
+def test_a_non_finite_loss_raises_before_the_weights_change():
+    actor, qnet, guide = make_low_level_networks(4, 2, SPEC, CFG)
+    learner = OnlineLearner(actor, qnet, None, CFG)
+    batch = _batch(32)
+    batch.set(("next", "reward"), torch.full((32, 1), float("nan")))
+    before = [p.detach().clone() for p in learner.loss.parameters()]
+    with pytest.raises(FloatingPointError, match="non-finite loss_qvalue .* at online update 1"):
+        learner.update(batch)
+    assert all(torch.equal(a, b) for a, b in zip(before, learner.loss.parameters())) and learner.updates == 0

@@ -90,6 +90,9 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["algo=gcsl", "algo.rnd_coef=0.5"], "0 for the gcsl learner"),
         (["algo=sac", "algo.learner=dqn"], "algo.learner must be one of"),
         (["algo=sac_her", "hindsight.her_ratio=1.5"], "hindsight.her_ratio must be in [0, 1]"),
+        (["algo=gcsl", "algo.prior=transitions", "algo.prior_ratio=0.5"], "takes no prior transitions"),
+        (["algo=explore", "algo.prior_ratio=0.999"], "both must be >= 1"),
+        (["algo=sac", "tag=a__b"], "tag must not contain '__'"),
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
@@ -133,3 +136,30 @@ def test_every_algorithm_runs_at_the_tiny_preset(tmp_path, minari_root, algo):
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists() == offline
     again = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
     assert again.returncode == 0 and "is complete" in again.stdout  # a sweep skips finished runs
+
+
+def _config(*overrides):
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    with initialize_config_module("egrpo_recipes.conf", version_base="1.3"):
+        return OmegaConf.to_container(compose("train", overrides=["benchmark=pointmaze_umaze", "preset=tiny", *overrides]), resolve=True)
+
+
+def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
+    from egrpo_recipes.train import _changed
+
+    egrpo, sac = _config("algo=egrpo"), _config("algo=sac")
+    assert _changed(egrpo, _config("algo=egrpo", "online.env_steps=99999", "online.eval_every=7")) == []
+    assert _changed(egrpo, _config("algo=egrpo", "online.utd=0.5")) == ["online"]
+    assert _changed(egrpo, _config("algo=egrpo", "pretrain.updates=7")) == ["offline"]
+    assert _changed(egrpo, _config("algo=egrpo", "subgoal.num_samples=2")) == ["subgoal"]
+    assert _changed(egrpo, _config("algo=egrpo", "pretrain_seed=0")) == []  # seed 0's own offline stage
+    assert _changed(egrpo, _config("algo=egrpo", "pretrain_seed=3")) == ["offline"]
+    # a baseline without prior data does not depend on the dataset, the offline stage or pi_h
+    assert _changed(sac, _config("algo=sac", "dataset.variant=play", "pretrain.updates=7", "subgoal.num_samples=2")) == []
+    assert _changed(sac, _config("algo=sac_her")) == ["algo", "hindsight"]
+    # runs written before the baselines stored algo = {name: egrpo}: the same run as algo=egrpo
+    legacy = {**egrpo, "algo": {"name": "egrpo"}}
+    legacy.pop("pretrain_seed")
+    assert _changed(legacy, egrpo) == []

@@ -174,7 +174,8 @@ class OnlineLearner:
         if flag is not None:
             bonus = bonus * flag.to(bonus.dtype)
         batch.set(("next", "reward"), batch.get(("next", "reward")) + bonus)
-        return {"rnd_bonus_mean": float(bonus.mean())}
+        rows = bonus if flag is None else bonus[flag]
+        return {"rnd_bonus_mean": float(rows.mean()) if rows.numel() else 0.0}  # over the rows that get it
 
     def update(self, batch: TensorDictBase) -> dict[str, float]:
         extra = self._add_bonus(batch) if self.rnd is not None else {}
@@ -189,6 +190,13 @@ class OnlineLearner:
             flag = batch.get("optimistic", None)
             out.set("loss_rnd", self.rnd.loss(batch if flag is None else batch[~flag.reshape(batch.shape)]))
             total = total + out["loss_rnd"]
+        metrics = {**extra, **{k: float(v.detach()) for k, v in out.items() if v.numel() == 1}}
+        for key in ("loss_actor", "loss_qvalue", "loss_guide", "loss_rnd"):
+            if key in out.keys() and not torch.isfinite(out[key]):  # before the step: the weights stay finite
+                raise FloatingPointError(
+                    f"non-finite {key} ({metrics[key]}) at online update {self.updates + 1}: "
+                    "lower low_level.actor_lr / critic_lr or check the environment"
+                )
         self.optim.zero_grad(set_to_none=True)
         total.backward()
         self.optim.step()
@@ -196,13 +204,6 @@ class OnlineLearner:
         if isinstance(self.loss, GuidedSACLoss):
             self.loss.step_schedule()
         self.updates += 1
-        metrics = {**extra, **{k: float(v.detach()) for k, v in out.items() if v.numel() == 1}}
-        for key in ("loss_actor", "loss_qvalue", "loss_guide", "loss_rnd"):
-            if key in out.keys() and not torch.isfinite(out[key]):
-                raise FloatingPointError(
-                    f"non-finite {key} ({metrics[key]}) at online update {self.updates}: "
-                    "lower low_level.actor_lr / critic_lr or check the environment"
-                )
         return metrics
 
     def state_dict(self) -> dict:
