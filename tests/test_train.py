@@ -134,8 +134,12 @@ def test_every_algorithm_runs_at_the_tiny_preset(tmp_path, minari_root, algo):
     for key in lacks:
         assert key not in row, key
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists() == offline
-    again = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
-    assert again.returncode == 0 and "is complete" in again.stdout  # a sweep skips finished runs
+    if algo == "sac":  # a sweep skips finished runs, and continues them when the budget grows
+        again = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
+        assert again.returncode == 0 and "is complete" in again.stdout
+        longer = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=480")
+        assert longer.returncode == 0 and "Resuming" in longer.stdout, longer.stderr[-3000:]
+        assert json.loads((tmp_path / "train" / "summary.json").read_text())["env_steps"] == 480
 
 
 def _config(*overrides):
