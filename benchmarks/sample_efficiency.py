@@ -6,6 +6,8 @@
     python benchmarks/sample_efficiency.py status --benchmark pointmaze_medium --seeds 0-4
     # curves with 95% CIs across seeds, the summary table, a CSV and a PNG
     python benchmarks/sample_efficiency.py aggregate --benchmark pointmaze_medium
+    # keep the finished runs' results (config, metrics, summary: a few kB each) in the repository
+    python benchmarks/sample_efficiency.py archive --benchmark pointmaze_medium
 
 ``run`` launches ``egrpo-train -m benchmark=<b> preset=<p> seed=<seeds> algo=<algos>``
 with Hydra's basic launcher: one job after another in one process, each job
@@ -25,6 +27,13 @@ job per run; ``pip install hydra-submitit-launcher``)::
 or on Ray with ``--launcher ray`` (``pip install hydra-ray-launcher``). The
 aggregation only reads the run directories, so it works on results copied
 back from anywhere.
+
+``runs/`` is scratch space (checkpoints, replay buffers) that a fresh machine
+does not have. ``archive`` copies what the aggregation and the skip check need
+(``config.yaml``, ``metrics.csv``, ``summary.json``) of every finished run to
+``benchmarks/results/runs/``, which is committed; ``run`` and ``aggregate``
+first restore archived runs that ``--root`` lacks, so a sweep resumes where the
+last sitting stopped, on any machine.
 """
 
 from __future__ import annotations
@@ -39,6 +48,8 @@ from torchrl_egrpo.analysis import aggregate_curves, load_runs, plot_comparison,
 
 ALGOS = ["egrpo", "sac_her", "explore", "sac", "sac_rnd", "gcsl", "egrpo_no_subgoal", "egrpo_no_guidance"]
 RESULTS = Path(__file__).parent / "results"
+ARCHIVE = RESULTS / "runs"
+RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")  # what read_run and the skip check read
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -93,6 +104,37 @@ def status(args) -> dict[str, list[tuple[str, int]]]:
     return out
 
 
+def archive(args) -> list[Path]:
+    """Copy the finished runs' light files from ``--root`` to ``--archive`` (overwriting older copies)."""
+    copied = []
+    for run in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds):
+        dest = args.archive / run.path.name
+        dest.mkdir(parents=True, exist_ok=True)
+        for name in RUN_FILES:
+            shutil.copy2(run.path / name, dest / name)
+        copied.append(dest)
+    print(f"archived {len(copied)} finished runs to {args.archive}")
+    return copied
+
+
+def restore(args) -> list[Path]:
+    """Copy archived finished runs that ``--root`` does not have (a run there, even partial, wins)."""
+    if not args.archive.is_dir():
+        return []
+    restored = []
+    for run in load_runs(args.archive, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds):
+        dest = args.root / run.path.name
+        if dest.exists():
+            continue
+        dest.mkdir(parents=True)
+        for name in RUN_FILES:
+            shutil.copy2(run.path / name, dest / name)
+        restored.append(dest)
+    if restored:
+        print(f"restored {len(restored)} finished runs from {args.archive} to {args.root}")
+    return restored
+
+
 def aggregate(args) -> tuple[list[dict], list[dict]]:
     runs = load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds)
     if not runs:
@@ -122,7 +164,7 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("command", choices=["run", "status", "aggregate"])
+    p.add_argument("command", choices=["run", "status", "aggregate", "archive"])
     p.add_argument("--benchmark", default="pointmaze_medium")
     p.add_argument("--preset", default="cpu")
     p.add_argument("--algos", type=lambda s: s.split(","), default=ALGOS)
@@ -132,11 +174,17 @@ def main(argv=None):
     p.add_argument("--launcher", default="basic", help="Hydra launcher: basic | submitit_slurm | submitit_local | ray")
     p.add_argument("--root", type=Path, default=Path("runs/train"))
     p.add_argument("--out", type=Path, default=RESULTS)
+    p.add_argument("--archive", type=Path, default=ARCHIVE, help="committed copies of finished runs")
     p.add_argument("--threshold", type=float, default=0.5)
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
     p.add_argument("--dry-run", action="store_true", help="print the sweep command only")
     p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run (after --)")
     args = p.parse_args(argv)
+    if args.command == "archive":
+        archive(args)
+        return
+    if not args.dry_run:
+        restore(args)
     if args.command == "run":
         cmd = sweep_command(args)
         print(" ".join(cmd))

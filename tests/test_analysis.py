@@ -97,11 +97,25 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     assert sample_efficiency.labels(args) == ["egrpo_k25", "sac_k25"]
     assert sample_efficiency.parse_seeds("0-2,5") == [0, 1, 2, 5]
     out = tmp_path / "results"
-    sample_efficiency.main(["status", "--root", str(sweep), "--seeds", "0-4,9", "--algos", "egrpo,sac"])
+    none = ["--archive", str(tmp_path / "no_archive")]
+    sample_efficiency.main(["status", "--root", str(sweep), "--seeds", "0-4,9", "--algos", "egrpo,sac", *none])
     printed = capsys.readouterr().out
     assert "partial     1  sac/9" in printed and "missing     1  egrpo/9" in printed
-    sample_efficiency.main(["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac"])
+    sample_efficiency.main(["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac", *none])
     table = capsys.readouterr().out
     assert "| egrpo | 5 | 0.44 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
     for name in ("__curves.csv", "__summary.csv", ".png"):
         assert (out / f"pointmaze_medium__cpu{name}").exists()
+
+
+def test_archive_keeps_finished_runs_and_restores_them_on_a_fresh_machine(sweep, tmp_path, capsys):
+    archive, fresh = tmp_path / "archive", tmp_path / "fresh"
+    sample_efficiency.main(["archive", "--root", str(sweep), "--archive", str(archive), "--seeds", "0-4,9", "--algos", "egrpo,sac"])
+    kept = sorted(p.name for p in archive.iterdir())
+    assert len(kept) == 10 and "pointmaze_medium__sac__cpu__seed9" not in kept  # the partial run stays behind
+    assert sorted(p.name for p in (archive / kept[0]).iterdir()) == ["config.yaml", "metrics.csv", "summary.json"]
+    (fresh / "pointmaze_medium__egrpo__cpu__seed0").mkdir(parents=True)  # a run already here is not overwritten
+    sample_efficiency.main(["status", "--root", str(fresh), "--archive", str(archive), "--seeds", "0-4", "--algos", "egrpo,sac"])
+    printed = capsys.readouterr().out
+    assert "restored 9 finished runs" in printed and "complete    9" in printed and "missing     1  egrpo/0" in printed
+    assert not any((fresh / "pointmaze_medium__egrpo__cpu__seed0").iterdir())
