@@ -13,6 +13,7 @@ from torchrl_egrpo.analysis import (
     iqm,
     load_runs,
     mean,
+    normalised_auc,
     plot_comparison,
     steps_to_threshold,
     stratified_bootstrap_ci,
@@ -55,6 +56,12 @@ def test_steps_to_threshold():
     assert steps_to_threshold([0, 5000], [0.0, 0.4], 0.5) == math.inf
 
 
+def test_normalised_auc_is_the_mean_success_over_training():
+    assert normalised_auc([0, 5000, 10000], [0.0, 1.0, 1.0]) == pytest.approx(0.75)  # (0.5 * 0.5 + 1 * 0.5)
+    assert normalised_auc([0, 10000, 15000], [0.0, 0.0, 0.6]) == pytest.approx(0.1)  # uneven spacing is weighted
+    assert normalised_auc([0], [0.3]) == 0.3
+
+
 @pytest.fixture
 def sweep(tmp_path):
     finals = [0.0, 0.2, 0.4, 0.6, 1.0]
@@ -78,6 +85,7 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
     assert e["reached_0.5"] == 2  # 0.6 and 1.0 at 10k; 1.0 / 2 = 0.5 reaches it at 5k
     assert e["median_steps_to_0.5"] == math.inf  # 3 of 5 never reach it
     assert s["final_mean"] == 0 and (s["final_mean_ci_low"], s["final_mean_ci_high"]) == (0.0, 0.0)
+    assert e["auc_mean"] == pytest.approx(0.22) and e["auc_ci_low"] < 0.22 < e["auc_ci_high"]  # each curve's is final / 2
     curves = aggregate_curves(runs, reps=200)
     egrpo = [r for r in curves if r["algo"] == "egrpo"]
     assert [r["env_steps"] for r in egrpo] == [0, 5000, 10000]
@@ -103,7 +111,7 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     assert "partial     1  sac/9" in printed and "missing     1  egrpo/9" in printed
     sample_efficiency.main(["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac", *none])
     table = capsys.readouterr().out
-    assert "| egrpo | 5 | 0.44 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
+    assert "| egrpo | 5 | 0.44 [" in table and "| 0.22 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
     for name in ("__curves.csv", "__summary.csv", ".png"):
         assert (out / f"pointmaze_medium__cpu{name}").exists()
 

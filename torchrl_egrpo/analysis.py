@@ -194,11 +194,27 @@ def aggregate_curves(runs: Sequence[Run], *, reps: int = 2000, confidence: float
     return rows
 
 
+def normalised_auc(env_steps: Sequence[float], success: Sequence[float]) -> float:
+    """Trapezoidal area under success vs env steps over the span evaluated, divided by that span."""
+    x, y = np.asarray(env_steps, dtype=float), np.asarray(success, dtype=float)
+    if len(x) < 2 or x[-1] <= x[0]:
+        return float(y[-1]) if len(y) else float("nan")
+    return float(np.sum((x[1:] - x[:-1]) * (y[1:] + y[:-1]) / 2) / (x[-1] - x[0]))
+
+
 def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, confidence: float = 0.95) -> list[dict]:
-    """Per algo: final success (mean, IQM, CI of the mean and of the IQM) and env steps to ``threshold``."""
+    """Per algo: final success (mean, IQM, CI of the mean and of the IQM), the normalised area under
+    the success curve (mean and CI) and env steps to ``threshold``.
+
+    The area (trapezoids over the evaluations, divided by the env steps they span) is the success
+    rate averaged over training: less sensitive than the final evaluation to one noisy 10-episode
+    evaluation, and it rewards learning early.
+    """
     rows = []
     for algo, group in _by_algo(runs).items():
         final = np.array([r.success[-1] for r in group])
+        area = np.array([normalised_auc(r.env_steps, r.success) for r in group])
+        a_low, a_high = stratified_bootstrap_ci(area, mean, reps=reps, confidence=confidence)
         reach = np.array([steps_to_threshold(r.env_steps, r.success, threshold) for r in group])
         reached = np.isfinite(reach)
         m_low, m_high = stratified_bootstrap_ci(final, mean, reps=reps, confidence=confidence)
@@ -215,6 +231,9 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
                 "final_iqm": iqm(final),
                 "final_iqm_ci_low": i_low,
                 "final_iqm_ci_high": i_high,
+                "auc_mean": float(area.mean()),
+                "auc_ci_low": a_low,
+                "auc_ci_high": a_high,
                 f"reached_{threshold}": int(reached.sum()),
                 # median over seeds, never-reached counted as infinite (so inf when half or more never reach it)
                 f"median_steps_to_{threshold}": float(np.median(reach)),
