@@ -151,16 +151,16 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
     key = f"median_steps_to_{args.threshold}"
     print(
         f"| algo | seeds | final success, mean [95% CI] | final IQM [95% CI] | success over training (AUC) [95% CI] "
-        f"| seeds reaching {args.threshold} | median env steps to {args.threshold} |"
+        f"| seeds reaching {args.threshold} | median env steps to {args.threshold} | final train success |"
     )
-    print("| --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in summary:
         steps = "never" if r[key] == float("inf") else f"{r[key]:,.0f}"
         print(
             f"| {r['algo']} | {r['seeds']} | {r['final_mean']:.2f} [{r['final_mean_ci_low']:.2f}, {r['final_mean_ci_high']:.2f}] "
             f"| {r['final_iqm']:.2f} [{r['final_iqm_ci_low']:.2f}, {r['final_iqm_ci_high']:.2f}] "
             f"| {r['auc_mean']:.2f} [{r['auc_ci_low']:.2f}, {r['auc_ci_high']:.2f}] "
-            f"| {r[f'reached_{args.threshold}']}/{r['seeds']} | {steps} |"
+            f"| {r[f'reached_{args.threshold}']}/{r['seeds']} | {steps} | {r['final_train_success']:.2f} |"
         )
     print(f"wrote {stem}__curves.csv, {stem}__summary.csv, {stem}.png")
     return curves, summary

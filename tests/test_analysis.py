@@ -85,6 +85,7 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
     assert e["reached_0.5"] == 2  # 0.6 and 1.0 at 10k; 1.0 / 2 = 0.5 reaches it at 5k
     assert e["median_steps_to_0.5"] == math.inf  # 3 of 5 never reach it
     assert s["final_mean"] == 0 and (s["final_mean_ci_low"], s["final_mean_ci_high"]) == (0.0, 0.0)
+    assert math.isnan(e["final_train_success"])  # these fake runs do not log it
     assert e["auc_mean"] == pytest.approx(0.22) and e["auc_ci_low"] < 0.22 < e["auc_ci_high"]  # each curve's is final / 2
     curves = aggregate_curves(runs, reps=200)
     egrpo = [r for r in curves if r["algo"] == "egrpo"]
@@ -127,3 +128,11 @@ def test_archive_keeps_finished_runs_and_restores_them_on_a_fresh_machine(sweep,
     printed = capsys.readouterr().out
     assert "restored 9 finished runs" in printed and "complete    9" in printed and "missing     1  egrpo/0" in printed
     assert not any((fresh / "pointmaze_medium__egrpo__cpu__seed0").iterdir())
+
+
+def test_train_success_is_read_where_logged(tmp_path):
+    write_fake_run(tmp_path, "egrpo", 0, [0.0, 0.2, 0.4], train=[None, 0.5, 0.9])
+    write_fake_run(tmp_path, "egrpo", 1, [0.0, 0.2, 0.4], train=[None, 0.5, 0.7])
+    runs = load_runs(tmp_path)
+    assert math.isnan(runs[0].train_success[0]) and runs[0].train_success[1:] == [0.5, 0.9]
+    assert summarize(runs, reps=100)[0]["final_train_success"] == pytest.approx(0.8)

@@ -97,6 +97,9 @@ class Run:
     seed: int
     env_steps: list[float] = field(default_factory=list)
     success: list[float] = field(default_factory=list)
+    # the stochastic policy's success on the training episodes finished since the last evaluation
+    # (nan where none finished, or in runs that do not log it)
+    train_success: list[float] = field(default_factory=list)
     target_steps: int = 0
     complete: bool = False
 
@@ -123,6 +126,7 @@ def read_run(path: str | Path) -> Run:
             for row in csv.DictReader(f):
                 run.env_steps.append(float(row["env_steps"]))
                 run.success.append(float(row["success_rate"]))
+                run.train_success.append(float(row.get("train_success_rate") or "nan"))
     if (path / "summary.json").exists():
         summary = json.loads((path / "summary.json").read_text())
         run.complete = int(summary["env_steps"]) >= run.target_steps
@@ -214,6 +218,7 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
     for algo, group in _by_algo(runs).items():
         final = np.array([r.success[-1] for r in group])
         area = np.array([normalised_auc(r.env_steps, r.success) for r in group])
+        train = np.array([r.train_success[-1] if r.train_success else np.nan for r in group])
         a_low, a_high = stratified_bootstrap_ci(area, mean, reps=reps, confidence=confidence)
         reach = np.array([steps_to_threshold(r.env_steps, r.success, threshold) for r in group])
         reached = np.isfinite(reach)
@@ -234,6 +239,8 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
                 "auc_mean": float(area.mean()),
                 "auc_ci_low": a_low,
                 "auc_ci_high": a_high,
+                # nan when no seed logs it; seeds that do not are left out
+                "final_train_success": float(np.nanmean(train)) if np.isfinite(train).any() else float("nan"),
                 f"reached_{threshold}": int(reached.sum()),
                 # median over seeds, never-reached counted as infinite (so inf when half or more never reach it)
                 f"median_steps_to_{threshold}": float(np.median(reach)),
