@@ -31,8 +31,8 @@ back from anywhere.
 ``runs/`` is scratch space (checkpoints, replay buffers) that a fresh machine
 does not have. ``archive`` copies what the aggregation and the skip check need
 (``config.yaml``, ``metrics.csv``, ``summary.json``) of every finished run to
-``benchmarks/results/runs/``, which is committed; ``run`` and ``aggregate``
-first restore archived runs that ``--root`` lacks, so a sweep resumes where the
+``benchmarks/results/runs/``, which is committed; ``run``, ``status`` and
+``aggregate`` first restore archived runs that ``--root`` lacks, so a sweep resumes where the
 last sitting stopped, on any machine.
 """
 
@@ -104,15 +104,18 @@ def status(args) -> dict[str, list[tuple[str, int]]]:
     return out
 
 
+def _copy_run(src: Path, dest: Path) -> Path:
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        shutil.copy2(src / name, dest / name)
+    return dest
+
+
 def archive(args) -> list[Path]:
     """Copy the finished runs' light files from ``--root`` to ``--archive`` (overwriting older copies)."""
     copied = []
     for run in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds):
-        dest = args.archive / run.path.name
-        dest.mkdir(parents=True, exist_ok=True)
-        for name in RUN_FILES:
-            shutil.copy2(run.path / name, dest / name)
-        copied.append(dest)
+        copied.append(_copy_run(run.path, args.archive / run.path.name))
     print(f"archived {len(copied)} finished runs to {args.archive}")
     return copied
 
@@ -126,10 +129,7 @@ def restore(args) -> list[Path]:
         dest = args.root / run.path.name
         if dest.exists():
             continue
-        dest.mkdir(parents=True)
-        for name in RUN_FILES:
-            shutil.copy2(run.path / name, dest / name)
-        restored.append(dest)
+        restored.append(_copy_run(run.path, dest))
     if restored:
         print(f"restored {len(restored)} finished runs from {args.archive} to {args.root}")
     return restored

@@ -203,7 +203,7 @@ def normalised_auc(env_steps: Sequence[float], success: Sequence[float]) -> floa
     x, y = np.asarray(env_steps, dtype=float), np.asarray(success, dtype=float)
     if len(x) < 2 or x[-1] <= x[0]:
         return float(y[-1]) if len(y) else float("nan")
-    return float(np.sum((x[1:] - x[:-1]) * (y[1:] + y[:-1]) / 2) / (x[-1] - x[0]))
+    return float(np.trapezoid(y, x) / (x[-1] - x[0]))
 
 
 def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, confidence: float = 0.95) -> list[dict]:
