@@ -16,7 +16,9 @@ def time_rate(fn: Callable[[], object], n: int) -> float:
     return n / (time.perf_counter() - t0)
 
 
-def interleaved_rates(variants: dict[str, Callable[[], object]], n: int, windows: int, warmup: int = 3) -> dict[str, float]:
+def interleaved_rates(
+    variants: dict[str, Callable[[], object]], n: int, windows: int, warmup: int = 3
+) -> dict[str, float]:
     """Median calls/s of each variant over ``windows`` windows of ``n`` calls.
 
     These machines are noisy and favour whoever runs first in a window, so

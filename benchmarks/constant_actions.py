@@ -45,7 +45,9 @@ def main() -> None:
             policy = TensorDictModule(Constant(d), in_keys=["observation"], out_keys=["action"])
             rates[d] = evaluate_success(env, policy, POINTMAZE_BENCHMARKS[name][2])[0]["success_rate"]
         best = max(rates, key=rates.get)
-        print(f"| {name} | {len(layout.eval_tasks)} | {best} | {rates[best]:.2f} | {sum(rates.values()) / len(rates):.2f} |")
+        print(
+            f"| {name} | {len(layout.eval_tasks)} | {best} | {rates[best]:.2f} | {sum(rates.values()) / len(rates):.2f} |"
+        )
         env.close()
 
 

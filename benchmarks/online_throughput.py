@@ -93,7 +93,15 @@ class PlainGuidedSAC:
     ``optimistic`` with the predictor trained on the others (``"state_action"``, ExPLORe).
     """
 
-    def __init__(self, hidden: int, depth: int, cfg: LowLevelConfig, guide: bool = True, rnd: str | None = None, rnd_coef: float = 0.1):
+    def __init__(
+        self,
+        hidden: int,
+        depth: int,
+        cfg: LowLevelConfig,
+        guide: bool = True,
+        rnd: str | None = None,
+        rnd_coef: float = 0.1,
+    ):
         self.actor = mlp(6, 4, hidden, depth, "relu")
         self.qs = nn.ModuleList(mlp(8, 1, hidden, depth, "relu") for _ in range(2))
         self.q_targets = copy.deepcopy(self.qs).requires_grad_(False)
@@ -111,7 +119,9 @@ class PlainGuidedSAC:
         scale = nn.functional.softplus(scale + math.log(math.e - 1)).clamp_min(1e-4)  # torchrl's biased softplus
         u = loc + scale * torch.randn_like(loc)
         a = torch.tanh(u)
-        logp = torch.distributions.Normal(loc, scale).log_prob(u).sum(-1) - (2 * (math.log(2) - u - nn.functional.softplus(-2 * u))).sum(-1)
+        logp = torch.distributions.Normal(loc, scale).log_prob(u).sum(-1) - (
+            2 * (math.log(2) - u - nn.functional.softplus(-2 * u))
+        ).sum(-1)
         return a, logp
 
     def update(self, b: TensorDict) -> None:
@@ -160,15 +170,21 @@ def bench_loss(size: str, n: int, windows: int) -> None:
     learner = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
     plain = PlainGuidedSAC(hidden, depth, cfg)
     b = random_batch(batch, torch.Generator().manual_seed(0))
-    med = interleaved_rates({"plain PyTorch": lambda: plain.update(b), "torchrl_egrpo OnlineLearner": lambda: learner.update(b)}, n, windows)
-    print(f"# GuidedSACLoss update, {size} size: batch {batch}, actor / 2 critics / Q_g {depth}x{hidden} ReLU+LN; {_machine()}")
+    med = interleaved_rates(
+        {"plain PyTorch": lambda: plain.update(b), "torchrl_egrpo OnlineLearner": lambda: learner.update(b)}, n, windows
+    )
+    print(
+        f"# GuidedSACLoss update, {size} size: batch {batch}, actor / 2 critics / Q_g {depth}x{hidden} ReLU+LN; {_machine()}"
+    )
     print("| variant | updates/s | ratio to plain PyTorch |")
     print("| --- | --- | --- |")
     for name, r in med.items():
         print(f"| {name} | {r:.1f} | {r / med['plain PyTorch']:.2f} |")
 
 
-def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: int, num_samples: int, interval: int) -> None:
+def bench_collect(
+    num_envs: int, frames_per_batch: int, batches: int, windows: int, num_samples: int, interval: int
+) -> None:
     from torchrl_egrpo.data.datasets import load_observations
 
     try:
@@ -185,13 +201,22 @@ def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: i
     cfg = LowLevelConfig(hidden=256, depth=2)
     guided = TransformedEnv(
         make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0),
-        Compose(SubgoalTransform(stage.policy, subgoal_interval=interval), ExplorationRewardTransform(stage.value_loss.frozen_value())),
+        Compose(
+            SubgoalTransform(stage.policy, subgoal_interval=interval),
+            ExplorationRewardTransform(stage.value_loss.frozen_value()),
+        ),
     )
     plain = make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0)
     actor = make_low_level_networks(4, 2, SPEC, cfg)[0]
     actor_final_goal = make_low_level_networks(4, 2, SPEC, cfg, goal_key="desired_goal")[0]
     collectors = {
-        "Collector, no transforms": Collector(plain, actor_final_goal, frames_per_batch=frames_per_batch, total_frames=-1, auto_register_policy_transforms=False),
+        "Collector, no transforms": Collector(
+            plain,
+            actor_final_goal,
+            frames_per_batch=frames_per_batch,
+            total_frames=-1,
+            auto_register_policy_transforms=False,
+        ),
         "Collector + SubgoalTransform + ExplorationRewardTransform": Collector(
             guided, actor, frames_per_batch=frames_per_batch, total_frames=-1, auto_register_policy_transforms=False
         ),
@@ -199,7 +224,9 @@ def bench_collect(num_envs: int, frames_per_batch: int, batches: int, windows: i
     iters = {k: iter(c) for k, c in collectors.items()}
     med = interleaved_rates({k: (lambda it=it: next(it)) for k, it in iters.items()}, batches, windows)
     sub = guided.transform[0]
-    print(f"# collection: {num_envs} batched PointMaze UMaze envs (SerialEnv), {frames_per_batch} frames per batch, pi_h M={num_samples} every {interval} steps; {_machine()}")
+    print(
+        f"# collection: {num_envs} batched PointMaze UMaze envs (SerialEnv), {frames_per_batch} frames per batch, pi_h M={num_samples} every {interval} steps; {_machine()}"
+    )
     print("| variant | env steps/s | ratio to no transforms |")
     print("| --- | --- | --- |")
     base = med["Collector, no transforms"]

@@ -1,6 +1,6 @@
 """Success rate vs env steps of several egrpo-train runs in one figure.
 
-    python benchmarks/plot_runs.py runs/train/pointmaze_*__egrpo__cpu__seed0 --out docs/online_curves.png
+python benchmarks/plot_runs.py runs/train/pointmaze_*__egrpo__cpu__seed0 --out docs/online_curves.png
 """
 
 from __future__ import annotations
@@ -23,7 +23,9 @@ def main() -> None:
     fig, ax = plt.subplots(figsize=(6, 3.5))
     for run in args.runs:
         metrics = pd.read_csv(run / "metrics.csv")
-        ax.plot(metrics["env_steps"], metrics["success_rate"], marker="o", label=" ".join(run.name.split("__")[::3]))  # benchmark and seed
+        ax.plot(
+            metrics["env_steps"], metrics["success_rate"], marker="o", label=" ".join(run.name.split("__")[::3])
+        )  # benchmark and seed
     ax.set(xlabel="env steps", ylabel="success rate (evaluation tasks)", ylim=(-0.03, 1.03))
     ax.grid(alpha=0.3)
     ax.legend()

@@ -9,12 +9,17 @@
     # keep the finished runs' results (config, metrics, summary: a few kB each) in the repository
     python benchmarks/sample_efficiency.py archive --benchmark pointmaze_medium
 
-``run`` launches ``egrpo-train -m benchmark=<b> preset=<p> seed=<seeds> algo=<algos>``
-with Hydra's basic launcher: one job after another in one process, each job
-using both cores (torch's intra-op threads), which is what a 2-core machine
-can do (two concurrent trainings only slow each other down). Every job
-writes to its own ``runs/train/<benchmark>__<algo>__<preset>__seed<s>`` and
-a finished job is skipped when the sweep is run again. The order is seed
+``run`` launches ``egrpo-train -m benchmark=<b> preset=<p> seed=<seeds> algo=<algos>``.
+With ``--jobs 1`` (default) that is Hydra's basic launcher: one job after
+another in one process, each using every core through torch's intra-op
+threads. ``--jobs N`` uses Hydra's joblib launcher instead: N jobs at once,
+each with ``cpu_count // N`` threads. On our 2-core machine ``--jobs 2`` does
+1.75x the work of ``--jobs 1`` (two one-thread offline stages: 885 + 868
+updates in 45 s, against 939 for one two-thread stage), because these small
+networks do not keep two threads busy. Jobs that share a dataset or an offline
+stage (``--pretrain-seed``) wait on a file lock while one of them makes it.
+Every job writes to its own ``runs/train/<benchmark>__<algo>__<preset>__seed<s>``
+and a finished job is skipped when the sweep is run again. The order is seed
 first, so an interrupted sweep has whole seeds of every algorithm.
 
 On a cluster, the same sweep runs with Hydra's submitit launcher (one SLURM
@@ -39,6 +44,7 @@ last sitting stopped, on any machine.
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import subprocess
 import sys
@@ -66,6 +72,13 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
+def _positive(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"--jobs must be at least 1, got {value}")
+    return value
+
+
 def sweep_command(args) -> list[str]:
     exe = shutil.which("egrpo-train") or str(Path(sys.executable).with_name("egrpo-train"))
     cmd = [
@@ -81,9 +94,22 @@ def sweep_command(args) -> list[str]:
         cmd.append(f"pretrain_seed={args.pretrain_seed}")
     if args.tag:
         cmd.append(f"tag={args.tag}")
-    if args.launcher != "basic":
-        cmd.append(f"hydra/launcher={args.launcher}")
+    launcher = "joblib" if args.jobs > 1 and args.launcher == "basic" else args.launcher
+    if launcher != "basic":
+        cmd.append(f"hydra/launcher={launcher}")
+    if launcher == "joblib":
+        cmd.append(f"hydra.launcher.n_jobs={args.jobs}")
     return cmd + list(args.overrides)
+
+
+def sweep_env(args) -> dict[str, str]:
+    """The sweep's environment: with ``--jobs N``, each job gets ``cpu_count // N`` torch threads."""
+    env = dict(os.environ)
+    if args.jobs > 1:
+        threads = str(max(1, (os.cpu_count() or 1) // args.jobs))
+        for var in ("OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+            env.setdefault(var, threads)
+    return env
 
 
 def labels(args) -> list[str]:
@@ -92,7 +118,10 @@ def labels(args) -> list[str]:
 
 
 def status(args) -> dict[str, list[tuple[str, int]]]:
-    runs = {(r.algo, r.seed): r for r in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, complete_only=False)}
+    runs = {
+        (r.algo, r.seed): r
+        for r in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, complete_only=False)
+    }
     out: dict[str, list[tuple[str, int]]] = {"complete": [], "partial": [], "missing": []}
     for seed in args.seeds:
         for algo in labels(args):
@@ -125,7 +154,9 @@ def restore(args) -> list[Path]:
     if not args.archive.is_dir():
         return []
     restored = []
-    for run in load_runs(args.archive, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds):
+    for run in load_runs(
+        args.archive, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds
+    ):
         dest = args.root / run.path.name
         if dest.exists():
             continue
@@ -175,15 +206,22 @@ def main(argv=None):
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
     p.add_argument("--pretrain-seed", type=int, default=None, help="share one offline stage across seeds (see README)")
     p.add_argument("--tag", default="", help="a variant's label (e.g. _k25 with -- subgoal.interval=25)")
-    p.add_argument("--launcher", default="basic", help="Hydra launcher: basic | submitit_slurm | submitit_local | ray")
+    p.add_argument(
+        "--launcher", default="basic", help="Hydra launcher: basic | joblib | submitit_slurm | submitit_local | ray"
+    )
+    p.add_argument("--jobs", type=_positive, default=1, help="jobs at once on this machine (Hydra's joblib launcher)")
     p.add_argument("--root", type=Path, default=Path("runs/train"))
     p.add_argument("--out", type=Path, default=RESULTS)
     p.add_argument("--archive", type=Path, default=ARCHIVE, help="committed copies of finished runs")
     p.add_argument("--threshold", type=float, default=0.5)
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
     p.add_argument("--dry-run", action="store_true", help="print the sweep command only")
-    p.add_argument("overrides", nargs="*", help="extra Hydra overrides for every run (after --)")
-    args = p.parse_args(argv)
+    p.epilog = "Hydra overrides for every run go after --: ... run -- online.eval_episodes=50"
+    # Split at "--" by hand: argparse gives a trailing nargs="*" positional nothing once options follow the command.
+    argv = list(sys.argv[1:] if argv is None else argv)
+    overrides = argv[argv.index("--") + 1 :] if "--" in argv else []
+    args = p.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
+    args.overrides = overrides
     if args.command == "archive":
         archive(args)
         return
@@ -193,7 +231,9 @@ def main(argv=None):
         cmd = sweep_command(args)
         print(" ".join(cmd))
         if not args.dry_run:
-            subprocess.run(cmd, check=False)  # a failed job must not hide the others: status says what is missing
+            subprocess.run(
+                cmd, check=False, env=sweep_env(args)
+            )  # a failed job must not hide the others: status says what is missing
             status(args)
     elif args.command == "status":
         status(args)

@@ -115,16 +115,21 @@ def _stage(benchmark: str) -> OfflineStage:
     from pretrain_throughput import synthetic_maze_data
 
     return OfflineStage.build(
-        synthetic_maze_data(20_000), ValueConfig(hidden=256, depth=3, obs_dims=[0, 1]),
+        synthetic_maze_data(20_000),
+        ValueConfig(hidden=256, depth=3, obs_dims=[0, 1]),
         PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1], num_samples=32),
-        batch_size=64, success_threshold=0.5, seed=0,
+        batch_size=64,
+        success_threshold=0.5,
+        seed=0,
     )  # fmt: skip  (random weights: only the time matters)
 
 
 class PlainCollect:
     """gymnasium SyncVectorEnv + the same pi_h sampler / V / actor MLP called on tensors."""
 
-    def __init__(self, benchmark: str, num_envs: int, stage: OfflineStage | None, subgoal: bool, guide: bool, actor_mlp):
+    def __init__(
+        self, benchmark: str, num_envs: int, stage: OfflineStage | None, subgoal: bool, guide: bool, actor_mlp
+    ):
         import gymnasium_robotics  # noqa: F401
 
         layout = benchmark_layout(benchmark)
@@ -132,7 +137,9 @@ class PlainCollect:
 
         def make(i):
             return lambda: MazeTaskWrapper(
-                gym.make(env_id, maze_map=layout.maze_map, continuing_task=False, reset_target=False, max_episode_steps=steps),
+                gym.make(
+                    env_id, maze_map=layout.maze_map, continuing_task=False, reset_target=False, max_episode_steps=steps
+                ),
                 list(layout.eval_tasks),
                 i,
             )
@@ -158,7 +165,12 @@ class PlainCollect:
 def bench_collect(benchmark: str, num_envs: int, frames: int, batches: int, windows: int) -> dict[str, float]:
     stage = _stage(benchmark)
     cfg = LowLevelConfig(hidden=256, depth=2)
-    kinds = {"subgoal + r_g": (True, True), "final goal + r_g": (False, True), "subgoal": (True, False), "final goal": (False, False)}
+    kinds = {
+        "subgoal + r_g": (True, True),
+        "final goal + r_g": (False, True),
+        "subgoal": (True, False),
+        "final goal": (False, False),
+    }
     variants, collectors = {}, []
     for kind, (subgoal, guide) in kinds.items():
         transforms = [SubgoalTransform(stage.policy if subgoal else final_goal_policy())]

@@ -24,7 +24,7 @@ from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.data.corruptions import apply_corruptions
-from torchrl_egrpo.data.datasets import dataset_exists, load_transitions
+from torchrl_egrpo.data.datasets import dataset_exists, dataset_lock, load_transitions
 from torchrl_egrpo.data.pointmaze import make_pointmaze_env
 from torchrl_egrpo.diagnostics import plot_offline_diagnostics, subgoal_quality, value_spearman
 from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, PolicyConfig, ValueConfig
@@ -52,7 +52,9 @@ def _identity(config: dict, key: str):
     return value
 
 
-def _check_same_run(run_dir: Path, stored: dict, config: dict, identity=_RUN_IDENTITY, dir_key: str = "run_dir") -> None:
+def _check_same_run(
+    run_dir: Path, stored: dict, config: dict, identity=_RUN_IDENTITY, dir_key: str = "run_dir"
+) -> None:
     changed = [k for k in identity if k in stored and _identity(stored, k) != _identity(config, k)]
     if stored.get("pretrain", {}).get("batch_size") not in (None, config["pretrain"]["batch_size"]):
         changed.append("pretrain.batch_size")
@@ -82,9 +84,10 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
     """
     gen = data_recipe.data_config(cfg)
     layout = gen.layout()
-    if not dataset_exists(cfg.dataset.id):
-        print(f"Dataset {cfg.dataset.id} not found: generating it first.")
-        data_recipe.run(cfg, out_dir=None)
+    with dataset_lock(cfg.dataset.id):  # a parallel job generating it: wait, then load it
+        if not dataset_exists(cfg.dataset.id):
+            print(f"Dataset {cfg.dataset.id} not found: generating it first.")
+            data_recipe.run(cfg, out_dir=None)
     env = make_pointmaze_env(layout, gen.episode_length, gen.env_id)
     td = load_transitions(cfg.dataset.id, with_actions=with_actions, expected_dims=env.observation_space)
     env.close()

@@ -46,6 +46,7 @@ from types import SimpleNamespace
 
 import hydra
 import torch
+from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
@@ -66,9 +67,14 @@ from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, atomic_save
 from . import pretrain as pretrain_recipe
 
 ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore")
-_PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = ("none", "observations", "transitions"), ("subgoal", "final"), ("sac", "gcsl"), (
-    "next_state",
-    "state_action",
+_PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = (
+    ("none", "observations", "transitions"),
+    ("subgoal", "final"),
+    ("sac", "gcsl"),
+    (
+        "next_state",
+        "state_action",
+    ),
 )
 METRICS = "metrics.csv"
 # online settings that may change between sittings of one run (the budget grows; evaluation / checkpoint cadence)
@@ -99,15 +105,18 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     run_dir = Path(cfg.run_dir)
     if dataset_exists(cfg.dataset.id):
         check_dataset_maze(cfg)  # before any training on it
-    state = None
-    if (run_dir / CHECKPOINT).exists():
-        state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
-        pretrain_recipe._check_same_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
-    done = int(state["step"]) if state is not None else 0
-    if done < int(cfg.pretrain.updates):
-        print(f"Offline stage {run_dir}: {done}/{cfg.pretrain.updates} updates, training it first.")
-        pretrain_recipe.run(cfg)
-        state = None  # a new checkpoint now
+    run_dir.parent.mkdir(parents=True, exist_ok=True)
+    # Parallel sweep jobs share one offline stage (pretrain_seed): one trains it, the others wait for it.
+    with FileLock(str(run_dir) + ".lock"):
+        state = None
+        if (run_dir / CHECKPOINT).exists():
+            state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+            pretrain_recipe._check_same_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
+        done = int(state["step"]) if state is not None else 0
+        if done < int(cfg.pretrain.updates):
+            print(f"Offline stage {run_dir}: {done}/{cfg.pretrain.updates} updates, training it first.")
+            pretrain_recipe.run(cfg)
+            state = None  # a new checkpoint now
     td, layout = pretrain_recipe.load_dataset(cfg)
     stage = pretrain_recipe.build_stage(cfg, td)
     if state is None:
@@ -262,7 +271,9 @@ def _check_config(cfg: DictConfig) -> None:
     if (a.goal == "subgoal" or a.guidance) and a.prior != "observations":
         raise ValueError("pi_h's subgoals and the guiding critic need the offline stage: algo.prior=observations")
     if not 0 <= float(a.prior_ratio) < 1 or (float(a.prior_ratio) > 0) != (a.prior == "transitions"):
-        raise ValueError(f"algo.prior_ratio must be in (0, 1) with prior=transitions and 0 otherwise, got {a.prior_ratio}")
+        raise ValueError(
+            f"algo.prior_ratio must be in (0, 1) with prior=transitions and 0 otherwise, got {a.prior_ratio}"
+        )
     if float(a.rnd_coef) < 0 or (a.learner == "gcsl" and float(a.rnd_coef) > 0):
         raise ValueError(f"algo.rnd_coef must be >= 0 (and 0 for the gcsl learner), got {a.rnd_coef}")
     if a.learner == "gcsl" and (a.prior == "transitions" or a.guidance):
@@ -287,7 +298,9 @@ def _check_config(cfg: DictConfig) -> None:
         if int(o[key]) < 1:
             raise ValueError(f"online.{key} must be >= 1, got {o[key]}")
     if int(o.frames_per_batch) % int(o.num_envs):
-        raise ValueError(f"online.frames_per_batch ({o.frames_per_batch}) must be a multiple of num_envs ({o.num_envs})")
+        raise ValueError(
+            f"online.frames_per_batch ({o.frames_per_batch}) must be a multiple of num_envs ({o.num_envs})"
+        )
     if not float(o.utd) > 0:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
 
@@ -328,7 +341,11 @@ def run_identity(config: dict) -> dict:
         }
     subgoal = config.get("subgoal") or {}
     ident["subgoal"] = {
-        **({"interval": subgoal.get("interval"), "num_samples": subgoal.get("num_samples")} if algo.get("goal") == "subgoal" else {}),
+        **(
+            {"interval": subgoal.get("interval"), "num_samples": subgoal.get("num_samples")}
+            if algo.get("goal") == "subgoal"
+            else {}
+        ),
         **({"eta": subgoal.get("eta")} if algo.get("guidance") else {}),
     }
     return ident
@@ -412,7 +429,9 @@ def run(cfg: DictConfig) -> dict:
 
     done = _complete_summary(train_dir, config)
     if done is not None:
-        print(f"{train_dir} is complete ({done['env_steps']} env steps, final success {done['final_success_rate']:.2f}): skipped.")
+        print(
+            f"{train_dir} is complete ({done['env_steps']} env steps, final success {done['final_success_rate']:.2f}): skipped."
+        )
         return done
     stage, layout = prior_stage(cfg)
     torch.manual_seed(seed)
@@ -452,7 +471,11 @@ def run(cfg: DictConfig) -> dict:
         rows = _read_metrics(train_dir / METRICS, env_steps)
         print(f"Resuming {train_dir} at {env_steps} env steps ({len(buffer)} transitions in the buffer).")
     # absolute directories, so load_run works from any working directory (e.g. a notebook's)
-    saved = {**config, "run_dir": str(Path(offline_config(cfg).run_dir).resolve()), "train_dir": str(train_dir.resolve())}
+    saved = {
+        **config,
+        "run_dir": str(Path(offline_config(cfg).run_dir).resolve()),
+        "train_dir": str(train_dir.resolve()),
+    }
     (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
     logger = pretrain_recipe._logger(cfg.logger, train_dir)
 

@@ -1,6 +1,7 @@
 """Aggregation across seeds: IQM, stratified bootstrap CIs, steps to a threshold, the harness."""
 
 import math
+import subprocess
 import sys
 from pathlib import Path
 
@@ -86,7 +87,9 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
     assert e["median_steps_to_0.5"] == math.inf  # 3 of 5 never reach it
     assert s["final_mean"] == 0 and (s["final_mean_ci_low"], s["final_mean_ci_high"]) == (0.0, 0.0)
     assert math.isnan(e["final_train_success"])  # these fake runs do not log it
-    assert e["auc_mean"] == pytest.approx(0.22) and e["auc_ci_low"] < 0.22 < e["auc_ci_high"]  # each curve's is final / 2
+    assert (
+        e["auc_mean"] == pytest.approx(0.22) and e["auc_ci_low"] < 0.22 < e["auc_ci_high"]
+    )  # each curve's is final / 2
     curves = aggregate_curves(runs, reps=200)
     egrpo = [r for r in curves if r["algo"] == "egrpo"]
     assert [r["env_steps"] for r in egrpo] == [0, 5000, 10000]
@@ -98,7 +101,7 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
 def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     args = sample_efficiency.main.__globals__["argparse"].Namespace(
         benchmark="pointmaze_medium", preset="cpu", seeds=[0, 1], algos=["egrpo", "sac"],
-        pretrain_seed=0, launcher="basic", tag="_k25", overrides=["subgoal.interval=25"],
+        pretrain_seed=0, launcher="basic", jobs=1, tag="_k25", overrides=["subgoal.interval=25"],
     )  # fmt: skip
     cmd = sample_efficiency.sweep_command(args)
     assert cmd[1] == "-m" and cmd.index("seed=0,1") < cmd.index("algo=egrpo,sac")
@@ -110,7 +113,9 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     sample_efficiency.main(["status", "--root", str(sweep), "--seeds", "0-4,9", "--algos", "egrpo,sac", *none])
     printed = capsys.readouterr().out
     assert "partial     1  sac/9" in printed and "missing     1  egrpo/9" in printed
-    sample_efficiency.main(["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac", *none])
+    sample_efficiency.main(
+        ["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac", *none]
+    )
     table = capsys.readouterr().out
     assert "| egrpo | 5 | 0.44 [" in table and "| 0.22 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
     for name in ("__curves.csv", "__summary.csv", ".png"):
@@ -119,15 +124,47 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
 
 def test_archive_keeps_finished_runs_and_restores_them_on_a_fresh_machine(sweep, tmp_path, capsys):
     archive, fresh = tmp_path / "archive", tmp_path / "fresh"
-    sample_efficiency.main(["archive", "--root", str(sweep), "--archive", str(archive), "--seeds", "0-4,9", "--algos", "egrpo,sac"])
+    sample_efficiency.main(
+        ["archive", "--root", str(sweep), "--archive", str(archive), "--seeds", "0-4,9", "--algos", "egrpo,sac"]
+    )
     kept = sorted(p.name for p in archive.iterdir())
     assert len(kept) == 10 and "pointmaze_medium__sac__cpu__seed9" not in kept  # the partial run stays behind
     assert sorted(p.name for p in (archive / kept[0]).iterdir()) == ["config.yaml", "metrics.csv", "summary.json"]
     (fresh / "pointmaze_medium__egrpo__cpu__seed0").mkdir(parents=True)  # a run already here is not overwritten
-    sample_efficiency.main(["status", "--root", str(fresh), "--archive", str(archive), "--seeds", "0-4", "--algos", "egrpo,sac"])
+    sample_efficiency.main(
+        ["status", "--root", str(fresh), "--archive", str(archive), "--seeds", "0-4", "--algos", "egrpo,sac"]
+    )
     printed = capsys.readouterr().out
     assert "restored 9 finished runs" in printed and "complete    9" in printed and "missing     1  egrpo/0" in printed
     assert not any((fresh / "pointmaze_medium__egrpo__cpu__seed0").iterdir())
+
+
+def test_the_archive_is_committed_not_ignored():
+    """The archive only helps if git keeps it (a ``runs/`` ignore rule once swallowed it)."""
+    repo = Path(sample_efficiency.__file__).resolve().parents[1]
+    if not (repo / ".git").exists():
+        pytest.skip("not a git checkout")
+    probe = (
+        sample_efficiency.ARCHIVE.resolve().relative_to(repo) / "pointmaze_medium__egrpo__cpu__seed0" / "metrics.csv"
+    )
+    out = subprocess.run(["git", "check-ignore", "-q", str(probe)], cwd=repo)
+    assert out.returncode == 1, f"{probe} is git-ignored: archived runs would never be committed"
+
+
+def test_jobs_use_the_joblib_launcher_with_the_cores_split(monkeypatch):
+    args = sample_efficiency.main.__globals__["argparse"].Namespace(
+        benchmark="pointmaze_medium", preset="cpu", seeds=[0], algos=["sac"], pretrain_seed=None,
+        launcher="basic", jobs=2, tag="", overrides=[],
+    )  # fmt: skip
+    cmd = sample_efficiency.sweep_command(args)
+    assert "hydra/launcher=joblib" in cmd and "hydra.launcher.n_jobs=2" in cmd
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    monkeypatch.setattr(sample_efficiency.os, "cpu_count", lambda: 8)
+    assert sample_efficiency.sweep_env(args)["OMP_NUM_THREADS"] == "4"
+    args.jobs = 1
+    assert "hydra/launcher=joblib" not in sample_efficiency.sweep_command(args)
+    with pytest.raises(SystemExit):
+        sample_efficiency.main(["status", "--jobs", "0"])
 
 
 def test_train_success_is_read_where_logged(tmp_path):

@@ -81,7 +81,12 @@ def test_online_learner_without_guide_is_plain_sac_and_bonus_goes_to_optimistic_
     assert any(not torch.equal(a, b) for a, b in zip(before, rnd.predictor.parameters()))
     state = learner.state_dict()
     assert "rnd" in state
-    fresh = OnlineLearner(*make_low_level_networks(4, 2, SPEC, CFG)[:2], None, CFG, rnd=RNDBonus(["observation", "action"], [4, 2], coef=0.5))
+    fresh = OnlineLearner(
+        *make_low_level_networks(4, 2, SPEC, CFG)[:2],
+        None,
+        CFG,
+        rnd=RNDBonus(["observation", "action"], [4, 2], coef=0.5),
+    )
     fresh.load_state_dict(state)
     assert fresh.updates == 1
     assert torch.equal(fresh.rnd.error_stats.count, rnd.error_stats.count)

@@ -21,7 +21,9 @@ def test_readme_compose_example_runs(tmp_path, minari_root, umaze_tiny):
     script = tmp_path / "compose.py"
     script.write_text(_readme_block("Compose your own recipe"))
     env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
-    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path)
+    out = subprocess.run(
+        [sys.executable, str(script)], capture_output=True, text=True, env=env, timeout=600, cwd=tmp_path
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     stored, updates = re.search(r"(\d+) transitions stored, (\d+) updates", out.stdout).groups()
     assert int(stored) > 0 and int(updates) > 0
@@ -34,7 +36,9 @@ def tiny_run(tmp_path_factory, minari_root):
         sys.executable, "-m", "egrpo_recipes.train", "benchmark=pointmaze_umaze", "preset=tiny",
         f"run_dir={tmp / 'pretrain'}", f"train_dir={tmp / 'train'}", "progress=false", "online.env_steps=320",
     ]  # fmt: skip
-    out = subprocess.run(cmd, capture_output=True, text=True, env={**os.environ, "MINARI_DATASETS_PATH": minari_root}, timeout=600)
+    out = subprocess.run(
+        cmd, capture_output=True, text=True, env={**os.environ, "MINARI_DATASETS_PATH": minari_root}, timeout=600
+    )
     assert out.returncode == 0, out.stderr[-3000:]
     return tmp / "train"
 
@@ -55,12 +59,19 @@ def _execute(name):
     from nbclient import NotebookClient
 
     nb = nbformat.read(ROOT / "notebooks" / name, as_version=4)
-    NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}).execute()
-    return [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})]
+    NotebookClient(
+        nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(ROOT / "notebooks")}}
+    ).execute()
+    return [
+        o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []) if "image/png" in o.get("data", {})
+    ]
 
 
 def test_notebooks_are_all_tested():
-    assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == ["01_pointmaze_walkthrough.ipynb", "02_sample_efficiency.ipynb"]
+    assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == [
+        "01_pointmaze_walkthrough.ipynb",
+        "02_sample_efficiency.ipynb",
+    ]
 
 
 def test_walkthrough_notebook_runs_on_a_tiny_run(tiny_run, monkeypatch):

@@ -67,7 +67,9 @@ def test_loss_outputs_and_the_guided_actor_objective():
     batch = _batch()
     with loss.guide_network_params.to_module(loss.guide_network):
         pred = loss.guide_network(batch.clone())["guide_value"].squeeze(-1)
-    assert loss.guide_loss(batch)[0].item() == pytest.approx((pred - batch["next", "guide_reward"].squeeze(-1)).pow(2).mean().item(), rel=1e-5)
+    assert loss.guide_loss(batch)[0].item() == pytest.approx(
+        (pred - batch["next", "guide_reward"].squeeze(-1)).pow(2).mean().item(), rel=1e-5
+    )
 
 
 def _grads(params):

@@ -40,8 +40,13 @@ def _episodes(lengths, env_of=None):
 @pytest.mark.parametrize("offsets", ["exponential", "future"])
 def test_relabelled_goals_rewards_and_dones(offsets):
     rb = HindsightReplayBuffer(
-        storage=LazyTensorStorage(1000), batch_size=4000, threshold=0.5, her_ratio=0.8, offsets=offsets,
-        offset_scale=3.0, generator=torch.Generator().manual_seed(0),
+        storage=LazyTensorStorage(1000),
+        batch_size=4000,
+        threshold=0.5,
+        her_ratio=0.8,
+        offsets=offsets,
+        offset_scale=3.0,
+        generator=torch.Generator().manual_seed(0),
     )
     for ep in _episodes([8, 9, 7]):
         rb.extend(ep)
@@ -65,12 +70,20 @@ def test_relabelled_goals_rewards_and_dones(offsets):
 
 
 def test_exponential_offsets_follow_their_distribution():
-    rb = HindsightReplayBuffer(storage=LazyTensorStorage(10), batch_size=1, threshold=0.5, offset_scale=5.0,
-                               zero_offset_prob=0.3, generator=torch.Generator().manual_seed(1))
+    rb = HindsightReplayBuffer(
+        storage=LazyTensorStorage(10),
+        batch_size=1,
+        threshold=0.5,
+        offset_scale=5.0,
+        zero_offset_prob=0.3,
+        generator=torch.Generator().manual_seed(1),
+    )
     n = 200_000
     idx = torch.zeros(n, dtype=torch.long)
     goal = rb._sample_goal_indices(idx, idx, torch.full((n,), 10**6), 10**6)
-    assert (goal == 0).float().mean().item() == pytest.approx(0.3 + 0.7 * (1 - torch.exp(torch.tensor(-0.2)).item()), abs=0.01)
+    assert (goal == 0).float().mean().item() == pytest.approx(
+        0.3 + 0.7 * (1 - torch.exp(torch.tensor(-0.2)).item()), abs=0.01
+    )
     # floor(Exp(5)) has mean 1 / (e^(1/5) - 1) ~ 4.52
     nonzero_mean = 0.7 * (1 / (torch.exp(torch.tensor(0.2)).item() - 1))
     assert goal.float().mean().item() == pytest.approx(nonzero_mean, rel=0.03)

@@ -147,7 +147,9 @@ def _config(*overrides):
     from omegaconf import OmegaConf
 
     with initialize_config_module("egrpo_recipes.conf", version_base="1.3"):
-        return OmegaConf.to_container(compose("train", overrides=["benchmark=pointmaze_umaze", "preset=tiny", *overrides]), resolve=True)
+        return OmegaConf.to_container(
+            compose("train", overrides=["benchmark=pointmaze_umaze", "preset=tiny", *overrides]), resolve=True
+        )
 
 
 def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
@@ -161,9 +163,34 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
     assert _changed(egrpo, _config("algo=egrpo", "pretrain_seed=0")) == []  # seed 0's own offline stage
     assert _changed(egrpo, _config("algo=egrpo", "pretrain_seed=3")) == ["offline"]
     # a baseline without prior data does not depend on the dataset, the offline stage or pi_h
-    assert _changed(sac, _config("algo=sac", "dataset.variant=play", "pretrain.updates=7", "subgoal.num_samples=2")) == []
+    assert (
+        _changed(sac, _config("algo=sac", "dataset.variant=play", "pretrain.updates=7", "subgoal.num_samples=2")) == []
+    )
     assert _changed(sac, _config("algo=sac_her")) == ["algo", "hindsight"]
     # runs written before the baselines stored algo = {name: egrpo}: the same run as algo=egrpo
     legacy = {**egrpo, "algo": {"name": "egrpo"}}
     legacy.pop("pretrain_seed")
     assert _changed(legacy, egrpo) == []
+
+
+def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
+    """``sample_efficiency.py run --jobs 2``: both jobs need the same (missing) dataset and offline stage;
+    the file locks let one make each while the other waits, and both runs finish on them."""
+    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "sample_efficiency.py")
+    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari")}
+    cmd = [
+        sys.executable, script, "run", "--benchmark", "pointmaze_umaze", "--preset", "tiny", "--seeds", "0",
+        "--algos", "egrpo,egrpo_no_guidance", "--pretrain-seed", "0", "--jobs", "2",
+        "--archive", str(tmp_path / "no_archive"), "--", "online.env_steps=320",
+    ]  # fmt: skip
+    out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=900)
+    log = out.stdout + out.stderr
+    assert out.returncode == 0, log[-3000:]
+    assert "complete    2  egrpo/0 egrpo_no_guidance/0" in out.stdout, log[-3000:]
+    for algo in ("egrpo", "egrpo_no_guidance"):
+        summary = json.loads(
+            (tmp_path / "runs" / "train" / f"pointmaze_umaze__{algo}__tiny__seed0" / "summary.json").read_text()
+        )
+        assert summary["env_steps"] == 320
+    assert log.count("not found: generating it first") == 1, log[-3000:]
+    assert log.count("training it first") == 1, log[-3000:]

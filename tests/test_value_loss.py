@@ -165,7 +165,9 @@ def test_observation_selection_ignores_other_entries():
 
 
 def test_frozen_value_matches_the_loss_heads_and_is_detached():
-    net = TensorDictModule(GoalValueNetwork(4, 2, hidden=16, depth=2), in_keys=["observation", "goal"], out_keys=["state_value"])
+    net = TensorDictModule(
+        GoalValueNetwork(4, 2, hidden=16, depth=2), in_keys=["observation", "goal"], out_keys=["state_value"]
+    )
     loss = GoalValueLoss(net)
     with torch.no_grad():  # make the two heads differ
         for p in loss.value_network_params.values(True, True):

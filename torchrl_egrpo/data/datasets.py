@@ -34,6 +34,7 @@ __all__ = [
     "DatasetNotFoundError",
     "dataset_path",
     "dataset_exists",
+    "dataset_lock",
     "egrpo_data_command",
     "save_minari_dataset",
     "read_generator_metadata",
@@ -68,6 +69,18 @@ def dataset_path(dataset_id: str) -> Path:
 
 def dataset_exists(dataset_id: str) -> bool:
     return (dataset_path(dataset_id) / "data" / "metadata.json").exists()
+
+
+def dataset_lock(dataset_id: str):
+    """An inter-process lock for generating ``dataset_id`` (parallel sweep jobs that lack the same dataset).
+
+    A ``filelock.FileLock`` (a torch dependency) beside the dataset's directory in the Minari store.
+    """
+    from filelock import FileLock
+
+    path = dataset_path(dataset_id)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    return FileLock(str(path) + ".lock")
 
 
 def egrpo_data_command(dataset_id: str) -> str | None:

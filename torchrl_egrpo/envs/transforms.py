@@ -182,7 +182,9 @@ class ExplorationRewardTransform(Transform):
         self.observation_key, self.subgoal_key, self.guide_reward_key = observation_key, subgoal_key, guide_reward_key
 
     @torch.no_grad()
-    def guide_reward(self, observation: torch.Tensor, next_observation: torch.Tensor, subgoal: torch.Tensor) -> torch.Tensor:
+    def guide_reward(
+        self, observation: torch.Tensor, next_observation: torch.Tensor, subgoal: torch.Tensor
+    ) -> torch.Tensor:
         """``[*batch, 1]`` r_g for one transition batch (both V calls in one batch)."""
         batch = observation.shape[:-1]
         flat = lambda x: x.reshape(-1, x.shape[-1])  # noqa: E731

@@ -115,7 +115,10 @@ class GuidedSACLoss(SACLoss):
     @property
     def guide_coef(self) -> float:
         return guide_coefficient(
-            int(self.num_updates), c_min=self.guide_coef_min, c_decay=self.guide_decay, constant=self.guide_coef_constant
+            int(self.num_updates),
+            c_min=self.guide_coef_min,
+            c_decay=self.guide_decay,
+            constant=self.guide_coef_constant,
         )
 
     def step_schedule(self) -> None:
@@ -153,8 +156,9 @@ class GuidedSACLoss(SACLoss):
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         weights = self._maybe_get_priority_weight(tensordict)
-        with set_exploration_type(ExplorationType.RANDOM), self.actor_network_params.to_module(
-            self.actor_network, preserve_module_state=False
+        with (
+            set_exploration_type(ExplorationType.RANDOM),
+            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
         ):
             dist = self.actor_network.get_dist(tensordict)
             action, log_prob = compute_rsample_log_prob(dist)
