@@ -194,3 +194,19 @@ def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
         assert summary["env_steps"] == 320
     assert log.count("not found: generating it first") == 1, log[-3000:]
     assert log.count("training it first") == 1, log[-3000:]
+
+
+def test_eval_modes_reevaluates_a_finished_run_both_ways(tmp_path, minari_root):
+    out = _run(tmp_path, minari_root, "online.env_steps=320")
+    assert out.returncode == 0, out.stderr[-3000:]
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    import eval_modes
+
+    rows = eval_modes.main([str(tmp_path / "train"), "--episodes", "6", "--out", str(tmp_path / "modes.csv")])
+    assert [r["mode"] for r in rows] == ["deterministic", "stochastic"]
+    for r in rows:
+        assert r["episodes"] == 6 and r["env_steps"] == 320
+        assert 0.0 <= r["ci_low"] <= r["success_rate"] <= r["ci_high"] <= 1.0
+    assert len(_rows(tmp_path / "modes.csv")) == 2
+    with pytest.raises(SystemExit):
+        eval_modes.main([str(tmp_path / "train"), "--episodes", "0"])

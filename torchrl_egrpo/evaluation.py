@@ -9,8 +9,13 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 
 @torch.no_grad()
-def evaluate_success(env: EnvBase, policy, max_steps: int) -> tuple[dict, TensorDictBase]:
-    """Run one episode in each of ``env``'s batched copies with deterministic actions.
+def evaluate_success(
+    env: EnvBase, policy, max_steps: int, exploration: ExplorationType = ExplorationType.DETERMINISTIC
+) -> tuple[dict, TensorDictBase]:
+    """Run one episode in each of ``env``'s batched copies, with deterministic actions by default.
+
+    ``exploration=ExplorationType.RANDOM`` samples the policy's actions instead
+    (the stochastic policy that collects the training episodes).
 
     Success is the env's own ``success`` flag on the *final* goal at any step
     of the first episode (the maze envs terminate on success). Returns the
@@ -18,7 +23,7 @@ def evaluate_success(env: EnvBase, policy, max_steps: int) -> tuple[dict, Tensor
     rollout ``[num_envs, max_steps]`` (only the first episode of each copy is
     meaningful after its first ``done``).
     """
-    with set_exploration_type(ExplorationType.DETERMINISTIC):
+    with set_exploration_type(exploration):
         rollout = env.rollout(max_steps, policy, break_when_any_done=False, auto_cast_to_device=False)
     if rollout.ndim == 1:
         rollout = rollout.unsqueeze(0)

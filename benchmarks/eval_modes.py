@@ -1,0 +1,94 @@
+"""Re-evaluate finished egrpo-train runs: deterministic (the benchmark's protocol) against stochastic actions.
+
+    python benchmarks/eval_modes.py runs/train/pointmaze_medium__egrpo__cpu__seed*/ --episodes 50
+
+The recipe evaluates the final policy with 10 deterministic episodes (the
+policy's mean action) every ``online.eval_every`` env steps. This script loads
+each run's last checkpoint (``egrpo_recipes.train.load_run``) and measures the
+same policy on ``--episodes`` episodes (the benchmark's tasks in turn, as in
+training) twice: with deterministic actions and with the stochastic policy that
+collected the training episodes. A gap between the two says whether a low
+evaluation is the mean action's fault or the policy's. Writes a CSV (one row per
+run and mode) and prints a table with 95% bootstrap CIs over episodes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+from pathlib import Path
+
+import numpy as np
+import torch
+from egrpo_recipes.train import load_run
+from torchrl.envs.utils import ExplorationType
+from tqdm.auto import tqdm
+
+from torchrl_egrpo.analysis import mean, stratified_bootstrap_ci
+from torchrl_egrpo.evaluation import evaluate_success
+
+MODES = {"deterministic": ExplorationType.DETERMINISTIC, "stochastic": ExplorationType.RANDOM}
+
+
+def episode_successes(env, policy, max_steps: int, exploration: ExplorationType) -> np.ndarray:
+    """``[num_envs]`` 0/1: whether each copy's first episode reached its goal."""
+    _, rollout = evaluate_success(env, policy, max_steps, exploration=exploration)
+    done = rollout.get(("next", "done")).squeeze(-1)
+    success = rollout.get(("next", "success")).squeeze(-1)
+    first = (done.long().cumsum(-1) - done.long()) == 0
+    return (success & first).any(-1).float().numpy()
+
+
+def evaluate_run(path: Path, episodes: int, seed: int) -> list[dict]:
+    run = load_run(path)
+    rows = []
+    for name, mode in MODES.items():
+        torch.manual_seed(seed)
+        env = run.make_env(num_envs=episodes, seed=seed)
+        ok = episode_successes(env, run.learner.actor, run.max_episode_steps, mode)
+        env.close(raise_if_closed=False)
+        low, high = stratified_bootstrap_ci(ok, mean)
+        rows.append(
+            {
+                "run": path.name,
+                "algo": run.cfg.algo.name,
+                "seed": int(run.cfg.seed),
+                "env_steps": int(run.metrics[-1]["env_steps"]) if run.metrics else 0,
+                "mode": name,
+                "episodes": len(ok),
+                "success_rate": float(ok.mean()),
+                "ci_low": low,
+                "ci_high": high,
+            }
+        )
+    return rows
+
+
+def main(argv=None) -> list[dict]:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("runs", nargs="+", type=Path, help="egrpo-train run directories (with checkpoint.pt)")
+    p.add_argument("--episodes", type=int, default=50, help="episodes per run and mode (tasks in turn)")
+    p.add_argument("--seed", type=int, default=20_000, help="env and sampling seed (not the training's eval seed)")
+    p.add_argument("--out", type=Path, default=Path("benchmarks/results/eval_modes.csv"))
+    args = p.parse_args(argv)
+    if args.episodes < 1:
+        p.error(f"--episodes must be at least 1, got {args.episodes}")
+    rows = []
+    for path in tqdm(args.runs, desc="runs"):
+        rows += evaluate_run(path, args.episodes, args.seed)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    with open(args.out, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    print("| run | env steps | deterministic [95% CI] | stochastic [95% CI] |")
+    print("| --- | --- | --- | --- |")
+    for det, sto in zip(rows[::2], rows[1::2], strict=True):
+        cell = lambda r: f"{r['success_rate']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"  # noqa: E731
+        print(f"| {det['run']} | {det['env_steps']:,} | {cell(det)} | {cell(sto)} |")
+    print(f"wrote {args.out}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
