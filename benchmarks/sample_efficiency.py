@@ -193,8 +193,22 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
             f"| {r['auc_mean']:.2f} [{r['auc_ci_low']:.2f}, {r['auc_ci_high']:.2f}] "
             f"| {r[f'reached_{args.threshold}']}/{r['seeds']} | {steps} | {r['final_train_success']:.2f} |"
         )
+    print_per_seed(runs)
     print(f"wrote {stem}__curves.csv, {stem}__summary.csv, {stem}.png")
     return curves, summary
+
+
+def print_per_seed(runs) -> None:
+    """Markdown: each seed's evaluation curve (success at every evaluation), one row per algo."""
+    seeds = sorted({r.seed for r in runs})
+    by = {(r.algo, r.seed): r for r in runs}
+    algos = list(dict.fromkeys(r.algo for r in runs))
+    print("\nPer seed, success at each evaluation:\n")
+    print("| algo | " + " | ".join(f"seed {s}" for s in seeds) + " |")
+    print("| --- |" + " --- |" * len(seeds))
+    for algo in algos:
+        cells = [" / ".join(f"{x:.1f}" for x in by[(algo, s)].success) if (algo, s) in by else "" for s in seeds]
+        print(f"| {algo} | " + " | ".join(cells) + " |")
 
 
 def main(argv=None):

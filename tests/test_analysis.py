@@ -118,6 +118,7 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     )
     table = capsys.readouterr().out
     assert "| egrpo | 5 | 0.44 [" in table and "| 0.22 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
+    assert "| egrpo | 0.0 / 0.0 / 0.0 | 0.0 / 0.1 / 0.2 |" in table  # per seed: seeds 0 and 1's curves
     for name in ("__curves.csv", "__summary.csv", ".png"):
         assert (out / f"pointmaze_medium__cpu{name}").exists()
 
