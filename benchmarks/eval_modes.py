@@ -36,7 +36,7 @@ def episode_successes(env, policy, max_steps: int, exploration: ExplorationType)
     done = rollout.get(("next", "done")).squeeze(-1)
     success = rollout.get(("next", "success")).squeeze(-1)
     first = (done.long().cumsum(-1) - done.long()) == 0
-    return (success & first).any(-1).float().numpy()
+    return (success & first).any(-1).numpy().astype(np.float64)  # k / n exactly in the CSV
 
 
 def evaluate_run(path: Path, episodes: int, seed: int) -> list[dict]:
@@ -69,7 +69,9 @@ def main(argv=None) -> list[dict]:
     p.add_argument("runs", nargs="+", type=Path, help="egrpo-train run directories (with checkpoint.pt)")
     p.add_argument("--episodes", type=int, default=50, help="episodes per run and mode (tasks in turn)")
     p.add_argument("--seed", type=int, default=20_000, help="env and sampling seed (not the training's eval seed)")
-    p.add_argument("--out", type=Path, default=Path("benchmarks/results/eval_modes.csv"))
+    p.add_argument(
+        "--out", type=Path, default=Path("benchmarks/results/eval_modes.csv"), help="CSV (one row per run and mode)"
+    )
     args = p.parse_args(argv)
     if args.episodes < 1:
         p.error(f"--episodes must be at least 1, got {args.episodes}")
