@@ -30,22 +30,14 @@ from torchrl_egrpo.evaluation import evaluate_success
 MODES = {"deterministic": ExplorationType.DETERMINISTIC, "stochastic": ExplorationType.RANDOM}
 
 
-def episode_successes(env, policy, max_steps: int, exploration: ExplorationType) -> np.ndarray:
-    """``[num_envs]`` 0/1: whether each copy's first episode reached its goal."""
-    _, rollout = evaluate_success(env, policy, max_steps, exploration=exploration)
-    done = rollout.get(("next", "done")).squeeze(-1)
-    success = rollout.get(("next", "success")).squeeze(-1)
-    first = (done.long().cumsum(-1) - done.long()) == 0
-    return (success & first).any(-1).numpy().astype(np.float64)  # k / n exactly in the CSV
-
-
 def evaluate_run(path: Path, episodes: int, seed: int) -> list[dict]:
     run = load_run(path)
     rows = []
     for name, mode in MODES.items():
         torch.manual_seed(seed)
         env = run.make_env(num_envs=episodes, seed=seed)
-        ok = episode_successes(env, run.learner.actor, run.max_episode_steps, mode)
+        m, _ = evaluate_success(env, run.learner.actor, run.max_episode_steps, exploration=mode)
+        ok = m["successes"].numpy().astype(np.float64)  # k / n exactly in the CSV
         env.close(raise_if_closed=False)
         low, high = stratified_bootstrap_ci(ok, mean)
         rows.append(

@@ -245,9 +245,8 @@ def main(argv=None):
         cmd = sweep_command(args)
         print(" ".join(cmd))
         if not args.dry_run:
-            subprocess.run(
-                cmd, check=False, env=sweep_env(args)
-            )  # a failed job must not hide the others: status says what is missing
+            # a failed job must not hide the others: status says what is missing
+            subprocess.run(cmd, check=False, env=sweep_env(args))
             status(args)
     elif args.command == "status":
         status(args)

@@ -71,10 +71,7 @@ _PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = (
     ("none", "observations", "transitions"),
     ("subgoal", "final"),
     ("sac", "gcsl"),
-    (
-        "next_state",
-        "state_action",
-    ),
+    ("next_state", "state_action"),
 )
 METRICS = "metrics.csv"
 # online settings that may change between sittings of one run (the budget grows; evaluation / checkpoint cadence)

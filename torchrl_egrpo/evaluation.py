@@ -19,7 +19,7 @@ def evaluate_success(
 
     Success is the env's own ``success`` flag on the *final* goal at any step
     of the first episode (the maze envs terminate on success). Returns the
-    metrics (``success_rate``, ``episode_steps`` mean, ``episodes``) and the
+    metrics (``success_rate``, ``episode_steps`` mean, ``episodes``, per-episode ``successes``) and the
     rollout ``[num_envs, max_steps]`` (only the first episode of each copy is
     meaningful after its first ``done``).
     """
@@ -37,6 +37,7 @@ def evaluate_success(
         "success_rate": int(reached.sum()) / reached.numel(),  # exact (0.9, not float32 0.89999)
         "episode_steps": steps.mean().item(),
         "episodes": int(reached.numel()),
+        "successes": reached,  # [num_envs] bool, per episode (for CIs over episodes)
     }
     return metrics, rollout
 
