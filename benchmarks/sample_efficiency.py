@@ -52,7 +52,7 @@ from pathlib import Path
 
 from torchrl_egrpo.analysis import aggregate_curves, load_runs, plot_comparison, summarize, write_csv
 
-ALGOS = ["egrpo", "sac_her", "explore", "sac", "sac_rnd", "gcsl", "egrpo_no_subgoal", "egrpo_no_guidance"]
+ALGOS = ["egrpo", "sac_her", "explore", "sac", "sac_rnd", "gcsl", "egrpo_no_subgoal", "egrpo_no_guidance", "ris"]
 RESULTS = Path(__file__).parent / "results"
 ARCHIVE = RESULTS / "runs"
 RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")  # what read_run and the skip check read

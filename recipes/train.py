@@ -5,12 +5,12 @@
 
 ``algo`` picks the method (``conf/algo/*.yaml``): ``egrpo`` and its ablations
 ``egrpo_no_subgoal`` / ``egrpo_no_guidance``, and the baselines ``sac``,
-``sac_her``, ``sac_rnd``, ``gcsl`` and ``explore``. All share the env,
+``sac_her``, ``sac_rnd``, ``gcsl``, ``explore`` and ``ris``. All share the env,
 collector, hindsight buffer, low-level networks, budget and evaluation below;
 an algo config says which prior data it uses (none, the offline stage on
 observations, or the dataset's transitions with actions), what the low-level
 policy is conditioned on (pi_h's subgoal or the final goal), whether the
-guiding critic is on, the learner (SAC or GCSL), an RND bonus and the
+guiding critic is on, the learner (SAC, GCSL or RIS), an RND bonus and the
 hindsight settings.
 
 For EGR-PO:
@@ -58,19 +58,20 @@ from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, fin
 from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
 from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
-from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, benchmark_layout
+from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, achieved_goal_dims, benchmark_layout
 from torchrl_egrpo.evaluation import evaluate_success
 from torchrl_egrpo.modules.normalization import Normalizer
+from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, atomic_save
 
 from . import pretrain as pretrain_recipe
 
-ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore")
+ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris")
 _PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = (
     ("none", "observations", "transitions"),
     ("subgoal", "final"),
-    ("sac", "gcsl"),
+    ("sac", "gcsl", "ris"),
     ("next_state", "state_action"),
 )
 METRICS = "metrics.csv"
@@ -205,7 +206,7 @@ def _geometry_normalizers(layout, obs_dim: int, goal_dim: int) -> tuple[Normaliz
 
 
 def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, prior: PriorTransitions | None = None):
-    """The algo's low-level learner: :class:`OnlineLearner` (SAC, +Q_g, +RND) or :class:`GCSLLearner`."""
+    """The algo's low-level learner: :class:`OnlineLearner` (SAC, +Q_g, +RND, or RIS) or :class:`GCSLLearner`."""
     llc = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
     obs_dim = env.observation_spec_unbatched["observation"].shape[-1]
     goal_dim = env.observation_spec_unbatched["desired_goal"].shape[-1]
@@ -225,6 +226,13 @@ def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, 
     )
     if cfg.algo.learner == "gcsl":
         return GCSLLearner(actor, lr=llc.actor_lr)
+    if cfg.algo.learner == "ris":
+        ris = RISConfig(**OmegaConf.to_container(cfg.algo.ris, resolve=True))
+        subgoal_net = LaplaceSubgoalNet(
+            obs_dim, goal_dim, hidden=ris.hidden, depth=ris.depth, obs_normalizer=obs_norm, goal_normalizer=goal_norm
+        )
+        goal_dims = achieved_goal_dims(cfg.benchmark.name)
+        return OnlineLearner(actor, qnet, None, llc, subgoal_net=subgoal_net, ris=ris, goal_dims=goal_dims)
     rnd = None
     if float(cfg.algo.rnd_coef) > 0:
         if cfg.algo.rnd_input == "next_state":
@@ -275,6 +283,8 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"algo.rnd_coef must be >= 0 (and 0 for the gcsl learner), got {a.rnd_coef}")
     if a.learner == "gcsl" and (a.prior == "transitions" or a.guidance):
         raise ValueError("the gcsl learner fits its own actions: it takes no prior transitions and no guidance")
+    if a.learner == "ris" and (a.guidance or float(a.rnd_coef) > 0 or "ris" not in a):
+        raise ValueError("the ris learner needs algo.ris (its settings) and takes no guidance and no RND bonus")
     n_prior = _num_prior(cfg)
     if a.prior == "transitions" and not 1 <= n_prior < int(cfg.online.batch_size):
         raise ValueError(

@@ -7,7 +7,14 @@ from tensordict.nn import TensorDictModule
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_egrpo.envs import ExplorationRewardTransform, MazeLayout, MazeTask, SubgoalTransform, make_goal_env
+from torchrl_egrpo.envs import (
+    ExplorationRewardTransform,
+    MazeLayout,
+    MazeTask,
+    SubgoalTransform,
+    achieved_goal_dims,
+    make_goal_env,
+)
 
 
 def test_env_layout_and_tasks():
@@ -41,6 +48,16 @@ def test_batched_env_spreads_tasks_and_passes_specs():
 def test_unknown_benchmark_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown benchmark 'pointmaze_spiral'"):
         make_goal_env("pointmaze_spiral")
+    with pytest.raises(ValueError, match="unknown benchmark 'pointmaze_spiral'"):
+        achieved_goal_dims("pointmaze_spiral")
+
+
+def test_achieved_goal_dims_pick_the_achieved_goal_out_of_the_observation():
+    env = make_goal_env("pointmaze_medium", seed=0)
+    rollout = env.rollout(20)
+    dims = list(achieved_goal_dims("pointmaze_medium"))
+    for td in (rollout, rollout["next"]):
+        assert torch.equal(td["observation"][..., dims], td["achieved_goal"])
 
 
 class CountingPolicy(torch.nn.Module):

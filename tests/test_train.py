@@ -93,6 +93,8 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["algo=gcsl", "algo.prior=transitions", "algo.prior_ratio=0.5"], "takes no prior transitions"),
         (["algo=explore", "algo.prior_ratio=0.999"], "both must be >= 1"),
         (["algo=sac", "tag=a__b"], "tag must not contain '__'"),
+        (["algo=ris", "algo.rnd_coef=0.5"], "the ris learner needs algo.ris"),
+        (["algo=ris", "algo.ris.num_subgoals=0"], "algo.ris.num_subgoals must be >= 1"),
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
@@ -115,6 +117,7 @@ _ALGO_METRICS = {
     "sac_rnd": (["train/loss_rnd", "train/rnd_bonus_mean"], ["train/loss_guide"], False),
     "gcsl": (["train/loss_actor"], ["train/loss_qvalue"], False),
     "explore": (["train/loss_rnd", "train/rnd_bonus_mean"], ["train/loss_guide"], False),
+    "ris": (["train/loss_subgoal", "train/kl", "train/subgoal_adv_mean"], ["train/loss_guide"], False),
     "egrpo_no_subgoal": (["train/loss_guide"], [], True),
     "egrpo_no_guidance": (["train/loss_qvalue"], ["train/loss_guide"], True),
 }

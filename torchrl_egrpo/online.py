@@ -9,7 +9,7 @@ SPEC Stage 2 / Algorithm 1 lines 8-16. The pieces are public and composable
 from __future__ import annotations
 
 import copy
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import torch
@@ -23,6 +23,7 @@ from torchrl.objectives import SACLoss, SoftUpdate
 from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
+from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
 
 
 @dataclass
@@ -128,14 +129,44 @@ class OnlineLearner:
     (:class:`~torchrl_egrpo.baselines.RNDBonus`), its bonus is added to the
     batch's reward before the TD target (to every row, or only to the rows
     flagged ``optimistic``, ExPLORe's prior data, when the batch has that
-    flag) and its predictor is trained in the same step.
+    flag) and its predictor is trained in the same step. With a
+    ``subgoal_net`` (and ``ris``, :class:`RISConfig`), the loss is
+    :class:`RISLoss` instead (the RIS baseline) and pi_H is trained in the
+    same step at ``ris.subgoal_lr``.
     """
 
-    def __init__(self, actor, qnet, guide, cfg: LowLevelConfig, *, rnd=None, rnd_lr: float = 1e-4):
+    def __init__(
+        self,
+        actor,
+        qnet,
+        guide,
+        cfg: LowLevelConfig,
+        *,
+        rnd=None,
+        rnd_lr: float = 1e-4,
+        subgoal_net: nn.Module | None = None,
+        ris: RISConfig | None = None,
+        goal_dims: Sequence[int] | None = None,
+    ):
         self.cfg = cfg
         self.actor = actor
         common = dict(alpha_init=cfg.alpha, fixed_alpha=cfg.fixed_alpha, loss_function="l2", action_spec=actor.spec)
-        if guide is None:
+        if subgoal_net is not None:
+            if guide is not None or ris is None or goal_dims is None:
+                raise ValueError("RIS (a subgoal_net) needs ris=RISConfig(...) and goal_dims, and takes no guide")
+            self.loss = RISLoss(
+                actor,
+                qnet,
+                subgoal_net,
+                goal_dims,
+                kl_coef=ris.kl_coef,
+                temperature=ris.temperature,
+                num_subgoals=ris.num_subgoals,
+                epsilon=ris.epsilon,
+                gamma=cfg.gamma,
+                action_spec=actor.spec,
+            )
+        elif guide is None:
             self.loss = SACLoss(actor, qnet, **common)
         else:
             self.loss = GuidedSACLoss(
@@ -156,8 +187,10 @@ class OnlineLearner:
             {"params": list(self.loss.actor_network_params.flatten_keys().values()), "lr": cfg.actor_lr},
             {"params": critic_params, "lr": cfg.critic_lr},
         ]
-        if not cfg.fixed_alpha:
+        if not cfg.fixed_alpha and subgoal_net is None:  # RIS's alpha is its fixed KL weight
             groups.append({"params": [self.loss.log_alpha], "lr": cfg.actor_lr})
+        if subgoal_net is not None:
+            groups.append({"params": list(subgoal_net.parameters()), "lr": ris.subgoal_lr})
         self.rnd = rnd
         if rnd is not None:
             groups.append({"params": list(rnd.predictor.parameters()), "lr": rnd_lr})
@@ -181,9 +214,10 @@ class OnlineLearner:
         extra = self._add_bonus(batch) if self.rnd is not None else {}
         out = self.loss(batch)
         total = out["loss_actor"] + out["loss_qvalue"]
-        if "loss_guide" in out.keys():
-            total = total + out["loss_guide"]
-        if not self.cfg.fixed_alpha:
+        for key in ("loss_guide", "loss_subgoal"):
+            if key in out.keys():
+                total = total + out[key]
+        if not self.cfg.fixed_alpha and not isinstance(self.loss, RISLoss):
             total = total + out["loss_alpha"]
         if self.rnd is not None:
             # ExPLORe trains RND on online rows only: prior data the agent has not visited stays novel
@@ -191,7 +225,7 @@ class OnlineLearner:
             out.set("loss_rnd", self.rnd.loss(batch if flag is None else batch[~flag.reshape(batch.shape)]))
             total = total + out["loss_rnd"]
         metrics = {**extra, **{k: float(v.detach()) for k, v in out.items() if v.numel() == 1}}
-        for key in ("loss_actor", "loss_qvalue", "loss_guide", "loss_rnd"):
+        for key in ("loss_actor", "loss_qvalue", "loss_guide", "loss_subgoal", "loss_rnd"):
             if key in out.keys() and not torch.isfinite(out[key]):  # before the step: the weights stay finite
                 raise FloatingPointError(
                     f"non-finite {key} ({metrics[key]}) at online update {self.updates + 1}: "

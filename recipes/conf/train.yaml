@@ -2,7 +2,7 @@
 #   egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
 #   egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=0
 # The offline stage is egrpo-pretrain's run in run_dir (trained first when missing or short).
-# algo: egrpo | egrpo_no_subgoal | egrpo_no_guidance | sac | sac_her | sac_rnd | gcsl | explore
+# algo: egrpo | egrpo_no_subgoal | egrpo_no_guidance | sac | sac_her | sac_rnd | gcsl | explore | ris
 # (conf/algo/*.yaml: each sets `algo` and may override hindsight.*; it comes after this file).
 defaults:
   - pretrain

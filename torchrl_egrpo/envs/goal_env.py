@@ -84,6 +84,16 @@ class MazeTaskWrapper(gym.Wrapper):
         return {**info, "success": np.array([bool(info.get("success", False))])}
 
 
+def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
+    """The observation dims that are the achieved goal (PointMaze: x, y = observation[:2]).
+
+    What turns a state into a goal, for methods whose subgoals are states (RIS).
+    """
+    if benchmark in POINTMAZE_BENCHMARKS:
+        return (0, 1)
+    raise ValueError(f"unknown benchmark {benchmark!r}; choose from {sorted(POINTMAZE_BENCHMARKS)}")
+
+
 def benchmark_layout(benchmark: str, maze_map: Sequence[Sequence[int]] | None = None) -> MazeLayout:
     try:
         maze = POINTMAZE_BENCHMARKS[benchmark][0]
@@ -151,4 +161,11 @@ def make_goal_env(
     return env
 
 
-__all__ = ["MAZE_MAPS", "MazeTaskWrapper", "POINTMAZE_BENCHMARKS", "benchmark_layout", "make_goal_env"]
+__all__ = [
+    "MAZE_MAPS",
+    "POINTMAZE_BENCHMARKS",
+    "MazeTaskWrapper",
+    "achieved_goal_dims",
+    "benchmark_layout",
+    "make_goal_env",
+]
