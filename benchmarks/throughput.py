@@ -4,9 +4,10 @@
     python benchmarks/throughput.py --part updates  # or --part collect
 
 Updates: the algorithm's learner (``OnlineLearner`` with GuidedSACLoss or
-torchrl's SACLoss, + ``RNDBonus``; ``GCSLLearner``) on one fixed batch of
-256, 2x256 networks, against the same math in plain PyTorch
-(``online_throughput.PlainGuidedSAC`` / ``PlainRND``, ``PlainGCSL`` here).
+torchrl's SACLoss, + ``RNDBonus``; ``GCSLLearner``; ``OnlineLearner`` with
+``RISLoss``) on one fixed batch of 256, 2x256 networks, against the same
+math in plain PyTorch (``online_throughput.PlainGuidedSAC`` / ``PlainRND``,
+``PlainGCSL`` and ``PlainRIS`` here).
 Algorithms with the same update share a row (HER only changes the buffer).
 
 Collection: env steps/s of a TorchRL ``Collector`` over 8 batched PointMaze
@@ -19,6 +20,7 @@ sampler and V called on tensors, and the actor's MLP.
 from __future__ import annotations
 
 import argparse
+import copy
 import math
 
 import gymnasium as gym
@@ -26,7 +28,9 @@ import numpy as np
 import torch
 from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
 from online_throughput import SIZES, SPEC, PlainGuidedSAC, _machine, random_batch
+from tensordict import TensorDict
 from torch import nn
+from torch.func import functional_call
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, TransformedEnv
 
@@ -34,6 +38,7 @@ from torchrl_egrpo.baselines import GCSLLearner, RNDBonus, final_goal_policy
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
 from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, MazeTaskWrapper, benchmark_layout
 from torchrl_egrpo.modules.networks import mlp
+from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
 
@@ -47,6 +52,7 @@ ALGOS = {
     "sac_rnd": ("SAC + RND(s')", "final goal"),
     "explore": ("SAC + RND(s, a) on prior rows", "final goal"),
     "gcsl": ("GCSL", "final goal"),
+    "ris": ("RIS", "final goal"),
 }
 
 
@@ -69,9 +75,91 @@ class PlainGCSL:
         self.opt.step()
 
 
+class PlainRIS:
+    """RISLoss's math in plain PyTorch: no-entropy TD target, KL to the subgoal prior, pi_H by AWR."""
+
+    def __init__(self, hidden: int, depth: int, cfg: LowLevelConfig, ris: RISConfig):
+        self.actor = mlp(6, 4, hidden, depth, "relu")
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.qs = nn.ModuleList(mlp(8, 1, hidden, depth, "relu") for _ in range(2))
+        self.q_targets = copy.deepcopy(self.qs).requires_grad_(False)
+        self.subgoal = mlp(6, 8, ris.hidden, ris.depth, "relu")
+        self.cfg, self.ris = cfg, ris
+        self.opt = torch.optim.Adam(
+            [
+                {"params": self.actor.parameters(), "lr": cfg.actor_lr},
+                {"params": self.qs.parameters(), "lr": cfg.critic_lr},
+                {"params": self.subgoal.parameters(), "lr": ris.subgoal_lr},
+            ]
+        )
+
+    @staticmethod
+    def _gaussian(net, s, g):
+        loc, scale = net(torch.cat([s, g], -1)).chunk(2, -1)
+        return loc, nn.functional.softplus(scale + math.log(math.e - 1)).clamp_min(1e-4)
+
+    @staticmethod
+    def _log_prob(loc, scale, u):  # tanh-Gaussian log-density at a = tanh(u)
+        correction = 2 * (math.log(2) - u - nn.functional.softplus(-2 * u))
+        return (torch.distributions.Normal(loc, scale).log_prob(u) - correction).sum(-1)
+
+    def _min_q(self, qs, s, a, g, frozen=False):
+        x = torch.cat([s, a, g], -1)
+        if frozen:
+            vals = [functional_call(q, {k: v.detach() for k, v in q.named_parameters()}, (x,)) for q in qs]
+        else:
+            vals = [q(x) for q in qs]
+        return torch.stack(vals).squeeze(-1).min(0).values
+
+    @torch.no_grad()
+    def _value(self, s, g):
+        loc, _ = self._gaussian(self.actor, s, g)
+        return self._min_q(self.qs, s, torch.tanh(loc), g).clamp(-1 / (1 - self.cfg.gamma), 0)
+
+    def _cost(self, s, sg, g):
+        return torch.maximum(self._value(s, sg[..., :2]).abs(), self._value(sg, g).abs())
+
+    def update(self, b: TensorDict) -> None:
+        s, g, a = b["observation"], b["subgoal"], b["action"]
+        ns, ng = b["next", "observation"], b["next", "subgoal"]
+        with torch.no_grad():
+            loc, scale = self._gaussian(self.actor, ns, ng)
+            na = torch.tanh(loc + scale * torch.randn_like(loc))
+            keep = ~b["next", "terminated"].squeeze(-1)
+            y = b["next", "reward"].squeeze(-1) + self.cfg.gamma * keep * self._min_q(self.q_targets, ns, na, ng)
+        xa = torch.cat([s, a, g], -1)
+        loss_q = sum((q(xa).squeeze(-1) - y).pow(2) for q in self.qs).mean()
+        # pi_H: advantage-weighted regression onto shuffled batch states
+        h_loc, h_log_scale = self.subgoal(torch.cat([s, g], -1)).chunk(2, -1)
+        h_dist = torch.distributions.Laplace(h_loc, h_log_scale.clamp(-5, 2).exp())
+        cand = s[torch.randperm(s.shape[0])]
+        with torch.no_grad():
+            w = torch.softmax((self._cost(s, h_loc, g) - self._cost(s, cand, g)) / self.ris.temperature, 0)
+        loss_h = -(w * h_dist.log_prob(cand).sum(-1)).sum()
+        # actor: alpha * KL(pi || target actor at imagined subgoals) - min Q
+        loc, scale = self._gaussian(self.actor, s, g)
+        u = loc + scale * torch.randn_like(loc)
+        logp = self._log_prob(loc, scale, u)
+        with torch.no_grad():
+            sg = h_dist.sample((self.ris.num_subgoals,))
+            p_loc, p_scale = self._gaussian(self.actor_target, s.expand_as(sg), sg[..., :2])
+        n = self.ris.num_subgoals
+        prior = torch.logsumexp(self._log_prob(p_loc, p_scale, u.expand(n, *u.shape)), 0) - math.log(n)
+        prior = torch.logaddexp(prior, torch.full_like(prior, math.log(self.ris.epsilon)))
+        loss_pi = (self.ris.kl_coef * (logp - prior) - self._min_q(self.qs, s, torch.tanh(u), g, frozen=True)).mean()
+        self.opt.zero_grad(set_to_none=True)
+        (loss_q + loss_h + loss_pi).backward()
+        self.opt.step()
+        with torch.no_grad():
+            for targets, nets in ((self.q_targets, self.qs), (self.actor_target, self.actor)):
+                for t, p in zip(targets.parameters(), nets.parameters()):
+                    t.lerp_(p, self.cfg.polyak)
+
+
 def bench_updates(n: int, windows: int) -> dict[str, float]:
     batch, hidden, depth = SIZES["cpu"]
     cfg = LowLevelConfig(hidden=hidden, depth=depth)
+    ris_cfg = LowLevelConfig(hidden=hidden, depth=depth, actor_lr=1e-4, critic_lr=1e-3)  # conf/algo/ris.yaml
     torch.manual_seed(0)
     b = random_batch(batch, torch.Generator().manual_seed(0))
     flag = torch.zeros(batch, 1, dtype=torch.bool)
@@ -92,6 +180,13 @@ def bench_updates(n: int, windows: int) -> dict[str, float]:
             b_prior,
         ),
         "GCSL": (GCSLLearner(nets()[0]), PlainGCSL(hidden, depth), b),
+        "RIS": (
+            OnlineLearner(
+                *nets()[:2], None, ris_cfg, subgoal_net=LaplaceSubgoalNet(4, 2), ris=RISConfig(), goal_dims=[0, 1]
+            ),
+            PlainRIS(hidden, depth, ris_cfg, RISConfig()),
+            b,
+        ),
     }
     variants = {}
     for kind, (ours, plain, data) in kinds.items():
