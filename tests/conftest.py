@@ -96,3 +96,24 @@ def write_fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps
     if complete:
         (d / "summary.json").write_text(json.dumps({"env_steps": steps[len(curve) - 1]}))
     return d
+
+
+def low_level_batch(n: int = 64, seed: int = 0) -> TensorDict:
+    """A random batch of low-level transitions: 4-d states, 2-d goals (``subgoal``), 2-d actions, reward -1."""
+    g = torch.Generator().manual_seed(seed)
+    obs, goal = torch.randn(n, 4, generator=g), torch.randn(n, 2, generator=g)
+    return TensorDict(
+        {
+            "observation": obs,
+            "subgoal": goal,
+            "action": torch.rand(n, 2, generator=g) * 2 - 1,
+            "next": {
+                "observation": obs + 0.1,
+                "subgoal": goal,
+                "reward": -torch.ones(n, 1),
+                "done": torch.zeros(n, 1, dtype=torch.bool),
+                "terminated": torch.zeros(n, 1, dtype=torch.bool),
+            },
+        },
+        batch_size=[n],
+    )

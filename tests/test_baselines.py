@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from conftest import low_level_batch
 from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.envs import TransformedEnv
@@ -12,26 +13,6 @@ from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_n
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 CFG = LowLevelConfig(hidden=32, depth=2)
-
-
-def _batch(n=64, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    obs, goal = torch.randn(n, 4, generator=g), torch.randn(n, 2, generator=g)
-    return TensorDict(
-        {
-            "observation": obs,
-            "subgoal": goal,
-            "action": torch.rand(n, 2, generator=g) * 2 - 1,
-            "next": {
-                "observation": obs + 0.1,
-                "subgoal": goal,
-                "reward": -torch.ones(n, 1),
-                "done": torch.zeros(n, 1, dtype=torch.bool),
-                "terminated": torch.zeros(n, 1, dtype=torch.bool),
-            },
-        },
-        batch_size=[n],
-    )
 
 
 def test_final_goal_policy_makes_the_subgoal_the_task_goal():
@@ -45,7 +26,7 @@ def test_final_goal_policy_makes_the_subgoal_the_task_goal():
 def test_rnd_bonus_drops_where_the_predictor_was_trained():
     torch.manual_seed(0)
     rnd = RNDBonus([("next", "observation")], [4], coef=1.0, hidden=64, update_fraction=1.0)
-    seen, novel = _batch(256, seed=1), _batch(256, seed=2)
+    seen, novel = low_level_batch(256, seed=1), low_level_batch(256, seed=2)
     novel.set(("next", "observation"), novel.get(("next", "observation")) * 3 + 5)
     optim = torch.optim.Adam(rnd.predictor.parameters(), lr=1e-3)
     for _ in range(300):
@@ -67,7 +48,7 @@ def test_online_learner_without_guide_is_plain_sac_and_bonus_goes_to_optimistic_
     rnd = RNDBonus(["observation", "action"], [4, 2], coef=0.5)
     learner = OnlineLearner(actor, qnet, None, CFG, rnd=rnd)
     assert type(learner.loss).__name__ == "SACLoss" and learner.guide_coef == 0.0
-    batch = _batch(64)
+    batch = low_level_batch(64)
     flag = torch.zeros(64, 1, dtype=torch.bool)
     flag[32:] = True
     batch.set("optimistic", flag)
@@ -96,7 +77,7 @@ def test_gcsl_fits_the_actions_of_reached_goals():
     torch.manual_seed(0)
     actor, _, _ = make_low_level_networks(4, 2, SPEC, CFG)
     learner = GCSLLearner(actor, lr=3e-3)
-    batch = _batch(256)
+    batch = low_level_batch(256)
     batch.set("action", torch.tanh(batch.get("subgoal")))  # the action that "reached" each goal
     first = learner.update(batch)["loss_actor"]
     for _ in range(200):
@@ -133,7 +114,7 @@ def test_prior_transitions_get_the_task_reward_for_the_given_goals():
 def test_a_non_finite_loss_raises_before_the_weights_change():
     actor, qnet, guide = make_low_level_networks(4, 2, SPEC, CFG)
     learner = OnlineLearner(actor, qnet, None, CFG)
-    batch = _batch(32)
+    batch = low_level_batch(32)
     batch.set(("next", "reward"), torch.full((32, 1), float("nan")))
     before = [p.detach().clone() for p in learner.loss.parameters()]
     with pytest.raises(FloatingPointError, match="non-finite loss_qvalue .* at online update 1"):

@@ -2,6 +2,7 @@
 
 import pytest
 import torch
+from conftest import low_level_batch
 from tensordict import TensorDict
 from torch.distributions import Independent, Laplace
 from torchrl.data import Bounded
@@ -12,26 +13,6 @@ from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_n
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 CFG = LowLevelConfig(hidden=32, depth=2)
-
-
-def _batch(n=64, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    obs, goal = torch.randn(n, 4, generator=g), torch.randn(n, 2, generator=g)
-    return TensorDict(
-        {
-            "observation": obs,
-            "subgoal": goal,
-            "action": torch.rand(n, 2, generator=g) * 2 - 1,
-            "next": {
-                "observation": obs + 0.1,
-                "subgoal": goal,
-                "reward": -torch.ones(n, 1),
-                "done": torch.zeros(n, 1, dtype=torch.bool),
-                "terminated": torch.zeros(n, 1, dtype=torch.bool),
-            },
-        },
-        batch_size=[n],
-    )
 
 
 def _loss(subgoal_net=None, **kw):
@@ -52,7 +33,7 @@ class _PointMass(torch.nn.Module):
 
 
 def test_td_target_is_sacs_without_the_entropy_term():
-    loss, batch = _loss(), _batch()
+    loss, batch = _loss(), low_level_batch()
     torch.manual_seed(1)
     target = loss._compute_target_v2(batch)
     torch.manual_seed(1)
@@ -71,17 +52,17 @@ def test_td_target_is_sacs_without_the_entropy_term():
 def test_kl_vanishes_when_every_imagined_subgoal_is_the_goal():
     # the target actor starts as a copy of the actor, so with s_g = g the prior is the policy itself
     loss = _loss(subgoal_net=_PointMass())
-    loss(_batch())
+    loss(low_level_batch())
     assert abs(float(loss._actor_diagnostics["kl"])) < 1e-4
     # a subgoal net that proposes other states gives a positive KL on average
     loss = _loss()
-    loss(_batch())
+    loss(low_level_batch())
     assert float(loss._actor_diagnostics["kl"]) > 0
 
 
 def test_each_loss_sends_gradient_only_to_its_own_network():
     loss = _loss()
-    out = loss(_batch())
+    out = loss(low_level_batch())
     groups = {
         "actor": list(loss.actor_network_params.flatten_keys().values()),
         "critic": list(loss.qvalue_network_params.flatten_keys().values()),
@@ -93,7 +74,7 @@ def test_each_loss_sends_gradient_only_to_its_own_network():
         for params in groups.values():
             for p in params:
                 p.grad = None
-        out = loss(_batch())
+        out = loss(low_level_batch())
         out[key].backward()
         for name, params in groups.items():
             touched = any(p.grad is not None and p.grad.abs().sum() > 0 for p in params)
@@ -137,7 +118,7 @@ def test_online_learner_with_ris_trains_pi_h_and_moves_the_target_actor():
     learner = OnlineLearner(actor, qnet, None, CFG, subgoal_net=net, ris=RISConfig(), goal_dims=[0, 1])
     before_h = [p.detach().clone() for p in net.parameters()]
     before_target = [p.clone() for p in learner.loss.target_actor_network_params.flatten_keys().values()]
-    metrics = learner.update(_batch())
+    metrics = learner.update(low_level_batch())
     for key in ("loss_actor", "loss_qvalue", "loss_subgoal", "kl", "subgoal_adv_mean"):
         assert key in metrics and torch.isfinite(torch.tensor(metrics[key])), key
     assert any(not torch.equal(a, b) for a, b in zip(before_h, net.parameters()))
