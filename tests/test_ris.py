@@ -100,15 +100,19 @@ def test_high_level_policy_learns_to_propose_the_midpoint():
     goal = torch.tensor([[4.0, 0.0]]).expand(n, 2)
     batch = TensorDict({"observation": obs, "subgoal": goal}, batch_size=[n])
     optim = torch.optim.Adam(loss.subgoal_network.parameters(), lr=3e-3)
+    first = None
     for _ in range(400):
         sub_loss, info = loss.subgoal_loss(batch)
+        first = first or info
         optim.zero_grad()
         sub_loss.backward()
         optim.step()
     start = torch.tensor([[0.0, 0.0, 0.0, 0.0]])
     proposed = loss.subgoal_network(start, goal[:1]).mean[0, :2]
     assert (proposed - torch.tensor([2.0, 0.0])).norm() < 0.6, proposed
-    assert float(info["subgoal_adv_positive"]) > 0  # some candidates beat the current proposal
+    # the proposal got cheaper than the candidates: their advantage over it fell
+    assert float(info["subgoal_adv_mean"]) < float(first["subgoal_adv_mean"])
+    assert float(info["subgoal_adv_positive"]) < float(first["subgoal_adv_positive"])
 
 
 def test_online_learner_with_ris_trains_pi_h_and_moves_the_target_actor():
