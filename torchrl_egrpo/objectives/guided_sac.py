@@ -34,6 +34,15 @@ def guide_coefficient(update: int, *, c_min: float = 0.3, c_decay: float = 1e5, 
     return max(float(c_min), 1.0 - float(update) / float(c_decay))
 
 
+def actor_rsample(loss: SACLoss, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+    """A reparameterised action of ``loss``'s actor (online parameters) and its log-probability."""
+    with (
+        set_exploration_type(ExplorationType.RANDOM),
+        loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False),
+    ):
+        return compute_rsample_log_prob(loss.actor_network.get_dist(tensordict))
+
+
 class GuidedSACLoss(SACLoss):
     """torchrl's :class:`~torchrl.objectives.SACLoss` (v2, no value net) plus the guiding critic Q_g.
 
@@ -156,12 +165,7 @@ class GuidedSACLoss(SACLoss):
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         weights = self._maybe_get_priority_weight(tensordict)
-        with (
-            set_exploration_type(ExplorationType.RANDOM),
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
-        ):
-            dist = self.actor_network.get_dist(tensordict)
-            action, log_prob = compute_rsample_log_prob(dist)
+        action, log_prob = actor_rsample(self, tensordict)
         td_q = tensordict.select(*self.qvalue_network.in_keys, strict=False)
         td_q.set(self.tensor_keys.action, action)
         q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
@@ -187,4 +191,4 @@ class GuidedSACLoss(SACLoss):
         return out
 
 
-__all__ = ["GuidedSACLoss", "guide_coefficient"]
+__all__ = ["GuidedSACLoss", "actor_rsample", "guide_coefficient"]

@@ -46,10 +46,10 @@ from torch import nn
 from torch.distributions import Independent, Laplace
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
-from torchrl.objectives.sac import compute_rsample_log_prob
 
 from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.modules.normalization import Normalizer
+from torchrl_egrpo.objectives.guided_sac import actor_rsample
 
 
 class LaplaceSubgoalNet(nn.Module):
@@ -236,12 +236,7 @@ class RISLoss(SACLoss):
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """alpha * [log pi(a|s,g) - log E_{s_g ~ pi_H} pi_target(a|s,s_g)] - min_i Q_i(s, a, g), a ~ pi."""
         weights = self._maybe_get_priority_weight(tensordict)
-        with (
-            set_exploration_type(ExplorationType.RANDOM),
-            self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
-        ):
-            dist = self.actor_network.get_dist(tensordict)
-            action, log_prob = compute_rsample_log_prob(dist)
+        action, log_prob = actor_rsample(self, tensordict)
         states, goals = self._states_goal(tensordict)
         with torch.no_grad():
             subgoals = self.subgoal_network(states, goals).sample((self.num_subgoals,))  # [n, *B, obs]
