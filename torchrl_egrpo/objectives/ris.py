@@ -266,7 +266,11 @@ class RISLoss(SACLoss):
         candidates = flat_states[torch.randperm(flat_states.shape[0], device=states.device)].reshape(states.shape)
         dist = self.subgoal_network(states, goals)
         with torch.no_grad():
-            adv = self.subgoal_cost(states, dist.mean, goals) - self.subgoal_cost(states, candidates, goals)
+            # pi_H's mean and the candidates in one batch: half the actor / critic calls
+            cost_mean, cost_cand = self.subgoal_cost(
+                torch.cat([states, states]), torch.cat([dist.mean, candidates]), torch.cat([goals, goals])
+            ).split(states.shape[0])
+            adv = cost_mean - cost_cand
             weight = torch.softmax(adv.reshape(-1) / self.temperature, 0).reshape(adv.shape)
         # the weights sum to 1 over the batch: the loss is the advantage-weighted mean negative log-likelihood
         loss = -(weight * dist.log_prob(candidates)).sum()
