@@ -9,6 +9,7 @@ from torchrl.envs import TransformedEnv
 
 from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, final_goal_policy
 from torchrl_egrpo.envs import SubgoalTransform, make_goal_env
+from torchrl_egrpo.objectives.guided_sac import EnsembleSACLoss
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
@@ -47,7 +48,8 @@ def test_online_learner_without_guide_is_plain_sac_and_bonus_goes_to_optimistic_
     actor, qnet, guide = make_low_level_networks(4, 2, SPEC, CFG)
     rnd = RNDBonus(["observation", "action"], [4, 2], coef=0.5)
     learner = OnlineLearner(actor, qnet, None, CFG, rnd=rnd)
-    assert type(learner.loss).__name__ == "SACLoss" and learner.guide_coef == 0.0
+    # torchrl's SACLoss, the critics evaluated as an ensemble; no guiding critic
+    assert type(learner.loss) is EnsembleSACLoss and learner.guide_coef == 0.0
     batch = low_level_batch(64)
     flag = torch.zeros(64, 1, dtype=torch.bool)
     flag[32:] = True

@@ -18,11 +18,11 @@ from tensordict.nn import NormalParamExtractor, TensorDictModule
 from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.modules import ProbabilisticActor, TanhNormal
-from torchrl.objectives import SACLoss, SoftUpdate
+from torchrl.objectives import SoftUpdate
 
 from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.modules.normalization import Normalizer
-from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
+from torchrl_egrpo.objectives.guided_sac import EnsembleSACLoss, GuidedSACLoss
 from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
 
 
@@ -124,7 +124,7 @@ class _GaussianHead(nn.Module):
 class OnlineLearner:
     """Loss, target updater and optimiser of the low-level learner; ``update(batch)`` is one step.
 
-    With ``guide=None`` the loss is torchrl's plain :class:`SACLoss` (the
+    With ``guide=None`` the loss is torchrl's :class:`SACLoss` (as :class:`EnsembleSACLoss`; the
     baselines and the ``egrpo_no_guidance`` ablation). With an ``rnd``
     (:class:`~torchrl_egrpo.baselines.RNDBonus`), its bonus is added to the
     batch's reward before the TD target (to every row, or only to the rows
@@ -167,7 +167,7 @@ class OnlineLearner:
                 action_spec=actor.spec,
             )
         elif guide is None:
-            self.loss = SACLoss(actor, qnet, **common)
+            self.loss = EnsembleSACLoss(actor, qnet, **common)
         else:
             self.loss = GuidedSACLoss(
                 actor,

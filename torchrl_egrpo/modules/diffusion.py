@@ -29,7 +29,7 @@ from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
 
-from torchrl_egrpo.modules.networks import ObservationSelect, mlp
+from torchrl_egrpo.modules.networks import Mish, ObservationSelect, mlp
 from torchrl_egrpo.modules.normalization import Normalizer
 
 __all__ = ["VPSchedule", "sinusoidal_embedding", "SubgoalDenoiser", "DiffusionSubgoalPolicy"]
@@ -132,7 +132,7 @@ class SubgoalDenoiser(nn.Module):
         obs_dim = self.select.out_dim
         self.obs_normalizer = obs_normalizer if obs_normalizer is not None else Normalizer(obs_dim)
         self.goal_normalizer = goal_normalizer if goal_normalizer is not None else Normalizer(goal_dim)
-        self.time_mlp = nn.Sequential(nn.Linear(time_dim, 2 * time_dim), nn.Mish(), nn.Linear(2 * time_dim, time_dim))
+        self.time_mlp = nn.Sequential(nn.Linear(time_dim, 2 * time_dim), Mish(), nn.Linear(2 * time_dim, time_dim))
         self.net = mlp(subgoal_dim + time_dim + obs_dim + goal_dim, subgoal_dim, hidden, depth, act, layer_norm=False)
 
     def forward(

@@ -29,7 +29,45 @@ class ObservationSelect(nn.Module):
         return observation if self.all else observation.index_select(-1, self.index)
 
 
-_ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "mish": nn.Mish, "silu": nn.SiLU, "tanh": nn.Tanh}
+class _MishFunction(torch.autograd.Function):
+    """mish and its derivative from one exp: tanh(softplus(x)) = n / (n + 2) with n = e^x (e^x + 2)."""
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(x):
+        e = torch.clamp(x, max=20.0).exp_()  # above 20, n / (n + 2) is 1 in float32
+        n = e * (e + 2.0)
+        t = n.div_(n + 2.0)
+        return x * t, t
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        ctx.save_for_backward(inputs[0], output[1])
+        ctx.mark_non_differentiable(output[1])
+
+    @staticmethod
+    def backward(ctx, grad, _):
+        x, t = ctx.saved_tensors
+        # d/dx [x tanh(softplus(x))] = t + x sigmoid(x) (1 - t^2)
+        return grad * torch.sigmoid(x).mul_(x).mul_(1.0 - t * t).add_(t)
+
+
+class Mish(nn.Module):
+    """Mish, ``x * tanh(softplus(x))`` (the official EGR-PO denoiser's activation), computed faster.
+
+    ``torch.nn.Mish`` runs exp, log1p and tanh; on this project's CPUs it costs
+    7x GELU and was the largest single cost of sampling subgoals. Here one exp
+    gives both the value and the derivative: 3x faster than ``nn.Mish`` without
+    gradients (acting) and 1.2-1.35x with them (``benchmarks/online_throughput.py``,
+    BENCHMARKS.md). Values agree with ``nn.Mish`` to 1e-6.
+    """
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return _MishFunction.apply(x)[0]
+
+
+_ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "mish": Mish, "silu": nn.SiLU, "tanh": nn.Tanh}
 
 
 def activation(name: str) -> type[nn.Module]:

@@ -17,13 +17,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import torch
-from tensordict import TensorDictBase, TensorDictParams
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule, dispatch
 from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
 
+from torchrl_egrpo.modules.ensemble import ensemble_forward, supports_ensemble
 from torchrl_egrpo.objectives.value import require
 
 
@@ -43,7 +44,46 @@ def actor_rsample(loss: SACLoss, tensordict: TensorDictBase) -> tuple[torch.Tens
         return compute_rsample_log_prob(loss.actor_network.get_dist(tensordict))
 
 
-class GuidedSACLoss(SACLoss):
+class EnsembleCriticsMixin:
+    """For :class:`SACLoss` subclasses: evaluate the twin critics with :func:`ensemble_forward`.
+
+    SACLoss calls its critics through ``_vmap_qnetworkN0(tensordict, stacked_params)``
+    (``torch.vmap``, or a Python loop swapping parameters in). When the critic is
+    a plain ``TensorDictModule`` around one of our networks, this replaces that
+    call by batched matmuls on the same stacked parameters: the same values and
+    gradients, a third less time per call at the cpu preset (BENCHMARKS.md).
+    Set ``ensemble_critics`` after ``SACLoss.__init__`` and call ``_make_vmap`` again
+    (:class:`EnsembleSACLoss` does).
+    """
+
+    ensemble_critics: bool = False
+
+    def _make_vmap(self):
+        super()._make_vmap()
+        net = self.qvalue_network
+        if self.ensemble_critics and type(net) is TensorDictModule and supports_ensemble(net.module):
+            self._vmap_qnetworkN0 = self._ensemble_qvalues
+
+    def _ensemble_qvalues(self, tensordict: TensorDictBase, params: TensorDictParams) -> TensorDict:
+        net = self.qvalue_network
+        value = ensemble_forward(net.module, params["module"], *(tensordict.get(k) for k in net.in_keys))
+        return TensorDict({net.out_keys[0]: value}, batch_size=value.shape[:-1])
+
+
+class EnsembleSACLoss(EnsembleCriticsMixin, SACLoss):
+    """torchrl's :class:`~torchrl.objectives.SACLoss`, its twin critics evaluated by :func:`ensemble_forward`.
+
+    The same losses as SACLoss (its code computes them); only the critic calls
+    are faster. ``ensemble_critics=False`` restores SACLoss's vmap.
+    """
+
+    def __init__(self, *args, ensemble_critics: bool = True, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.ensemble_critics = ensemble_critics
+        self._make_vmap()
+
+
+class GuidedSACLoss(EnsembleSACLoss):
     """torchrl's :class:`~torchrl.objectives.SACLoss` (v2, no value net) plus the guiding critic Q_g.
 
     The critic loss, target computation, entropy term and twin-critic
@@ -64,6 +104,8 @@ class GuidedSACLoss(SACLoss):
         guide_coef: a constant c instead (the paper's form); 0 disables guidance.
         alpha_init, fixed_alpha: SAC temperature (official: 0.04, fixed).
         loss_function: critic regression loss (``"l2"``, as the official code).
+        ensemble_critics: evaluate the twin critics as batched matmuls
+            (:class:`EnsembleCriticsMixin`) when the critic network allows it; else vmap.
         Other keyword arguments go to :class:`SACLoss`.
 
     The schedule advances with :meth:`step_schedule` (once per update); its
@@ -101,6 +143,7 @@ class GuidedSACLoss(SACLoss):
         alpha_init: float = 0.04,
         fixed_alpha: bool = True,
         loss_function: str = "l2",
+        ensemble_critics: bool = True,
         **kwargs,
     ):
         if not 0 <= guide_coef_min <= 1:
@@ -113,6 +156,7 @@ class GuidedSACLoss(SACLoss):
             alpha_init=alpha_init,
             fixed_alpha=fixed_alpha,
             loss_function=loss_function,
+            ensemble_critics=ensemble_critics,
             **kwargs,
         )
         self.convert_to_functional(guide_network, "guide_network", compare_against=list(actor_network.parameters()))
@@ -151,9 +195,16 @@ class GuidedSACLoss(SACLoss):
 
     # --------------------------------------------------------------- losses
     def _guide_value(self, tensordict: TensorDictBase, params) -> torch.Tensor:
-        td = tensordict.select(*self.guide_network.in_keys, strict=False)
-        with params.to_module(self.guide_network):
-            return self.guide_network(td).get(self.tensor_keys.guide_value).squeeze(-1)
+        net = self.guide_network
+        if type(net) is TensorDictModule:
+            # the inner module on the input tensors: TensorDictModule's output writing costs
+            # about as much as this small MLP (profiled, cpu preset)
+            inputs = [tensordict.get(k) for k in net.in_keys]
+            with params.to_module(net):
+                return net.module(*inputs).squeeze(-1)
+        td = tensordict.select(*net.in_keys, strict=False)
+        with params.to_module(net):
+            return net(td).get(self.tensor_keys.guide_value).squeeze(-1)
 
     def guide_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """|| Q_g(s, a, g_sub) - r_g ||^2 on the stored action."""
@@ -191,4 +242,4 @@ class GuidedSACLoss(SACLoss):
         return out
 
 
-__all__ = ["GuidedSACLoss", "actor_rsample", "guide_coefficient"]
+__all__ = ["EnsembleCriticsMixin", "EnsembleSACLoss", "GuidedSACLoss", "actor_rsample", "guide_coefficient"]

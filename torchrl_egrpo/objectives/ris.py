@@ -49,7 +49,7 @@ from torchrl.objectives import SACLoss
 
 from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.modules.normalization import Normalizer
-from torchrl_egrpo.objectives.guided_sac import actor_rsample
+from torchrl_egrpo.objectives.guided_sac import EnsembleSACLoss, actor_rsample
 
 
 class LaplaceSubgoalNet(nn.Module):
@@ -120,7 +120,7 @@ class RISConfig:
                 raise ValueError(f"algo.ris.{name} must be >= 1, got {getattr(self, name)}")
 
 
-class RISLoss(SACLoss):
+class RISLoss(EnsembleSACLoss):
     """RIS's critic, actor and high-level losses on torchrl's :class:`SACLoss` plumbing.
 
     SACLoss provides the functional twin critics with their targets, the
@@ -131,7 +131,8 @@ class RISLoss(SACLoss):
     and the high-level policy has its own loss (:meth:`subgoal_loss`,
     reported as ``loss_subgoal``). SAC's temperature ``alpha`` is fixed to
     RIS's KL weight: ``alpha * (log pi - log pi_prior)`` is SAC's entropy term
-    plus the cross-entropy to the prior.
+    plus the cross-entropy to the prior. The twin critics are evaluated as
+    batched matmuls (:class:`~torchrl_egrpo.objectives.guided_sac.EnsembleSACLoss`).
 
     Args:
         actor_network: a probabilistic actor reading (observation, goal).

@@ -14,6 +14,8 @@ from torchrl.objectives import LossModule, ValueEstimators
 from torchrl.objectives.utils import _vmap_func
 from torchrl.objectives.value import TD0Estimator
 
+from torchrl_egrpo.modules.ensemble import ensemble_forward, supports_ensemble
+
 __all__ = ["GoalValueLoss", "expectile_loss", "require"]
 
 
@@ -76,6 +78,9 @@ class GoalValueLoss(LossModule):
         expectile: tau (0.7).
         gamma: discount, forwarded to the TD(0) estimator (0.99).
         deactivate_vmap: evaluate the heads in a Python loop instead of ``vmap``.
+        ensemble: evaluate the heads as batched matmuls on the stacked parameters
+            (:func:`~torchrl_egrpo.modules.ensemble.ensemble_forward`) when the network allows
+            it (our :class:`GoalValueNetwork`); the vmap settings then apply to other networks only.
 
     Example:
         >>> from torchrl_egrpo.modules.networks import GoalValueNetwork
@@ -117,6 +122,7 @@ class GoalValueLoss(LossModule):
         expectile: float = 0.7,
         gamma: float = 0.99,
         deactivate_vmap: bool = False,
+        ensemble: bool = True,
     ):
         if not 0.0 < expectile < 1.0:
             raise ValueError(f"expectile must be in (0, 1), got {expectile}")
@@ -136,6 +142,9 @@ class GoalValueLoss(LossModule):
         # A plain TensorDictModule is called on its inner module directly: writing the outputs
         # into a TensorDict costs about as much as a small MLP's forward (profiled on CPU).
         self._direct = type(value_network) is TensorDictModule
+        # Our networks go further: the heads as batched matmuls on the stacked parameters,
+        # with no vmap and no parameter swapping (modules/ensemble.py).
+        self._ensemble = ensemble and self._direct and supports_ensemble(value_network.module)
         if self._direct:
             self._vmap_direct = _vmap_func(
                 self.value_network, (None, None, 0), func="module", randomness="error", pseudo_vmap=deactivate_vmap
@@ -179,6 +188,8 @@ class GoalValueLoss(LossModule):
 
     def _heads(self, observation: torch.Tensor, goal: torch.Tensor, params: TensorDictBase) -> torch.Tensor:
         """All heads' values, shape ``[num_value_nets, *batch, 1]``."""
+        if self._ensemble:
+            return ensemble_forward(self.value_network.module, params["module"], observation, goal)
         if self._direct:
             return self._vmap_direct(observation, goal, params)
         obs_key, goal_key, out_key = self._net_keys
