@@ -168,11 +168,17 @@ def bench_loss(size: str, n: int, windows: int) -> None:
     cfg = LowLevelConfig(hidden=hidden, depth=depth)
     torch.manual_seed(0)
     learner = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
+    vmapped = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
+    vmapped.loss.ensemble_critics = False  # SACLoss's own vmap over the twin critics
+    vmapped.loss._make_vmap()
     plain = PlainGuidedSAC(hidden, depth, cfg)
     b = random_batch(batch, torch.Generator().manual_seed(0))
-    med = interleaved_rates(
-        {"plain PyTorch": lambda: plain.update(b), "torchrl_egrpo OnlineLearner": lambda: learner.update(b)}, n, windows
-    )
+    variants = {
+        "plain PyTorch": lambda: plain.update(b),
+        "torchrl_egrpo OnlineLearner (default: critics by ensemble_forward)": lambda: learner.update(b),
+        "torchrl_egrpo OnlineLearner (ensemble_critics=False: SACLoss's vmap)": lambda: vmapped.update(b),
+    }
+    med = interleaved_rates(variants, n, windows)
     print(
         f"# GuidedSACLoss update, {size} size: batch {batch}, actor / 2 critics / Q_g {depth}x{hidden} ReLU+LN; {_machine()}"
     )

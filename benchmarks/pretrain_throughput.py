@@ -146,12 +146,14 @@ def main() -> None:
 
     stage = build()
     plain = PlainLoop(stage)
-    # A separately built stage, not a deepcopy: a deepcopy detaches the optimiser from the copied parameters.
-    vmapped = build(deactivate_vmap=False)
+    # Separately built stages, not deepcopies: a deepcopy detaches the optimiser from the copied parameters.
+    looped = build(ensemble=False, deactivate_vmap=True)
+    vmapped = build(ensemble=False, deactivate_vmap=False)
     variants = {
         "plain PyTorch": plain.update,
-        "torchrl_egrpo (default: heads looped)": stage.update,
-        "torchrl_egrpo (heads vmapped)": vmapped.update,
+        "torchrl_egrpo (default: heads by ensemble_forward)": stage.update,
+        "torchrl_egrpo (value.ensemble=false: heads looped)": looped.update,
+        "torchrl_egrpo (value.ensemble=false, deactivate_vmap=false: heads vmapped)": vmapped.update,
     }
     if args.compile:
         cstage = build()

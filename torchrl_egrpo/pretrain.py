@@ -44,6 +44,9 @@ class ValueConfig:
     polyak: float = 0.005
     lr: float = 3e-4
     mixture: tuple = (0.2, 0.5, 0.3)
+    # The twin heads evaluated from their stacked parameters (modules/ensemble.py); the
+    # vmap settings below apply only when that is off or the network is not one of ours.
+    ensemble: bool = True
     # Loop over the twin heads instead of vmapping them: 0.86 vs 0.80 of a plain loop on 2 CPU cores (BENCHMARKS.md).
     deactivate_vmap: bool = True
 
@@ -143,7 +146,11 @@ class OfflineStage:
             out_keys=["state_value"],
         )
         value_loss = GoalValueLoss(
-            value_net, expectile=value_cfg.expectile, gamma=value_cfg.gamma, deactivate_vmap=value_cfg.deactivate_vmap
+            value_net,
+            expectile=value_cfg.expectile,
+            gamma=value_cfg.gamma,
+            deactivate_vmap=value_cfg.deactivate_vmap,
+            ensemble=value_cfg.ensemble,
         )
         target_updater = SoftUpdate(value_loss, tau=value_cfg.polyak)
 

@@ -50,7 +50,7 @@ class EnsembleCriticsMixin:
     SACLoss calls its critics through ``_vmap_qnetworkN0(tensordict, stacked_params)``
     (``torch.vmap``, or a Python loop swapping parameters in). When the critic is
     a plain ``TensorDictModule`` around one of our networks, this replaces that
-    call by batched matmuls on the same stacked parameters: the same values and
+    call by :func:`ensemble_forward` on the same stacked parameters: the same values and
     gradients, a third less time per call at the cpu preset (BENCHMARKS.md).
     Set ``ensemble_critics`` after ``SACLoss.__init__`` and call ``_make_vmap`` again
     (:class:`EnsembleSACLoss` does).
@@ -104,7 +104,7 @@ class GuidedSACLoss(EnsembleSACLoss):
         guide_coef: a constant c instead (the paper's form); 0 disables guidance.
         alpha_init, fixed_alpha: SAC temperature (official: 0.04, fixed).
         loss_function: critic regression loss (``"l2"``, as the official code).
-        ensemble_critics: evaluate the twin critics as batched matmuls
+        ensemble_critics: evaluate the twin critics from their stacked parameters
             (:class:`EnsembleCriticsMixin`) when the critic network allows it; else vmap.
         Other keyword arguments go to :class:`SACLoss`.
 

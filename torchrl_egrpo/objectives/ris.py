@@ -131,8 +131,9 @@ class RISLoss(EnsembleSACLoss):
     and the high-level policy has its own loss (:meth:`subgoal_loss`,
     reported as ``loss_subgoal``). SAC's temperature ``alpha`` is fixed to
     RIS's KL weight: ``alpha * (log pi - log pi_prior)`` is SAC's entropy term
-    plus the cross-entropy to the prior. The twin critics are evaluated as
-    batched matmuls (:class:`~torchrl_egrpo.objectives.guided_sac.EnsembleSACLoss`).
+    plus the cross-entropy to the prior. The twin critics are evaluated by
+    :func:`~torchrl_egrpo.modules.ensemble.ensemble_forward`
+    (:class:`~torchrl_egrpo.objectives.guided_sac.EnsembleSACLoss`).
 
     Args:
         actor_network: a probabilistic actor reading (observation, goal).

@@ -78,7 +78,7 @@ class GoalValueLoss(LossModule):
         expectile: tau (0.7).
         gamma: discount, forwarded to the TD(0) estimator (0.99).
         deactivate_vmap: evaluate the heads in a Python loop instead of ``vmap``.
-        ensemble: evaluate the heads as batched matmuls on the stacked parameters
+        ensemble: evaluate the heads functionally on views of the stacked parameters
             (:func:`~torchrl_egrpo.modules.ensemble.ensemble_forward`) when the network allows
             it (our :class:`GoalValueNetwork`); the vmap settings then apply to other networks only.
 
@@ -142,7 +142,7 @@ class GoalValueLoss(LossModule):
         # A plain TensorDictModule is called on its inner module directly: writing the outputs
         # into a TensorDict costs about as much as a small MLP's forward (profiled on CPU).
         self._direct = type(value_network) is TensorDictModule
-        # Our networks go further: the heads as batched matmuls on the stacked parameters,
+        # Our networks go further: each head runs on views of the stacked parameters,
         # with no vmap and no parameter swapping (modules/ensemble.py).
         self._ensemble = ensemble and self._direct and supports_ensemble(value_network.module)
         if self._direct:
