@@ -26,6 +26,7 @@ import platform
 
 import torch
 from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
+from pretrain_throughput import use_torch_mish
 from tensordict import TensorDict
 from torch import nn
 from torch.func import functional_call
@@ -212,6 +213,16 @@ def bench_collect(
             ExplorationRewardTransform(stage.value_loss.frozen_value()),
         ),
     )
+    # the same, with torch.nn.Mish in pi_h's denoiser instead of ours (what the one-exp Mish saves)
+    torch_mish_policy = copy.deepcopy(stage.policy)
+    use_torch_mish(torch_mish_policy)
+    guided_torch_mish = TransformedEnv(
+        make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0),
+        Compose(
+            SubgoalTransform(torch_mish_policy, subgoal_interval=interval),
+            ExplorationRewardTransform(stage.value_loss.frozen_value()),
+        ),
+    )
     plain = make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0)
     actor = make_low_level_networks(4, 2, SPEC, cfg)[0]
     actor_final_goal = make_low_level_networks(4, 2, SPEC, cfg, goal_key="desired_goal")[0]
@@ -225,6 +236,13 @@ def bench_collect(
         ),
         "Collector + SubgoalTransform + ExplorationRewardTransform": Collector(
             guided, actor, frames_per_batch=frames_per_batch, total_frames=-1, auto_register_policy_transforms=False
+        ),
+        "the same, torch.nn.Mish in pi_h": Collector(
+            guided_torch_mish,
+            actor,
+            frames_per_batch=frames_per_batch,
+            total_frames=-1,
+            auto_register_policy_transforms=False,
         ),
     }
     iters = {k: iter(c) for k, c in collectors.items()}

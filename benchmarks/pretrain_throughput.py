@@ -24,7 +24,7 @@ from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helper
 from tensordict import TensorDict
 
 from torchrl_egrpo.modules.diffusion import sinusoidal_embedding
-from torchrl_egrpo.modules.networks import mlp
+from torchrl_egrpo.modules.networks import Mish, mlp
 from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
 
 SIZES = {  # (batch, value hidden, value depth, policy hidden, policy depth), as the presets
@@ -123,6 +123,15 @@ class PlainLoop:
         self.p_opt.step()
 
 
+def use_torch_mish(module: torch.nn.Module) -> None:
+    """Swap our one-exp Mish for ``torch.nn.Mish`` in ``module`` (to time what it saves)."""
+    for name, child in module.named_children():
+        if isinstance(child, Mish):
+            setattr(module, name, torch.nn.Mish())
+        else:
+            use_torch_mish(child)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--size", choices=sorted(SIZES), default="cpu")
@@ -149,8 +158,11 @@ def main() -> None:
     # Separately built stages, not deepcopies: a deepcopy detaches the optimiser from the copied parameters.
     looped = build(ensemble=False, deactivate_vmap=True)
     vmapped = build(ensemble=False, deactivate_vmap=False)
+    torch_mish = PlainLoop(stage)
+    use_torch_mish(torch_mish.den)
     variants = {
         "plain PyTorch": plain.update,
+        "plain PyTorch, torch.nn.Mish in the denoiser (ours: modules.networks.Mish)": torch_mish.update,
         "torchrl_egrpo (default: heads by ensemble_forward)": stage.update,
         "torchrl_egrpo (value.ensemble=false: heads looped)": looped.update,
         "torchrl_egrpo (value.ensemble=false, deactivate_vmap=false: heads vmapped)": vmapped.update,

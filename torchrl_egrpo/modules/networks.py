@@ -29,17 +29,22 @@ class ObservationSelect(nn.Module):
         return observation if self.all else observation.index_select(-1, self.index)
 
 
+def _mish_parts(x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """(mish(x), tanh(softplus(x))) from one exp: tanh(softplus(x)) = n / (n + 2), n = e^x (e^x + 2)."""
+    e = torch.clamp(x, max=20.0).exp_()  # above 20, n / (n + 2) is 1 in float32
+    n = e * (e + 2.0)
+    t = n.div_(n + 2.0)
+    return x * t, t
+
+
 class _MishFunction(torch.autograd.Function):
-    """mish and its derivative from one exp: tanh(softplus(x)) = n / (n + 2) with n = e^x (e^x + 2)."""
+    """mish with the derivative from the same exp (vmap-able: ``generate_vmap_rule``)."""
 
     generate_vmap_rule = True
 
     @staticmethod
     def forward(x):
-        e = torch.clamp(x, max=20.0).exp_()  # above 20, n / (n + 2) is 1 in float32
-        n = e * (e + 2.0)
-        t = n.div_(n + 2.0)
-        return x * t, t
+        return _mish_parts(x)
 
     @staticmethod
     def setup_context(ctx, inputs, output):
@@ -64,7 +69,10 @@ class Mish(nn.Module):
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return _MishFunction.apply(x)[0]
+        if torch.is_grad_enabled() and x.requires_grad:
+            return _MishFunction.apply(x)[0]
+        # acting: plain ops (an autograd.Function call costs ~17 us, a fifth of this layer at M = 32)
+        return _mish_parts(x)[0]
 
 
 _ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "mish": Mish, "silu": nn.SiLU, "tanh": nn.Tanh}
