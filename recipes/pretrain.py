@@ -45,10 +45,14 @@ def _truncate_logs(log_dir: Path, step: int) -> None:
 _RUN_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 
 
+# Benchmark keys that only feed other sections (subgoal_mode -> policy.mode), which count there.
+_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode",)
+
+
 def _identity(config: dict, key: str):
     value = config.get(key)
     if key == "benchmark" and isinstance(value, dict):  # per-preset budgets (cpu_*) may change between runs
-        value = {k: v for k, v in value.items() if not k.startswith("cpu_")}
+        value = {k: v for k, v in value.items() if not k.startswith("cpu_") and k not in _BENCHMARK_DEFAULTS_ONLY}
     return value
 
 

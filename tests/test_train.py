@@ -176,6 +176,23 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
     assert _changed(legacy, egrpo) == []
 
 
+def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not_see_it():
+    from egrpo_recipes.train import _changed
+
+    large = _config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo")
+    medium = _config("benchmark=pointmaze_medium", "preset=cpu", "algo=egrpo")
+    assert (large["policy"]["mode"], large["pretrain"]["updates"]) == ("diff", 60000)
+    assert (medium["policy"]["mode"], medium["pretrain"]["updates"]) == ("abs", 20000)
+    assert _config("benchmark=pointmaze_large", "preset=cpu", "policy.mode=abs")["policy"]["mode"] == "abs"
+    # a run made before large had its own mode: the offline stage differs, the benchmark itself does not
+    before = _config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo", "policy.mode=abs")
+    before["benchmark"].pop("subgoal_mode")
+    assert _changed(before, large) == ["offline"]
+    sac_her = _config("benchmark=pointmaze_large", "preset=cpu", "algo=sac_her")
+    old_sac_her = {**sac_her, "benchmark": {k: v for k, v in sac_her["benchmark"].items() if k != "subgoal_mode"}}
+    assert _changed(old_sac_her, sac_her) == []
+
+
 def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     """``sample_efficiency.py run --jobs 2``: both jobs need the same (missing) dataset and offline stage;
     the file locks let one make each while the other waits, and both runs finish on them."""

@@ -39,7 +39,7 @@ policy:                       # SPEC 1b
   beta: 1.0
   awr: x0                     # x0 (official: AWR on full-chain samples) | eps (ELBO surrogate)
   max_weight: 100.0
-  mode: abs                   # abs | diff (official maze2d: subgoal as offset from achieved_goal)
+  mode: ${oc.select:benchmark.subgoal_mode,abs}   # abs | diff (official maze2d: subgoal as offset from achieved_goal); a benchmark may set its own
   num_samples: 32             # M samples averaged per query (1: a single sample)
   clip_denoised: 5.0          # clamp predicted x0 (normalised units); null disables
   obs_dims: ${benchmark.offline_obs_dims}   # observation entries pi_h sees (null: the whole state)

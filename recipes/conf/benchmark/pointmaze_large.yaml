@@ -12,3 +12,9 @@ subgoal_steps: 25           # k (SPEC 1b)
 # in 4-6k updates (BENCHMARKS.md). null gives them the whole 4-d state.
 offline_obs_dims: [0, 1]
 cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 200000): ~18 min on 2 cores
+# pi_h on large: subgoals as offsets from the achieved goal (the official maze2d setting) and 60k
+# offline updates at the cpu preset (~35 min on 2 cores). Measured on seed 0 (BENCHMARKS.md):
+# abs / 20k: subgoals closer 82.0%, free 87.9%; diff / 20k: 86.6%, 92.7%; diff / 40k: 89.1%, 94.5%;
+# diff / 60k: 91.3%, 95.7% (targets 90% / 95%).
+subgoal_mode: diff
+cpu_pretrain_updates: 60000
