@@ -63,9 +63,11 @@ class Mish(nn.Module):
 
     ``torch.nn.Mish`` runs exp, log1p and tanh; on this project's CPUs it costs
     7x GELU and was the largest single cost of sampling subgoals. Here one exp
-    gives both the value and the derivative: 3x faster than ``nn.Mish`` without
-    gradients (acting) and 1.2-1.35x with them (``benchmarks/online_throughput.py``,
-    BENCHMARKS.md). Values agree with ``nn.Mish`` to 1e-6.
+    gives both the value and the derivative. Without gradients (acting) it is
+    plain tensor ops, 1.7x (two threads) to 2.2x (one) faster than ``nn.Mish`` on
+    256 x 256 inputs; with gradients an ``autograd.Function``, about as fast as
+    ``nn.Mish`` in a whole pretraining update (BENCHMARKS.md). Values agree with
+    ``nn.Mish`` to 1e-6.
     """
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
