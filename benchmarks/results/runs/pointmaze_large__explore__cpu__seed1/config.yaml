@@ -11,12 +11,14 @@ benchmark:
   - 0
   - 1
   cpu_online_env_steps: 30000
+  subgoal_mode: diff
+  cpu_pretrain_updates: 60000
 preset:
   name: cpu
   dataset_steps: 200000
   dataset_suffix: -cpu
   pretrain:
-    updates: 20000
+    updates: 60000
     batch_size: 256
     log_every: 250
     checkpoint_every: 2000
@@ -55,11 +57,11 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/pointmaze_large__diverse__cpu__seed0
+run_dir: /work/main/runs/pretrain/pointmaze_large__diverse__cpu__seed1
 resume: true
 logger: csv
 pretrain:
-  updates: 20000
+  updates: 60000
   batch_size: 256
   log_every: 250
   checkpoint_every: 2000
@@ -94,7 +96,7 @@ policy:
   beta: 1.0
   awr: x0
   max_weight: 100.0
-  mode: abs
+  mode: diff
   num_samples: 32
   clip_denoised: 5.0
   obs_dims:
@@ -106,9 +108,9 @@ policy:
   subgoal_steps: 25
 train_dir: /work/main/runs/train/pointmaze_large__explore__cpu__seed1
 tag: ''
-pretrain_seed: 0
+pretrain_seed: null
 online:
-  env_steps: 20000
+  env_steps: 30000
   num_envs: 8
   frames_per_batch: 160
   warmup_frames: 2400
