@@ -1,4 +1,4 @@
-"""ensemble_forward: the twin heads as batched matmuls give vmap's values and gradients."""
+"""ensemble_forward: the twin heads from their stacked parameters give vmap's values and gradients."""
 
 import pytest
 import torch

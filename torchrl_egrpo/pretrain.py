@@ -47,7 +47,8 @@ class ValueConfig:
     # The twin heads evaluated from their stacked parameters (modules/ensemble.py); the
     # vmap settings below apply only when that is off or the network is not one of ours.
     ensemble: bool = True
-    # Loop over the twin heads instead of vmapping them: 0.86 vs 0.80 of a plain loop on 2 CPU cores (BENCHMARKS.md).
+    # With ensemble off: loop over the twin heads instead of vmapping them (0.85 vs 0.87 of a plain loop
+    # on 2 CPU cores; 1.02 vs 0.94 at the paper size, BENCHMARKS.md).
     deactivate_vmap: bool = True
 
 

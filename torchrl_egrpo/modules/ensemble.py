@@ -32,9 +32,10 @@ from torchrl_egrpo.modules.networks import (
 )
 from torchrl_egrpo.modules.normalization import Normalizer
 
-_ELEMENTWISE = (nn.ReLU, nn.GELU, nn.Mish, Mish, nn.SiLU, nn.Tanh, nn.Identity, ObservationSelect)
+# called as they are: no parameters of their own (ObservationSelect's index is structure)
+_AS_IS = (nn.ReLU, nn.GELU, nn.Mish, Mish, nn.SiLU, nn.Tanh, nn.Identity, ObservationSelect)
 _SUPPORTED = (nn.Linear, nn.LayerNorm, nn.Sequential, nn.ModuleList, Normalizer)
-_SUPPORTED += (ConcatMLP, GoalValueNetwork, LengthNormalizedGoalEncoder, *_ELEMENTWISE)
+_SUPPORTED += (ConcatMLP, GoalValueNetwork, LengthNormalizedGoalEncoder, *_AS_IS)
 
 
 def supports_ensemble(module: nn.Module) -> bool:
@@ -57,7 +58,7 @@ def ensemble_forward(module: nn.Module, params: TensorDictBase, *inputs: torch.T
 def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e: int) -> torch.Tensor:
     """``module(*inputs)`` with head ``e``'s parameters (``params`` leaves indexed at ``e``)."""
     kind = type(module)
-    if kind in _ELEMENTWISE:
+    if kind in _AS_IS:
         return module(inputs[0])
     if kind is nn.Linear:
         bias = params.get("bias", None)

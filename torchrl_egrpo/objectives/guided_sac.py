@@ -44,19 +44,23 @@ def actor_rsample(loss: SACLoss, tensordict: TensorDictBase) -> tuple[torch.Tens
         return compute_rsample_log_prob(loss.actor_network.get_dist(tensordict))
 
 
-class EnsembleCriticsMixin:
-    """For :class:`SACLoss` subclasses: evaluate the twin critics with :func:`ensemble_forward`.
+class EnsembleSACLoss(SACLoss):
+    """torchrl's :class:`~torchrl.objectives.SACLoss`, its twin critics evaluated by :func:`ensemble_forward`.
 
     SACLoss calls its critics through ``_vmap_qnetworkN0(tensordict, stacked_params)``
     (``torch.vmap``, or a Python loop swapping parameters in). When the critic is
-    a plain ``TensorDictModule`` around one of our networks, this replaces that
-    call by :func:`ensemble_forward` on the same stacked parameters: the same values and
-    gradients, a third less time per call at the cpu preset (BENCHMARKS.md).
-    Set ``ensemble_critics`` after ``SACLoss.__init__`` and call ``_make_vmap`` again
-    (:class:`EnsembleSACLoss` does).
+    a plain ``TensorDictModule`` around one of our networks, that call becomes
+    :func:`ensemble_forward` on the same stacked parameters: the same values and
+    gradients, less time per call at the cpu preset (BENCHMARKS.md). The losses
+    are SACLoss's own code. ``ensemble_critics=False`` restores SACLoss's vmap.
     """
 
-    ensemble_critics: bool = False
+    ensemble_critics: bool = False  # what SACLoss.__init__'s own _make_vmap call sees
+
+    def __init__(self, *args, ensemble_critics: bool = True, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.ensemble_critics = ensemble_critics
+        self._make_vmap()
 
     def _make_vmap(self):
         super()._make_vmap()
@@ -68,19 +72,6 @@ class EnsembleCriticsMixin:
         net = self.qvalue_network
         value = ensemble_forward(net.module, params["module"], *(tensordict.get(k) for k in net.in_keys))
         return TensorDict({net.out_keys[0]: value}, batch_size=value.shape[:-1])
-
-
-class EnsembleSACLoss(EnsembleCriticsMixin, SACLoss):
-    """torchrl's :class:`~torchrl.objectives.SACLoss`, its twin critics evaluated by :func:`ensemble_forward`.
-
-    The same losses as SACLoss (its code computes them); only the critic calls
-    are faster. ``ensemble_critics=False`` restores SACLoss's vmap.
-    """
-
-    def __init__(self, *args, ensemble_critics: bool = True, **kwargs):
-        super().__init__(*args, **kwargs)
-        self.ensemble_critics = ensemble_critics
-        self._make_vmap()
 
 
 class GuidedSACLoss(EnsembleSACLoss):
@@ -105,7 +96,7 @@ class GuidedSACLoss(EnsembleSACLoss):
         alpha_init, fixed_alpha: SAC temperature (official: 0.04, fixed).
         loss_function: critic regression loss (``"l2"``, as the official code).
         ensemble_critics: evaluate the twin critics from their stacked parameters
-            (:class:`EnsembleCriticsMixin`) when the critic network allows it; else vmap.
+            (:class:`EnsembleSACLoss`) when the critic network allows it; else vmap.
         Other keyword arguments go to :class:`SACLoss`.
 
     The schedule advances with :meth:`step_schedule` (once per update); its
@@ -196,14 +187,12 @@ class GuidedSACLoss(EnsembleSACLoss):
     # --------------------------------------------------------------- losses
     def _guide_value(self, tensordict: TensorDictBase, params) -> torch.Tensor:
         net = self.guide_network
-        if type(net) is TensorDictModule:
-            # the inner module on the input tensors: TensorDictModule's output writing costs
-            # about as much as this small MLP (profiled, cpu preset)
-            inputs = [tensordict.get(k) for k in net.in_keys]
-            with params.to_module(net):
-                return net.module(*inputs).squeeze(-1)
-        td = tensordict.select(*net.in_keys, strict=False)
         with params.to_module(net):
+            if type(net) is TensorDictModule:
+                # the inner module on the input tensors: TensorDictModule's output writing costs
+                # about as much as this small MLP (profiled, cpu preset)
+                return net.module(*(tensordict.get(k) for k in net.in_keys)).squeeze(-1)
+            td = tensordict.select(*net.in_keys, strict=False)
             return net(td).get(self.tensor_keys.guide_value).squeeze(-1)
 
     def guide_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
@@ -242,4 +231,4 @@ class GuidedSACLoss(EnsembleSACLoss):
         return out
 
 
-__all__ = ["EnsembleCriticsMixin", "EnsembleSACLoss", "GuidedSACLoss", "actor_rsample", "guide_coefficient"]
+__all__ = ["EnsembleSACLoss", "GuidedSACLoss", "actor_rsample", "guide_coefficient"]
