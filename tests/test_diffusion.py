@@ -65,6 +65,29 @@ def test_same_generator_same_samples():
     assert torch.equal(policy.sample_chain(obs, goal, noise=noise), policy.sample_chain(obs, goal, noise=noise))
 
 
+def test_reverse_chain_equals_the_per_row_denoiser_and_step():
+    """sample_chain (condition once, time features and coefficients per step) is forward + step per row."""
+    torch.manual_seed(0)
+    policy = _policy()
+    obs, goal = torch.randn(5, 3, 4), torch.randn(5, 3, 2)
+    noise = torch.randn(6, 5, 3, 2) * 2  # large enough that some x0 are clipped
+    params = [p for p in policy.denoiser.parameters() if p.requires_grad]
+
+    def reference():
+        x = noise[0]
+        for step in range(5, 0, -1):
+            i = torch.full((5, 3), step, dtype=torch.long)
+            z = noise[step] if step > 1 else torch.zeros_like(x)
+            x = policy.schedule.step(x, i, policy.denoiser(x, i, obs, goal), z, policy.clip_denoised)
+        return x
+
+    ours, ref = policy.sample_chain(obs, goal, noise=noise), reference()
+    torch.testing.assert_close(ours, ref, atol=1e-5, rtol=1e-5)
+    w = torch.randn_like(ref)
+    for a, b in zip(torch.autograd.grad((ours * w).sum(), params), torch.autograd.grad((ref * w).sum(), params)):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
 def test_policy_module_writes_subgoal_and_diff_mode():
     torch.manual_seed(0)
     td = TensorDict(

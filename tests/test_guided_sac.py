@@ -4,8 +4,9 @@ import pytest
 import torch
 from tensordict import TensorDict
 from torchrl.data import Bounded
+from torchrl.modules import TanhNormal
 
-from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss, guide_coefficient
+from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss, guide_coefficient, tanh_normal_rsample
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
@@ -135,3 +136,103 @@ def test_learner_update_and_bad_config():
         LowLevelConfig(hidden=0)
     with pytest.raises(ValueError, match="guide_coef_min"):
         _loss(guide_coef_min=1.5)
+
+
+@pytest.mark.parametrize("loc_shift", [0.0, 20.0])
+@pytest.mark.parametrize("bounds", [None, (-2.0, 3.0)])
+def test_tanh_normal_rsample_is_torchrls_tanh_normal(loc_shift, bounds):
+    """Same action, log-probability and gradients as TanhNormal.rsample_and_log_prob, saturated tanh included."""
+    low, high = (None, None) if bounds is None else (torch.full((3,), bounds[0]), torch.full((3,), bounds[1]))
+    results = []
+    for ours in (True, False):
+        g = torch.Generator().manual_seed(0)
+        loc = (torch.randn(64, 3, generator=g) * 3 + loc_shift).requires_grad_()
+        scale = (torch.rand(64, 3, generator=g) + 0.05).requires_grad_()
+        torch.manual_seed(1)
+        if ours:
+            action, log_prob = tanh_normal_rsample(loc, scale, low, high)
+        else:
+            kw = {} if bounds is None else {"low": low, "high": high}
+            action, log_prob = TanhNormal(loc, scale, **kw).rsample_and_log_prob()
+        w = torch.linspace(-1, 1, 64)
+        grads = torch.autograd.grad((action.sum(-1) * w).sum() + (log_prob * w).sum(), [loc, scale])
+        results.append((action, log_prob, *grads))
+    assert results[0][0].shape == (64, 3) and results[0][1].shape == (64,)
+    if bounds is not None:
+        assert results[0][0].min() >= bounds[0] and results[0][0].max() <= bounds[1]
+    for a, b in zip(*results):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-5)
+
+
+def _loss_pair(spec, **kw):
+    """Two identical GuidedSACLosses: one on the lean actor / target path, one on SACLoss's own."""
+    losses = []
+    for lean in (True, False):
+        torch.manual_seed(0)
+        actor, qnet, guide = make_low_level_networks(4, 2, spec, LowLevelConfig(hidden=16, depth=2))
+        loss = GuidedSACLoss(actor, qnet, guide, action_spec=spec, guide_coef=0.5, **kw)
+        loss.make_value_estimator(gamma=0.99)
+        assert loss._lean_actor is not None  # make_low_level_networks' actor qualifies
+        if not lean:
+            loss._lean_actor = None  # SACLoss's way: parameters swapped in, TanhNormal built and drawn
+        losses.append(loss)
+    return losses
+
+
+@pytest.mark.parametrize("bounds", [(-1.0, 1.0), (-2.0, 3.0)])
+def test_lean_actor_and_target_paths_equal_sacloss_paths(bounds):
+    """Losses and the gradients of every network are the same on both paths (same random state)."""
+    spec = Bounded(bounds[0], bounds[1], shape=(2,))
+    batch = _batch(32)
+    batch["next", "terminated"][:5] = True  # the target's (1 - terminated) mask
+    results = []
+    for loss in _loss_pair(spec):
+        torch.manual_seed(1)
+        out = loss(batch.clone())
+        total = out["loss_actor"] + out["loss_qvalue"] + out["loss_guide"]
+        leaves = [
+            p
+            for params in (loss.actor_network_params, loss.qvalue_network_params, loss.guide_network_params)
+            for p in params.values(True, True)
+            if p.requires_grad
+        ]
+        results.append(
+            (
+                out.select("loss_actor", "loss_qvalue", "loss_guide", "q_mean").to_dict(),
+                torch.autograd.grad(total, leaves),
+            )
+        )
+    torch.testing.assert_close(results[0][0], results[1][0], atol=1e-5, rtol=1e-5)
+    assert len(results[0][1]) == len(results[1][1]) > 10
+    for a, b in zip(results[0][1], results[1][1]):
+        torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
+def test_lean_paths_follow_loaded_parameters():
+    """After load_state_dict (a resume) the lean paths read the loaded weights, not stale copies."""
+    lean, _ = _loss_pair(SPEC)
+    batch = _batch(16)
+    lean(batch.clone())  # fills the loss's caches of detached parameters
+    other, _ = _loss_pair(SPEC)
+    with torch.no_grad():
+        for p in other.parameters():
+            p.add_(0.1)
+    lean.load_state_dict(other.state_dict())
+    torch.manual_seed(3)
+    a = lean(batch.clone())
+    torch.manual_seed(3)
+    b = other(batch.clone())
+    for key in ("loss_actor", "loss_qvalue", "loss_guide", "guide_q_mean"):
+        torch.testing.assert_close(a[key], b[key], atol=1e-6, rtol=1e-6)
+
+
+def test_other_actors_fall_back_to_sacloss():
+    actor, qnet, guide = make_low_level_networks(4, 2, SPEC, LowLevelConfig(hidden=16, depth=2))
+    actor.module[-1].distribution_kwargs["tanh_loc"] = True  # a TanhNormal option the lean path does not do
+    loss = GuidedSACLoss(actor, qnet, guide, action_spec=SPEC)
+    loss.make_value_estimator(gamma=0.99)
+    assert loss._lean_actor is None
+    out = loss(_batch())
+    assert torch.isfinite(out["loss_actor"]) and torch.isfinite(out["loss_qvalue"])
+    with pytest.raises(ValueError, match="lean actor"):
+        loss.actor_rsample(_batch(), loss.actor_network_params.clone())

@@ -2,7 +2,7 @@
 
 SPEC Stage 2 / Algorithm 1 lines 8-16. The pieces are public and composable
 (:func:`make_low_level_networks`, :class:`GuidedSACLoss`,
-:class:`SoftUpdate`); :class:`OnlineLearner` wires them the way the
+:class:`ForeachSoftUpdate`); :class:`OnlineLearner` wires them the way the
 ``egrpo-train`` recipe uses them and makes one update a single call.
 """
 
@@ -14,16 +14,16 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import NormalParamExtractor, TensorDictModule
+from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import TensorSpec
 from torchrl.modules import ProbabilisticActor, TanhNormal
-from torchrl.objectives import SoftUpdate
 
-from torchrl_egrpo.modules.networks import ConcatMLP
+from torchrl_egrpo.modules.networks import ConcatMLP, GaussianHead
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.guided_sac import EnsembleSACLoss, GuidedSACLoss
 from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
+from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
 
 
 @dataclass
@@ -88,7 +88,7 @@ def make_low_level_networks(
         return [o, None, g] if with_action else [o, g]
 
     kw = dict(hidden=cfg.hidden, depth=cfg.depth, act=cfg.act)
-    actor_net = _GaussianHead(ConcatMLP([obs_dim, goal_dim], 2 * action_dim, normalizers=norms(False), **kw))
+    actor_net = GaussianHead(ConcatMLP([obs_dim, goal_dim], 2 * action_dim, normalizers=norms(False), **kw))
     actor = ProbabilisticActor(
         TensorDictModule(actor_net, in_keys=[observation_key, goal_key], out_keys=["loc", "scale"]),
         in_keys=["loc", "scale"],
@@ -108,17 +108,6 @@ def make_low_level_networks(
         out_keys=["guide_value"],
     )
     return actor, qnet, guide
-
-
-class _GaussianHead(nn.Module):
-    """(loc, scale) of the tanh-Gaussian from a ConcatMLP (nn.Sequential would take one input only)."""
-
-    def __init__(self, net: ConcatMLP):
-        super().__init__()
-        self.net, self.split = net, NormalParamExtractor()
-
-    def forward(self, *inputs):
-        return self.split(self.net(*inputs))
 
 
 class OnlineLearner:
@@ -179,7 +168,7 @@ class OnlineLearner:
                 **common,
             )
         self.loss.make_value_estimator(gamma=cfg.gamma)
-        self.target_updater = SoftUpdate(self.loss, tau=cfg.polyak)
+        self.target_updater = ForeachSoftUpdate(self.loss, tau=cfg.polyak)
         critic_params = list(self.loss.qvalue_network_params.flatten_keys().values())
         if guide is not None:
             critic_params += list(self.loss.guide_network_params.flatten_keys().values())

@@ -18,12 +18,12 @@ from pathlib import Path
 import torch
 from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
-from torchrl.objectives import SoftUpdate
 
 from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
 from torchrl_egrpo.modules import DiffusionSubgoalPolicy, GoalValueNetwork, Normalizer, SubgoalDenoiser, VPSchedule
 from torchrl_egrpo.modules.networks import ObservationSelect
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
+from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
 
 __all__ = ["ValueConfig", "PolicyConfig", "OfflineStage", "CHECKPOINT"]
 
@@ -90,7 +90,7 @@ class OfflineStage:
 
     data: GoalConditionedDataset
     value_loss: GoalValueLoss
-    target_updater: SoftUpdate
+    target_updater: ForeachSoftUpdate
     policy: DiffusionSubgoalPolicy
     subgoal_loss: SubgoalDiffusionLoss
     value_optim: torch.optim.Optimizer
@@ -153,7 +153,7 @@ class OfflineStage:
             deactivate_vmap=value_cfg.deactivate_vmap,
             ensemble=value_cfg.ensemble,
         )
-        target_updater = SoftUpdate(value_loss, tau=value_cfg.polyak)
+        target_updater = ForeachSoftUpdate(value_loss, tau=value_cfg.polyak)
 
         loss_generator = torch.Generator().manual_seed(seed + 1)
         probe = data.sample_high_level(min(20_000, 50 * data.num_rows))

@@ -95,6 +95,38 @@ class VPSchedule(nn.Module):
         mean = self._at(self.post_coef_x0, i, x_i) * x0 + self._at(self.post_coef_xt, i, x_i) * x_i
         return mean + self._at(self.post_std, i, x_i) * noise
 
+    def step_coefficients(self) -> list[tuple[float, float, float, float, float]]:
+        """Per index i (entry 0 unused): (sqrt(1 - abar), 1 / sqrt(abar), c_x0, c_xt, std) as Python floats.
+
+        For :meth:`step_at`: a chain where every row is at the same index needs
+        no per-row gathers of the buffers (a fifth of a subgoal query's ops at
+        M = 32).
+        """
+        cols = (
+            (1 - self.alpha_bars).sqrt(),
+            self.alpha_bars.sqrt().reciprocal(),
+            self.post_coef_x0,
+            self.post_coef_xt,
+            self.post_std,
+        )
+        return list(zip(*(c.tolist() for c in cols)))
+
+    @staticmethod
+    def step_at(
+        x_i: torch.Tensor,
+        coefficients: tuple[float, float, float, float, float],
+        eps_hat: torch.Tensor,
+        noise: torch.Tensor | None,
+        clip: float | None = None,
+    ) -> torch.Tensor:
+        """:meth:`step` with every row at one index, from that index's :meth:`step_coefficients`."""
+        sqrt_one_minus, inv_sqrt, c_x0, c_xt, std = coefficients
+        x0 = torch.add(x_i, eps_hat, alpha=-sqrt_one_minus) * inv_sqrt
+        if clip is not None:
+            x0 = x0.clamp(-clip, clip)
+        mean = torch.add(x0 * c_x0, x_i, alpha=c_xt)
+        return mean if noise is None else torch.add(mean, noise, alpha=std)
+
 
 def sinusoidal_embedding(i: torch.Tensor, dim: int) -> torch.Tensor:
     """Transformer-style sin/cos embedding of (float) step indices, ``[..., dim]``."""
@@ -138,9 +170,19 @@ class SubgoalDenoiser(nn.Module):
     def forward(
         self, x_i: torch.Tensor, i: torch.Tensor, observation: torch.Tensor, goal: torch.Tensor
     ) -> torch.Tensor:
-        t = self.time_mlp(sinusoidal_embedding(i, self.time_dim))
-        obs = self.obs_normalizer(self.select(observation))
-        return self.net(torch.cat([x_i, t, obs, self.goal_normalizer(goal)], dim=-1))
+        return self.denoise(x_i, self.time_features(i), self.condition(observation, goal))
+
+    def time_features(self, i: torch.Tensor) -> torch.Tensor:
+        """The embedded step index, ``[*i.shape, time_dim]``."""
+        return self.time_mlp(sinusoidal_embedding(i, self.time_dim))
+
+    def condition(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """The normalised (s, g) the denoiser is conditioned on, ``[..., obs + goal]``."""
+        return torch.cat([self.obs_normalizer(self.select(observation)), self.goal_normalizer(goal)], dim=-1)
+
+    def denoise(self, x_i: torch.Tensor, time_features: torch.Tensor, condition: torch.Tensor) -> torch.Tensor:
+        """eps_phi from the parts :meth:`forward` computes (a reverse chain computes the condition once)."""
+        return self.net(torch.cat([x_i, time_features, condition], dim=-1))
 
 
 class DiffusionSubgoalPolicy(TensorDictModuleBase):
@@ -231,12 +273,19 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         shape = (*observation.shape[:-1], self.subgoal_dim)
         if noise is None:
             noise = torch.randn((n + 1, *shape), generator=gen, device=observation.device)
+        # every row is at the same step: the condition once per chain, the time features and the
+        # schedule's coefficients once per step (the same values as SubgoalDenoiser.forward / step)
+        den = self.denoiser
+        condition = den.condition(observation, goal)
+        steps = torch.arange(n + 1, device=observation.device)
+        times = den.time_features(steps)  # [N + 1, time_dim]
+        coefficients = self.schedule.step_coefficients()
         x = noise[0]
         for step in range(n, 0, -1):
-            i = torch.full(shape[:-1], step, device=observation.device, dtype=torch.long)
-            eps_hat = self.denoiser(x, i, observation, goal)
-            z = noise[step] if step > 1 else torch.zeros_like(x)
-            x = self.schedule.step(x, i, eps_hat, z, self.clip_denoised)
+            eps_hat = den.denoise(x, times[step].expand(*shape[:-1], times.shape[-1]), condition)
+            x = self.schedule.step_at(
+                x, coefficients[step], eps_hat, noise[step] if step > 1 else None, self.clip_denoised
+            )
         return x
 
     def sample(

@@ -29,6 +29,7 @@ from torchrl_egrpo.modules.networks import (
     LengthNormalizedGoalEncoder,
     Mish,
     ObservationSelect,
+    broadcast_leading,
 )
 from torchrl_egrpo.modules.normalization import Normalizer
 
@@ -55,16 +56,28 @@ def ensemble_forward(module: nn.Module, params: TensorDictBase, *inputs: torch.T
     return torch.stack([_forward(module, params, inputs, e) for e in range(heads)])
 
 
-def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e: int) -> torch.Tensor:
-    """``module(*inputs)`` with head ``e``'s parameters (``params`` leaves indexed at ``e``)."""
+def functional_forward(module: nn.Module, params: TensorDictBase, *inputs: torch.Tensor) -> torch.Tensor:
+    """``module(*inputs)`` with the parameters in ``params`` (``TensorDict.from_module(module)``'s layout).
+
+    What ``with params.to_module(module): module(*inputs)`` computes, without
+    swapping the tensors in and out (0.1 ms per call for a small actor), and
+    what a loss needs when it holds a network's parameters apart from the
+    module (torchrl's ``convert_to_functional``). Same layer types as
+    :func:`ensemble_forward`.
+    """
+    return _forward(module, params, inputs, None)
+
+
+def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e: int | None) -> torch.Tensor:
+    """``module(*inputs)`` with head ``e``'s parameters (``params`` leaves indexed at ``e``; as they are if None)."""
     kind = type(module)
     if kind in _AS_IS:
         return module(inputs[0])
     if kind is nn.Linear:
         bias = params.get("bias", None)
-        return F.linear(inputs[0], params["weight"][e], None if bias is None else bias[e])
+        return F.linear(inputs[0], _head(params["weight"], e), None if bias is None else _head(bias, e))
     if kind is nn.LayerNorm:
-        w, b = (params["weight"][e], params["bias"][e]) if module.elementwise_affine else (None, None)
+        w, b = (_head(params["weight"], e), _head(params["bias"], e)) if module.elementwise_affine else (None, None)
         return F.layer_norm(inputs[0], module.normalized_shape, w, b, module.eps)
     if kind is nn.Sequential:
         x = inputs[0]
@@ -72,7 +85,7 @@ def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e:
             x = _forward(child, params.get(name, None), (x,), e)
         return x
     if kind is Normalizer:  # each head has its own statistics (copies, but a user may change one)
-        return (inputs[0] - params["loc"][e]) / params["scale"][e]
+        return (inputs[0] - _head(params["loc"], e)) / _head(params["scale"], e)
     if kind is LengthNormalizedGoalEncoder:
         z = _forward(module.net, params["net"], inputs, e)
         return z / z.norm(dim=-1, keepdim=True).clamp_min(1e-6) * module.rep_dim**0.5
@@ -86,14 +99,18 @@ def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e:
     if kind is ConcatMLP:
         if len(inputs) != len(module.in_dims):
             raise ValueError(f"ConcatMLP expects {len(module.in_dims)} inputs, got {len(inputs)}")
-        shape = torch.broadcast_shapes(*(x.shape[:-1] for x in inputs))
+        inputs = broadcast_leading(inputs)
         norms = params.get("normalizers", None)  # absent when every input is passed through
         parts = [
-            _forward(norm, norms.get(str(i), None) if norms is not None else None, (x.expand(*shape, x.shape[-1]),), e)
+            _forward(norm, norms.get(str(i), None) if norms is not None else None, (x,), e)
             for i, (norm, x) in enumerate(zip(module.normalizers, inputs))
         ]
         return _forward(module.net, params["net"], (torch.cat(parts, dim=-1),), e)
     raise TypeError(f"ensemble_forward does not support {kind.__name__}; check supports_ensemble first")
 
 
-__all__ = ["ensemble_forward", "supports_ensemble"]
+def _head(tensor: torch.Tensor, e: int | None) -> torch.Tensor:
+    return tensor if e is None else tensor[e]
+
+
+__all__ = ["ensemble_forward", "functional_forward", "supports_ensemble"]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import torch
+from tensordict.nn import NormalParamExtractor
 from torch import nn
 
 from torchrl_egrpo.modules.normalization import Normalizer
@@ -73,8 +74,10 @@ class Mish(nn.Module):
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         if torch.is_grad_enabled() and x.requires_grad:
             return _MishFunction.apply(x)[0]
-        # acting: plain ops (an autograd.Function call costs ~17 us, a fifth of this layer at M = 32)
-        return _mish_parts(x)[0]
+        # acting: plain ops (an autograd.Function call costs ~17 us, a fifth of this layer at M = 32),
+        # and fewer of them: x tanh(softplus(x)) = x - 2 x / ((e^x + 1)^2 + 1), in place but the last
+        d = torch.clamp(x, max=20.0).exp_().add_(1.0)
+        return torch.addcdiv(x, x, d.mul_(d).add_(1.0), value=-2.0)
 
 
 _ACTIVATIONS = {"gelu": nn.GELU, "relu": nn.ReLU, "mish": Mish, "silu": nn.SiLU, "tanh": nn.Tanh}
@@ -169,6 +172,19 @@ class GoalValueNetwork(nn.Module):
         return self.net(torch.cat([self.obs_normalizer(self.select(observation)), g], dim=-1))
 
 
+def broadcast_leading(inputs: Sequence[torch.Tensor]) -> Sequence[torch.Tensor]:
+    """Broadcast the leading dims of ``inputs`` (a [B, d] goal against [M, B, d] actions); as they are when equal.
+
+    The equality check first: ``torch.broadcast_shapes`` costs ~10 us a call, a
+    few percent of a small critic's forward.
+    """
+    first = inputs[0].shape[:-1]
+    if all(x.shape[:-1] == first for x in inputs[1:]):
+        return inputs
+    shape = torch.broadcast_shapes(*(x.shape[:-1] for x in inputs))
+    return tuple(x.expand(*shape, x.shape[-1]) for x in inputs)
+
+
 class ConcatMLP(nn.Module):
     """MLP on the concatenation of several normalised inputs, e.g. (s, g_sub) or (s, a, g_sub).
 
@@ -207,8 +223,20 @@ class ConcatMLP(nn.Module):
         for x, d in zip(inputs, self.in_dims):
             if x.shape[-1] != d:
                 raise ValueError(f"ConcatMLP input of size {x.shape[-1]}, expected {d}")
-        if len(inputs) > 1:
-            # broadcast leading dims (a [B, d] goal against [M, B, d] actions)
-            shape = torch.broadcast_shapes(*(x.shape[:-1] for x in inputs))
-            inputs = tuple(x.expand(*shape, x.shape[-1]) for x in inputs)
+        inputs = broadcast_leading(inputs)
         return self.net(torch.cat([n(x) for n, x in zip(self.normalizers, inputs)], dim=-1))
+
+
+class GaussianHead(nn.Module):
+    """(loc, scale) of a Gaussian from a :class:`ConcatMLP` (``nn.Sequential`` takes one input only).
+
+    ``split`` is tensordict's :class:`NormalParamExtractor` (scale through a
+    softplus biased to 1 at 0, floored at 1e-4), as torchrl's SAC examples use.
+    """
+
+    def __init__(self, net: ConcatMLP):
+        super().__init__()
+        self.net, self.split = net, NormalParamExtractor()
+
+    def forward(self, *inputs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        return self.split(self.net(*inputs))

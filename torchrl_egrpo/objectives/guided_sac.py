@@ -14,17 +14,24 @@ c_decay = 1e5) or a constant c (the paper's beta).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import torch
+import torch.nn.functional as F
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule, dispatch
 from tensordict.utils import NestedKey
 from torchrl.envs.utils import ExplorationType, set_exploration_type
+from torchrl.modules import TanhNormal
+from torchrl.modules.distributions.utils import safetanh_noeps
 from torchrl.objectives import SACLoss
 from torchrl.objectives.sac import compute_rsample_log_prob
+from torchrl.objectives.utils import _cache_values
+from torchrl.objectives.value import TD0Estimator
 
-from torchrl_egrpo.modules.ensemble import ensemble_forward, supports_ensemble
+from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
+from torchrl_egrpo.modules.networks import GaussianHead
 from torchrl_egrpo.objectives.value import require
 
 
@@ -37,6 +44,13 @@ def guide_coefficient(update: int, *, c_min: float = 0.3, c_decay: float = 1e5, 
 
 def actor_rsample(loss: SACLoss, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
     """A reparameterised action of ``loss``'s actor (online parameters) and its log-probability."""
+    if isinstance(loss, EnsembleSACLoss):
+        return loss.actor_rsample(tensordict)
+    return _dist_rsample(loss, tensordict)
+
+
+def _dist_rsample(loss: SACLoss, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+    # SACLoss's own way: swap the parameters in, build the distribution, draw and score
     with (
         set_exploration_type(ExplorationType.RANDOM),
         loss.actor_network_params.to_module(loss.actor_network, preserve_module_state=False),
@@ -44,15 +58,58 @@ def actor_rsample(loss: SACLoss, tensordict: TensorDictBase) -> tuple[torch.Tens
         return compute_rsample_log_prob(loss.actor_network.get_dist(tensordict))
 
 
-class EnsembleSACLoss(SACLoss):
-    """torchrl's :class:`~torchrl.objectives.SACLoss`, its twin critics evaluated by :func:`ensemble_forward`.
+_LOG_SQRT_2PI = math.log(math.sqrt(2 * math.pi))
 
-    SACLoss calls its critics through ``_vmap_qnetworkN0(tensordict, stacked_params)``
-    (``torch.vmap``, or a Python loop swapping parameters in). When the critic is
-    a plain ``TensorDictModule`` around one of our networks, that call becomes
-    :func:`ensemble_forward` on the same stacked parameters: the same values and
-    gradients, less time per call at the cpu preset (BENCHMARKS.md). The losses
-    are SACLoss's own code. ``ensemble_critics=False`` restores SACLoss's vmap.
+
+def tanh_normal_rsample(
+    loc: torch.Tensor, scale: torch.Tensor, low: torch.Tensor | None = None, high: torch.Tensor | None = None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """A reparameterised draw of torchrl's ``TanhNormal(loc, scale, low, high)`` and its log-probability.
+
+    The same values and gradients as ``TanhNormal.rsample_and_log_prob`` (the
+    tests check it, for the same random state): u = loc + scale * eps, the
+    action torchrl's safe tanh of u (clamped just inside +-1) mapped affinely
+    onto [low, high], the log-probability the Normal's at u minus the log
+    Jacobian. Why not the distribution itself: building a ``TanhNormal`` (a
+    chain of torch.distributions transforms, with bound checks) costs as much
+    as the actor's MLP at the cpu preset, twice per SAC update (BENCHMARKS.md).
+    ``low``/``high`` of ``None`` mean [-1, 1].
+    """
+    u = loc + torch.randn_like(loc) * scale
+    log_prob = -((u - loc) ** 2) / (2 * scale**2) - scale.log() - _LOG_SQRT_2PI
+    log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))  # torch.distributions.TanhTransform's
+    action = safetanh_noeps(u)
+    if low is not None:
+        half = (high - low) / 2
+        action = action * half + (high + low) / 2
+        log_det = log_det + half.abs().log()
+    return action, (log_prob - log_det).sum(-1)
+
+
+class EnsembleSACLoss(SACLoss):
+    """torchrl's :class:`~torchrl.objectives.SACLoss` with leaner calls of its networks.
+
+    The losses, keys, parameters, targets and value estimator are SACLoss's.
+    What changes is how the networks are called, where they allow it:
+
+    * the twin critics: SACLoss calls them through ``_vmap_qnetworkN0``
+      (``torch.vmap``, or a loop swapping parameters in). When the critic is a
+      plain ``TensorDictModule`` around one of our networks, that call becomes
+      :func:`ensemble_forward` on the same stacked parameters.
+      ``ensemble_critics=False`` restores SACLoss's vmap.
+    * the actor, when it is :func:`~torchrl_egrpo.online.make_low_level_networks`'
+      (a ``GaussianHead`` into torchrl's ``TanhNormal``): the action is drawn by
+      :func:`functional_forward` on the loss's actor parameters and
+      :func:`tanh_normal_rsample`, instead of swapping the parameters into the
+      module and building the distribution (:meth:`actor_rsample`).
+    * the SAC v2 target (:meth:`_compute_target_v2`), with both of the above
+      and a TD(0) estimator: the same next action, twin target minimum and
+      entropy term, handed to SACLoss's estimator as ``next_value`` without
+      cloning the batch.
+
+    Same values and gradients (the tests compare both paths); less time per
+    update at the cpu preset (BENCHMARKS.md). Any other actor, critic or
+    estimator goes through SACLoss's own code.
     """
 
     ensemble_critics: bool = False  # what SACLoss.__init__'s own _make_vmap call sees
@@ -61,6 +118,7 @@ class EnsembleSACLoss(SACLoss):
         super().__init__(*args, **kwargs)
         self.ensemble_critics = ensemble_critics
         self._make_vmap()
+        self._lean_actor = self._find_lean_actor()
 
     def _make_vmap(self):
         super()._make_vmap()
@@ -68,10 +126,72 @@ class EnsembleSACLoss(SACLoss):
         if self.ensemble_critics and type(net) is TensorDictModule and supports_ensemble(net.module):
             self._vmap_qnetworkN0 = self._ensemble_qvalues
 
+    @property
+    def _critics_by_ensemble(self) -> bool:
+        return self._vmap_qnetworkN0 == self._ensemble_qvalues
+
     def _ensemble_qvalues(self, tensordict: TensorDictBase, params: TensorDictParams) -> TensorDict:
         net = self.qvalue_network
         value = ensemble_forward(net.module, params["module"], *(tensordict.get(k) for k in net.in_keys))
         return TensorDict({net.out_keys[0]: value}, batch_size=value.shape[:-1])
+
+    def critic_values(self, tensordict: TensorDictBase, action: torch.Tensor, params: TensorDictParams) -> torch.Tensor:
+        """Q_i(s, action, g) of every head, ``[E, *batch]``: the batch's inputs with ``action`` in place of its own."""
+        net, action_key = self.qvalue_network, self.tensor_keys.action
+        if self._critics_by_ensemble:
+            inputs = (action if k == action_key else tensordict.get(k) for k in net.in_keys)
+            return ensemble_forward(net.module, params["module"], *inputs).squeeze(-1)
+        td = tensordict.select(*net.in_keys, strict=False)
+        td.set(action_key, action)
+        return self._vmap_qnetworkN0(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
+
+    # ---------------------------------------------------------------- actor
+    def _find_lean_actor(self) -> tuple | None:
+        """(input keys, head, low, high) when the actor is GaussianHead -> TanhNormal with bounds only; else None."""
+        actor = self.actor_network
+        if not isinstance(actor, ProbabilisticTensorDictSequential) or len(actor.module) != 2:
+            return None
+        net, dist = actor.module
+        head = getattr(net, "module", None)
+        if type(net) is not TensorDictModule or type(head) is not GaussianHead or not supports_ensemble(head.net):
+            return None
+        kwargs = dict(getattr(dist, "distribution_kwargs", None) or {})
+        if getattr(dist, "distribution_class", None) is not TanhNormal or set(kwargs) - {"low", "high"}:
+            return None
+        if list(net.out_keys) != ["loc", "scale"] or list(dist.in_keys) != ["loc", "scale"]:
+            return None
+        low, high = (torch.as_tensor(kwargs.get(k, v), dtype=torch.float32) for k, v in (("low", -1.0), ("high", 1.0)))
+        trivial = bool((low == -1).all() and (high == 1).all())
+        return list(net.in_keys), head, None if trivial else low, None if trivial else high
+
+    def actor_rsample(
+        self, tensordict: TensorDictBase, params: TensorDictParams | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """A reparameterised action of the actor (online parameters unless ``params``) and its log-probability."""
+        if self._lean_actor is None:
+            if params is not None and params is not self.actor_network_params:
+                raise ValueError("other actor parameters need the lean actor path (a GaussianHead actor)")
+            return _dist_rsample(self, tensordict)
+        keys, head, low, high = self._lean_actor
+        params = self.actor_network_params if params is None else params
+        out = functional_forward(head.net, params["module", "0", "module", "net"], *(tensordict.get(k) for k in keys))
+        loc, scale = head.split(out)
+        if low is not None and low.device != loc.device:
+            low, high = low.to(loc.device), high.to(loc.device)
+        return tanh_normal_rsample(loc, scale, low, high)
+
+    # --------------------------------------------------------------- target
+    def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
+        estimator = self.value_estimator
+        lean = self._lean_actor is not None and self._critics_by_ensemble and not self.skip_done_states
+        if not (lean and type(estimator) is TD0Estimator and not estimator.average_rewards):
+            return super()._compute_target_v2(tensordict)
+        with torch.no_grad():
+            next_td = tensordict.get("next")
+            action, log_prob = self.actor_rsample(next_td)
+            q = self.critic_values(next_td, action, self.target_qvalue_network_params)  # [E, *batch]
+            next_value = (q - self._alpha * log_prob).min(0)[0].unsqueeze(-1)
+            return estimator.value_estimate(tensordict, next_value=next_value).squeeze(-1)
 
 
 class GuidedSACLoss(EnsembleSACLoss):
@@ -151,6 +271,7 @@ class GuidedSACLoss(EnsembleSACLoss):
             **kwargs,
         )
         self.convert_to_functional(guide_network, "guide_network", compare_against=list(actor_network.parameters()))
+        self._guide_functional = type(guide_network) is TensorDictModule and supports_ensemble(guide_network.module)
         self.guide_coef_min, self.guide_decay, self.guide_coef_constant = guide_coef_min, guide_decay, guide_coef
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         self._set_in_keys()
@@ -185,14 +306,26 @@ class GuidedSACLoss(EnsembleSACLoss):
         self._out_keys = values
 
     # --------------------------------------------------------------- losses
-    def _guide_value(self, tensordict: TensorDictBase, params) -> torch.Tensor:
-        net = self.guide_network
+    @property
+    @_cache_values
+    def _cached_detached_guide_params(self):
+        return self.guide_network_params.detach()
+
+    def _guide_value(self, tensordict: TensorDictBase, params, action: torch.Tensor | None = None) -> torch.Tensor:
+        """Q_g on the batch (its own action, or ``action``), ``[*batch]``."""
+        net, action_key = self.guide_network, self.tensor_keys.action
+        if type(net) is TensorDictModule:
+            # the inner module on the input tensors: TensorDictModule's output writing costs
+            # about as much as this small MLP (profiled, cpu preset)
+            inputs = [action if action is not None and k == action_key else tensordict.get(k) for k in net.in_keys]
+            if self._guide_functional:
+                return functional_forward(net.module, params["module"], *inputs).squeeze(-1)
+            with params.to_module(net):
+                return net.module(*inputs).squeeze(-1)
+        td = tensordict.select(*net.in_keys, strict=False)
+        if action is not None:
+            td.set(action_key, action)
         with params.to_module(net):
-            if type(net) is TensorDictModule:
-                # the inner module on the input tensors: TensorDictModule's output writing costs
-                # about as much as this small MLP (profiled, cpu preset)
-                return net.module(*(tensordict.get(k) for k in net.in_keys)).squeeze(-1)
-            td = tensordict.select(*net.in_keys, strict=False)
             return net(td).get(self.tensor_keys.guide_value).squeeze(-1)
 
     def guide_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
@@ -205,15 +338,13 @@ class GuidedSACLoss(EnsembleSACLoss):
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         weights = self._maybe_get_priority_weight(tensordict)
-        action, log_prob = actor_rsample(self, tensordict)
-        td_q = tensordict.select(*self.qvalue_network.in_keys, strict=False)
-        td_q.set(self.tensor_keys.action, action)
-        q = self._vmap_qnetworkN0(td_q, self._cached_detached_qvalue_params)
-        min_q = q.get(self.tensor_keys.state_action_value).min(0)[0].squeeze(-1)
-        td_g = tensordict.select(*self.guide_network.in_keys, strict=False)
-        td_g.set(self.tensor_keys.action, action)
+        action, log_prob = self.actor_rsample(tensordict)
+        min_q = self.critic_values(tensordict, action, self._cached_detached_qvalue_params).min(0)[0]
         coef = self.guide_coef
-        guide = self._guide_value(td_g, self.guide_network_params.detach()) if coef != 0 else torch.zeros_like(min_q)
+        if coef != 0:
+            guide = self._guide_value(tensordict, self._cached_detached_guide_params, action)
+        else:
+            guide = torch.zeros_like(min_q)
         loss = self._alpha * log_prob - (min_q + coef * guide)
         # forward() reports these; SACLoss.forward only passes log_prob on
         self._actor_diagnostics = {"q_mean": min_q.detach().mean(), "guide_q_mean": guide.detach().mean()}
@@ -231,4 +362,4 @@ class GuidedSACLoss(EnsembleSACLoss):
         return out
 
 
-__all__ = ["EnsembleSACLoss", "GuidedSACLoss", "actor_rsample", "guide_coefficient"]
+__all__ = ["EnsembleSACLoss", "GuidedSACLoss", "actor_rsample", "guide_coefficient", "tanh_normal_rsample"]
