@@ -23,9 +23,14 @@ import argparse
 import copy
 import math
 import platform
+import statistics
 
 import torch
-from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
+from _timing import (
+    interleaved_rates,
+    interleaved_samples,
+    window_ratios,
+)  # benchmarks/ runs as scripts: its helpers import by name
 from pretrain_throughput import use_torch_mish
 from tensordict import TensorDict
 from torch import nn
@@ -179,14 +184,16 @@ def bench_loss(size: str, n: int, windows: int) -> None:
         "torchrl_egrpo OnlineLearner (default: critics by ensemble_forward)": lambda: learner.update(b),
         "torchrl_egrpo OnlineLearner (ensemble_critics=False: SACLoss's vmap)": lambda: vmapped.update(b),
     }
-    med = interleaved_rates(variants, n, windows)
+    samples = interleaved_samples(variants, n, windows)
+    med = {k: statistics.median(v) for k, v in samples.items()}
+    ratios = window_ratios(samples, "plain PyTorch")
     print(
         f"# GuidedSACLoss update, {size} size: batch {batch}, actor / 2 critics / Q_g {depth}x{hidden} ReLU+LN; {_machine()}"
     )
-    print("| variant | updates/s | ratio to plain PyTorch |")
-    print("| --- | --- | --- |")
+    print("| variant | updates/s (median) | ratio of medians | median ratio within a window |")
+    print("| --- | --- | --- | --- |")
     for name, r in med.items():
-        print(f"| {name} | {r:.1f} | {r / med['plain PyTorch']:.2f} |")
+        print(f"| {name} | {r:.1f} | {r / med['plain PyTorch']:.2f} | {ratios[name]:.2f} |")
 
 
 def bench_collect(

@@ -7,7 +7,7 @@ from tensordict.nn import TensorDictModule
 from test_guided_sac import SPEC, _batch
 from torch import nn
 
-from torchrl_egrpo.modules.ensemble import ensemble_forward, supports_ensemble
+from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, parameter_tree, supports_ensemble
 from torchrl_egrpo.modules.networks import ConcatMLP, GoalValueNetwork
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives import GoalValueLoss
@@ -65,6 +65,24 @@ def test_matches_vmap_in_values_and_gradients(name, batch):
             assert a is None or torch.count_nonzero(a) == 0
         else:
             torch.testing.assert_close(a, b, atol=1e-5, rtol=1e-4)
+
+
+@pytest.mark.parametrize("name", sorted(NETS))
+def test_plain_dict_parameters_and_one_head(name):
+    """parameter_tree's dicts give the TensorDict's values and gradients; functional_forward is head e alone."""
+    torch.manual_seed(0)
+    module = NETS[name]()
+    params = _stacked(module, 2)
+    inputs = [torch.randn(6, d) for d in getattr(module, "in_dims", [4, 2])]
+    ref, ours = ensemble_forward(module, params, *inputs), ensemble_forward(module, parameter_tree(params), *inputs)
+    torch.testing.assert_close(ours, ref)
+    leaves = [p for p in params.values(True, True) if p.requires_grad]
+    for a, b in zip(torch.autograd.grad(ours.sum(), leaves), torch.autograd.grad(ref.sum(), leaves)):
+        torch.testing.assert_close(a, b)
+    head = params[1]
+    torch.testing.assert_close(functional_forward(module, head, *inputs), ref[1])
+    with head.to_module(module):
+        torch.testing.assert_close(module(*inputs), ref[1])
 
 
 def test_unsupported_modules_are_refused():

@@ -18,6 +18,8 @@ whether a module qualifies, and the losses fall back to vmap when it does not.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import torch
 import torch.nn.functional as F
 from tensordict import TensorDictBase
@@ -44,7 +46,7 @@ def supports_ensemble(module: nn.Module) -> bool:
     return all(type(m) in _SUPPORTED for m in module.modules())
 
 
-def ensemble_forward(module: nn.Module, params: TensorDictBase, *inputs: torch.Tensor) -> torch.Tensor:
+def ensemble_forward(module: nn.Module, params: TensorDictBase | Mapping, *inputs: torch.Tensor) -> torch.Tensor:
     """``module(*inputs)`` for each of the E parameter sets in ``params``: output ``[E, *batch, d]``.
 
     ``params`` is the module's parameters and buffers with a leading head
@@ -52,11 +54,11 @@ def ensemble_forward(module: nn.Module, params: TensorDictBase, *inputs: torch.T
     ``LossModule.convert_to_functional(..., expand_dim=E)`` stores under
     ``"module"``). The inputs are shared by every head.
     """
-    heads = next(iter(params.values(True, True))).shape[0]
+    heads = _first_leaf(params).shape[0]
     return torch.stack([_forward(module, params, inputs, e) for e in range(heads)])
 
 
-def functional_forward(module: nn.Module, params: TensorDictBase, *inputs: torch.Tensor) -> torch.Tensor:
+def functional_forward(module: nn.Module, params: TensorDictBase | Mapping, *inputs: torch.Tensor) -> torch.Tensor:
     """``module(*inputs)`` with the parameters in ``params`` (``TensorDict.from_module(module)``'s layout).
 
     What ``with params.to_module(module): module(*inputs)`` computes, without
@@ -68,7 +70,7 @@ def functional_forward(module: nn.Module, params: TensorDictBase, *inputs: torch
     return _forward(module, params, inputs, None)
 
 
-def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e: int | None) -> torch.Tensor:
+def _forward(module: nn.Module, params: TensorDictBase | Mapping | None, inputs: tuple, e: int | None) -> torch.Tensor:
     """``module(*inputs)`` with head ``e``'s parameters (``params`` leaves indexed at ``e``; as they are if None)."""
     kind = type(module)
     if kind in _AS_IS:
@@ -109,8 +111,24 @@ def _forward(module: nn.Module, params: TensorDictBase | None, inputs: tuple, e:
     raise TypeError(f"ensemble_forward does not support {kind.__name__}; check supports_ensemble first")
 
 
+def parameter_tree(params: TensorDictBase) -> dict:
+    """``params`` as nested plain dicts holding the same tensors (gradients reach the same leaves)."""
+    return params.to_dict()
+
+
+def _first_leaf(params: TensorDictBase | Mapping) -> torch.Tensor:
+    if isinstance(params, TensorDictBase):
+        return next(iter(params.values(True, True)))
+    for value in params.values():
+        if isinstance(value, torch.Tensor):
+            return value
+        if isinstance(value, (Mapping, TensorDictBase)):
+            return _first_leaf(value)
+    raise ValueError("no parameters to evaluate the heads from")
+
+
 def _head(tensor: torch.Tensor, e: int | None) -> torch.Tensor:
     return tensor if e is None else tensor[e]
 
 
-__all__ = ["ensemble_forward", "functional_forward", "supports_ensemble"]
+__all__ = ["ensemble_forward", "functional_forward", "parameter_tree", "supports_ensemble"]

@@ -30,7 +30,7 @@ from torchrl.objectives.sac import compute_rsample_log_prob
 from torchrl.objectives.utils import _cache_values
 from torchrl.objectives.value import TD0Estimator
 
-from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
+from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, parameter_tree, supports_ensemble
 from torchrl_egrpo.modules.networks import GaussianHead
 from torchrl_egrpo.objectives.value import require
 
@@ -132,15 +132,32 @@ class EnsembleSACLoss(SACLoss):
 
     def _ensemble_qvalues(self, tensordict: TensorDictBase, params: TensorDictParams) -> TensorDict:
         net = self.qvalue_network
-        value = ensemble_forward(net.module, params["module"], *(tensordict.get(k) for k in net.in_keys))
+        value = ensemble_forward(net.module, self._module_tree(params), *(tensordict.get(k) for k in net.in_keys))
         return TensorDict({net.out_keys[0]: value}, batch_size=value.shape[:-1])
+
+    def _module_tree(self, params: TensorDictBase) -> dict:
+        """``params["module"]`` as plain dicts of the same tensors (:func:`parameter_tree`), kept per parameter set.
+
+        Kept in the loss's ``_cache``, which torchrl erases whenever the loss
+        is moved or cast (``LossModule._apply``); ``load_state_dict`` copies
+        into the same tensors, so the dicts stay valid across a resume. The
+        entry holds ``params`` itself, so an identity match cannot be a reused id.
+        """
+        trees = self.__dict__.setdefault("_cache", {}).setdefault("module_trees", [])
+        for held, tree in trees:
+            if held is params:
+                return tree
+        tree = parameter_tree(params["module"])
+        if len(trees) < 8:  # the loss's own sets (online, target, detached, per network); others are not kept
+            trees.append((params, tree))
+        return tree
 
     def critic_values(self, tensordict: TensorDictBase, action: torch.Tensor, params: TensorDictParams) -> torch.Tensor:
         """Q_i(s, action, g) of every head, ``[E, *batch]``: the batch's inputs with ``action`` in place of its own."""
         net, action_key = self.qvalue_network, self.tensor_keys.action
         if self._critics_by_ensemble:
             inputs = (action if k == action_key else tensordict.get(k) for k in net.in_keys)
-            return ensemble_forward(net.module, params["module"], *inputs).squeeze(-1)
+            return ensemble_forward(net.module, self._module_tree(params), *inputs).squeeze(-1)
         td = tensordict.select(*net.in_keys, strict=False)
         td.set(action_key, action)
         return self._vmap_qnetworkN0(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
@@ -174,7 +191,8 @@ class EnsembleSACLoss(SACLoss):
             return _dist_rsample(self, tensordict)
         keys, head, low, high = self._lean_actor
         params = self.actor_network_params if params is None else params
-        out = functional_forward(head.net, params["module", "0", "module", "net"], *(tensordict.get(k) for k in keys))
+        tree = self._module_tree(params)["0"]["module"]["net"]
+        out = functional_forward(head.net, tree, *(tensordict.get(k) for k in keys))
         loc, scale = head.split(out)
         if low is not None and low.device != loc.device:
             low, high = low.to(loc.device), high.to(loc.device)
@@ -319,7 +337,7 @@ class GuidedSACLoss(EnsembleSACLoss):
             # about as much as this small MLP (profiled, cpu preset)
             inputs = [action if action is not None and k == action_key else tensordict.get(k) for k in net.in_keys]
             if self._guide_functional:
-                return functional_forward(net.module, params["module"], *inputs).squeeze(-1)
+                return functional_forward(net.module, self._module_tree(params), *inputs).squeeze(-1)
             with params.to_module(net):
                 return net.module(*inputs).squeeze(-1)
         td = tensordict.select(*net.in_keys, strict=False)
