@@ -2,6 +2,7 @@
 
     egrpo-data benchmark=pointmaze_umaze preset=cpu            # egrpo/pointmaze/umaze-diverse-cpu-v0
     egrpo-data benchmark=pointmaze_large dataset.variant=play preset=paper seed=1
+    egrpo-data benchmark=fetch_reach preset=paper              # egrpo/fetch/reach-v0
 
 If the dataset id already exists it is loaded, checked against the env and
 summarised instead (``dataset.overwrite=true`` regenerates it). The summary
@@ -24,15 +25,35 @@ from torchrl_egrpo.data.datasets import (
     read_generator_metadata,
     save_minari_dataset,
 )
+from torchrl_egrpo.data.fetch import (
+    FetchDataConfig,
+    format_fetch_summary,
+    generate_fetch_episodes,
+    plot_fetch_dataset,
+    summarize_fetch_dataset,
+)
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
 from torchrl_egrpo.data.summary import format_summary, plot_maze_dataset, summarize_maze_dataset
+from torchrl_egrpo.envs.fetch import make_fetch_env
+
+FAMILIES = ("pointmaze", "fetch")
 
 
-def data_config(cfg: DictConfig) -> PointMazeDataConfig:
+def data_config(cfg: DictConfig) -> PointMazeDataConfig | FetchDataConfig:
     """The generator config of a benchmark / preset / dataset config."""
     b = cfg.benchmark
+    if b.family == "fetch":
+        return FetchDataConfig(
+            task=b.task,
+            num_steps=int(cfg.dataset.num_steps),
+            episode_length=int(b.episode_length),
+            seed=int(cfg.seed),
+            env_id=b.env_id,
+            show_progress=bool(cfg.progress),
+            **OmegaConf.to_container(b.generator, resolve=True),
+        )
     if b.family != "pointmaze":
-        raise ValueError(f"egrpo-data has no generator for benchmark family {b.family!r} yet")
+        raise ValueError(f"egrpo-data has no generator for benchmark family {b.family!r}; it knows {FAMILIES}")
     maze_map = OmegaConf.to_container(b.maze_map) if b.maze_map is not None else None
     return PointMazeDataConfig(
         maze=b.maze,
@@ -47,13 +68,58 @@ def data_config(cfg: DictConfig) -> PointMazeDataConfig:
     )
 
 
+def dataset_env(gen: PointMazeDataConfig | FetchDataConfig):
+    """The gymnasium env the dataset was recorded on (its spaces are what a loaded dataset must match)."""
+    if isinstance(gen, FetchDataConfig):
+        return make_fetch_env(gen.benchmark, max_episode_steps=gen.episode_length)
+    return make_pointmaze_env(gen.layout(), gen.episode_length, gen.env_id)
+
+
+def _generate(gen: PointMazeDataConfig | FetchDataConfig, dataset_id: str):
+    if isinstance(gen, FetchDataConfig):
+        episodes, stats, env = generate_fetch_episodes(gen)
+        probs = dict(zip(stats["behaviour_counts"], gen.behaviour_probs))
+        description = (
+            f"{gen.env_id}: non-expert observation data, one scripted behaviour per 50-step episode, "
+            f"mixed as {probs} (torchrl_egrpo.data.fetch), Gaussian action noise std {gen.action_noise}; "
+            f"the data reaches its goal in {stats['data_success_rate']:.0%} of the episodes."
+        )
+        algorithm = f"scripted-{gen.task}-mixture"
+    else:
+        episodes, stats, env = generate_pointmaze_episodes(gen)
+        layout = gen.layout()
+        description = (
+            f"PointMaze {layout.name} ({gen.variant}): BFS waypoint planner + PD controller with Gaussian action "
+            f"noise (std {gen.action_noise}); continuing task, new goal on success (D4RL maze2d procedure)."
+        )
+        algorithm = "bfs-waypoint-pd-controller"
+    save_minari_dataset(
+        dataset_id,
+        episodes,
+        env,
+        generator_metadata={**gen.to_dict(), **stats},
+        description=description,
+        algorithm_name=algorithm,
+        overwrite=True,
+    )
+    return env
+
+
+def _summary(td, gen, name: str) -> tuple[dict, str]:
+    if isinstance(gen, FetchDataConfig):
+        summary = summarize_fetch_dataset(td, name)
+        return summary, format_fetch_summary(summary)
+    summary = summarize_maze_dataset(td, gen.layout(), name)
+    return summary, format_summary(summary)
+
+
 def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     """Generate (or load) the dataset of ``cfg``; returns its summary."""
     gen = data_config(cfg)
-    layout = gen.layout()
+    layout = gen.layout() if isinstance(gen, PointMazeDataConfig) else None
     dataset_id = cfg.dataset.id
     if dataset_exists(dataset_id) and not cfg.dataset.overwrite:
-        env = make_pointmaze_env(layout, gen.episode_length, gen.env_id)
+        env = dataset_env(gen)
         stored = read_generator_metadata(dataset_id)
         wanted = gen.to_dict()
         diff = {k: (stored.get(k), v) for k, v in wanted.items() if k in stored and stored.get(k) != v}
@@ -61,33 +127,25 @@ def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
         if diff:
             print(f"  note: it was made with other parameters (stored, requested): {diff}")
     else:
-        episodes, stats, env = generate_pointmaze_episodes(gen)
-        save_minari_dataset(
-            dataset_id,
-            episodes,
-            env,
-            generator_metadata={**gen.to_dict(), **stats},
-            description=(
-                f"PointMaze {layout.name} ({gen.variant}): BFS waypoint planner + PD controller with Gaussian action "
-                f"noise (std {gen.action_noise}); continuing task, new goal on success (D4RL maze2d procedure)."
-            ),
-            algorithm_name="bfs-waypoint-pd-controller",
-            overwrite=True,
-        )
+        env = _generate(gen, dataset_id)
     td = load_observations(dataset_id, expected_dims=env.observation_space)
-    summary = summarize_maze_dataset(td, layout, dataset_id)
-    print(format_summary(summary))
+    summary, text = _summary(td, gen, dataset_id)
+    print(text)
     corruption = {k: v for k, v in OmegaConf.to_container(cfg.dataset.corruption).items() if v is not None}
     if corruption:
         td = apply_corruptions(td, corruption, layout=layout, seed=int(cfg.seed))
-        summary = {**summarize_maze_dataset(td, layout, f"{dataset_id} {corruption}"), "corruption": corruption}
-        print(format_summary(summary))
+        summary, text = _summary(td, gen, f"{dataset_id} {corruption}")
+        summary["corruption"] = corruption
+        print(text)
     if out_dir is not None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         if cfg.plot:
-            png = plot_maze_dataset(td, layout, out_dir / "dataset.png", title=summary["dataset"])
+            if layout is not None:
+                png = plot_maze_dataset(td, layout, out_dir / "dataset.png", title=summary["dataset"])
+            else:
+                png = plot_fetch_dataset(td, out_dir / "dataset.png", title=summary["dataset"])
             print(f"  picture             {png}")
     env.close()
     return summary

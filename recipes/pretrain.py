@@ -25,7 +25,7 @@ from tqdm.auto import tqdm
 
 from torchrl_egrpo.data.corruptions import apply_corruptions
 from torchrl_egrpo.data.datasets import dataset_exists, dataset_lock, load_transitions
-from torchrl_egrpo.data.pointmaze import make_pointmaze_env
+from torchrl_egrpo.data.pointmaze import PointMazeDataConfig
 from torchrl_egrpo.diagnostics import plot_offline_diagnostics, subgoal_quality, value_spearman
 from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, PolicyConfig, ValueConfig
 
@@ -45,8 +45,9 @@ def _truncate_logs(log_dir: Path, step: int) -> None:
 _RUN_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 
 
-# Benchmark keys that only feed other sections (subgoal_mode -> policy.mode), which count there.
-_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode",)
+# Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name -> dataset.id),
+# which count there.
+_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name")
 
 
 def _identity(config: dict, key: str):
@@ -87,12 +88,12 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
     ``with_actions=True`` keeps the dataset's actions (baselines that need action labels only).
     """
     gen = data_recipe.data_config(cfg)
-    layout = gen.layout()
+    layout = gen.layout() if isinstance(gen, PointMazeDataConfig) else None  # mazes only
     with dataset_lock(cfg.dataset.id):  # a parallel job generating it: wait, then load it
         if not dataset_exists(cfg.dataset.id):
             print(f"Dataset {cfg.dataset.id} not found: generating it first.")
             data_recipe.run(cfg, out_dir=None)
-    env = make_pointmaze_env(layout, gen.episode_length, gen.env_id)
+    env = data_recipe.dataset_env(gen)
     td = load_transitions(cfg.dataset.id, with_actions=with_actions, expected_dims=env.observation_space)
     env.close()
     corruption = {k: v for k, v in OmegaConf.to_container(cfg.dataset.corruption).items() if v is not None}

@@ -58,7 +58,14 @@ from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, fin
 from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
 from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
-from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, achieved_goal_dims, benchmark_layout
+from torchrl_egrpo.envs.fetch import make_fetch_env
+from torchrl_egrpo.envs.goal_env import (
+    BENCHMARK_FAMILIES,
+    achieved_goal_dims,
+    benchmark_family,
+    benchmark_layout,
+    default_episode_steps,
+)
 from torchrl_egrpo.evaluation import evaluate_success
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
@@ -102,7 +109,7 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     cfg = offline_config(cfg)
     run_dir = Path(cfg.run_dir)
     if dataset_exists(cfg.dataset.id):
-        check_dataset_maze(cfg)  # before any training on it
+        check_dataset_benchmark(cfg)  # before any training on it
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     # Parallel sweep jobs share one offline stage (pretrain_seed): one trains it, the others wait for it.
     with FileLock(str(run_dir) + ".lock"):
@@ -125,10 +132,16 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
 
 
 def prior_stage(cfg: DictConfig) -> tuple[OfflineStage | None, object]:
-    """(offline stage, maze layout): the stage only for algos that use it (``algo.prior=observations``)."""
+    """(offline stage, maze layout or None): the stage only for algos that use it (``algo.prior=observations``)."""
     if cfg.algo.prior == "observations":
         return offline_stage(cfg)
-    return None, benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
+    return None, _layout(cfg)
+
+
+def _layout(cfg: DictConfig):
+    if benchmark_family(cfg.benchmark.name) != "pointmaze":
+        return None
+    return benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
 
 
 def _num_prior(cfg: DictConfig) -> int:
@@ -154,9 +167,16 @@ def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generat
     return sample
 
 
-def check_dataset_maze(cfg: DictConfig) -> None:
-    """The dataset must come from the benchmark's maze: same dims is not enough (every PointMaze is 4-d)."""
+def check_dataset_benchmark(cfg: DictConfig) -> None:
+    """The dataset must come from the benchmark's maze (every PointMaze is 4-d) or Fetch task."""
     stored = read_generator_metadata(cfg.dataset.id)
+    if benchmark_family(cfg.benchmark.name) == "fetch":
+        if stored and "task" in stored and stored["task"] != cfg.benchmark.task:
+            raise DatasetError(
+                f"dataset {cfg.dataset.id} was generated on Fetch task {stored['task']!r}, not on "
+                f"{cfg.benchmark.task!r} (benchmark {cfg.benchmark.name}); pass its dataset (dataset.id=...)"
+            )
+        return
     if not stored or "maze_map" not in stored:
         return  # a dataset from elsewhere (e.g. D4RL): only its dimensions were checked
     layout = benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
@@ -168,11 +188,17 @@ def check_dataset_maze(cfg: DictConfig) -> None:
 
 
 def _maze_map(cfg: DictConfig):
-    return OmegaConf.to_container(cfg.benchmark.maze_map) if cfg.benchmark.maze_map is not None else None
+    maze_map = cfg.benchmark.get("maze_map")
+    return OmegaConf.to_container(maze_map) if maze_map is not None else None
 
 
-def make_env(cfg: DictConfig, stage: OfflineStage | None, num_envs: int, seed: int, guide: bool) -> TransformedEnv:
-    """The benchmark env with the low-level goal (pi_h's subgoals or the final goal) and, for training, r_g."""
+def make_env(
+    cfg: DictConfig, stage: OfflineStage | None, num_envs: int, seed: int, guide: bool, evaluation: bool = False
+) -> TransformedEnv:
+    """The benchmark env with the low-level goal (pi_h's subgoals or the final goal) and, for training, r_g.
+
+    ``evaluation``: the benchmark's fixed evaluation tasks (Fetch; the mazes train on their evaluation tasks).
+    """
     if cfg.algo.goal == "subgoal":
         policy = stage.policy
         policy.num_samples = int(cfg.subgoal.num_samples)
@@ -187,22 +213,44 @@ def make_env(cfg: DictConfig, stage: OfflineStage | None, num_envs: int, seed: i
         seed=seed,
         maze_map=_maze_map(cfg),
         max_episode_steps=cfg.online.max_episode_steps,
+        evaluation=evaluation,
     )
     return TransformedEnv(env, Compose(*transforms))
 
 
-def _geometry_normalizers(layout, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
-    """Normalisers from the maze alone (free-cell centres), for methods that get no prior data.
+def _geometry_normalizers(cfg: DictConfig, layout, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
+    """Normalisers from the benchmark alone, for methods that get no prior data.
 
     PointMaze: observation = (x, y, vx, vy), goal = (x, y); positions are
     scaled by the spread of the free cells' centres, velocities left as they are.
+    Fetch: fitted on 20 episodes of uniform random actions from fixed seeds
+    (what the env shows without any data; the goals are the episodes' desired goals).
     """
+    if layout is None:
+        return _random_rollout_normalizers(cfg.benchmark.name, obs_dim, goal_dim)
     loc = torch.as_tensor(layout.centers.mean(0), dtype=torch.float32)
     scale = torch.as_tensor(layout.centers.std(0), dtype=torch.float32).clamp_min(0.5)
     obs, goal = Normalizer(obs_dim), Normalizer(goal_dim)
     for norm in (obs, goal):
         norm.loc[:2], norm.scale[:2] = loc, scale
     return obs, goal
+
+
+def _random_rollout_normalizers(benchmark: str, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
+    import numpy as np
+
+    env = make_fetch_env(benchmark)
+    rng = np.random.default_rng(0)
+    obs, goals = [], []
+    for episode in range(20):
+        o, _ = env.reset(seed=episode)
+        for _ in range(50):
+            obs.append(o["observation"])
+            goals += [o["achieved_goal"], o["desired_goal"]]
+            o, *_ = env.step(rng.uniform(-1.0, 1.0, size=env.action_space.shape))
+    env.close()
+    as_tensor = lambda x: torch.as_tensor(np.stack(x), dtype=torch.float32)  # noqa: E731
+    return Normalizer(obs_dim).fit(as_tensor(obs)), Normalizer(goal_dim).fit(as_tensor(goals))
 
 
 def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, prior: PriorTransitions | None = None):
@@ -219,7 +267,7 @@ def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, 
     if data is not None:
         obs_norm, goal_norm = Normalizer(obs_dim).fit(data[0]), Normalizer(goal_dim).fit(data[1])
     else:
-        obs_norm, goal_norm = _geometry_normalizers(layout, obs_dim, goal_dim)
+        obs_norm, goal_norm = _geometry_normalizers(cfg, layout, obs_dim, goal_dim)
     action_spec = env.action_spec_unbatched
     actor, qnet, guide = make_low_level_networks(
         obs_dim, goal_dim, action_spec, llc, obs_normalizer=obs_norm, goal_normalizer=goal_norm
@@ -246,7 +294,7 @@ def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, 
 def load_prior(cfg: DictConfig, generator: torch.Generator) -> PriorTransitions:
     """The dataset's transitions with their actions (ExPLORe's prior data), corruptions applied."""
     if dataset_exists(cfg.dataset.id):
-        check_dataset_maze(cfg)
+        check_dataset_benchmark(cfg)
     td, _ = pretrain_recipe.load_dataset(offline_config(cfg), with_actions=True)  # corruptions seeded as EGR-PO's
     return PriorTransitions(td, threshold=float(cfg.benchmark.goal_threshold), generator=generator)
 
@@ -295,8 +343,10 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"tag must not contain '__' (it separates the run directory's fields), got {cfg.tag!r}")
     if not 0 <= float(cfg.hindsight.her_ratio) <= 1:
         raise ValueError(f"hindsight.her_ratio must be in [0, 1], got {cfg.hindsight.her_ratio}")
-    if cfg.benchmark.name not in POINTMAZE_BENCHMARKS:
-        raise ValueError(f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r} yet")
+    if cfg.benchmark.name not in BENCHMARK_FAMILIES:
+        raise ValueError(
+            f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r}; it knows {sorted(BENCHMARK_FAMILIES)}"
+        )
     o = cfg.online
     for key in ("env_steps", "warmup_frames"):
         if int(o[key]) < 0:
@@ -443,8 +493,8 @@ def run(cfg: DictConfig) -> dict:
     stage, layout = prior_stage(cfg)
     torch.manual_seed(seed)
     env = make_env(cfg, stage, int(cfg.online.num_envs), seed, guide=True)
-    eval_env = make_env(cfg, stage, int(cfg.online.eval_episodes), seed + 10_000, guide=False)
-    max_steps = int(cfg.online.max_episode_steps or POINTMAZE_BENCHMARKS[cfg.benchmark.name][2])
+    eval_env = make_env(cfg, stage, int(cfg.online.eval_episodes), seed + 10_000, guide=False, evaluation=True)
+    max_steps = int(cfg.online.max_episode_steps or default_episode_steps(cfg.benchmark.name))
     prior_gen = torch.Generator().manual_seed(seed + 5)
     prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
     learner = make_learner(cfg, stage, env, layout, prior)
@@ -620,8 +670,8 @@ def load_run(train_dir: str | Path) -> SimpleNamespace:
         learner=learner,
         metrics=_read_metrics(train_dir / METRICS, int(state["env_steps"])),
         summary=json.loads(summary_path.read_text()) if summary_path.exists() else None,
-        make_env=lambda num_envs=1, seed=0: make_env(cfg, stage, num_envs, seed, guide=False),
-        max_episode_steps=int(cfg.online.max_episode_steps or POINTMAZE_BENCHMARKS[cfg.benchmark.name][2]),
+        make_env=lambda num_envs=1, seed=0: make_env(cfg, stage, num_envs, seed, guide=False, evaluation=True),
+        max_episode_steps=int(cfg.online.max_episode_steps or default_episode_steps(cfg.benchmark.name)),
     )
 
 

@@ -7,17 +7,17 @@ defaults:
 
 seed: 0
 dataset:
-  variant: diverse            # play: goals from a fixed cell set | diverse: any free cell
+  variant: diverse            # PointMaze: play (goals from a fixed cell set) | diverse (any free cell)
   num_steps: ${preset.dataset_steps}
   # Presets other than `paper` tag the id so a small dataset never stands in for a paper-size one.
-  id: egrpo/${benchmark.family}/${benchmark.maze}-${dataset.variant}${preset.dataset_suffix}-v0
+  id: egrpo/${benchmark.family}/${benchmark.dataset_name}${preset.dataset_suffix}-v0
   overwrite: false            # regenerate even if the id exists
   # Robustness study (paper Sec. 5.4): applied when the data is loaded, never written back.
   corruption:
     fraction: null            # keep this fraction of trajectories, e.g. 0.1
     remove_region: null       # begin | medium | goal (thirds of the eval start->goal path)
     segments: null            # cut every trajectory into n pieces, e.g. 2, 3, 4
-generator:                    # D4RL maze2d controller (SPEC "Benchmarks")
+generator:                    # PointMaze: the D4RL maze2d controller (SPEC "Benchmarks"); Fetch: benchmark.generator
   p_gain: 10.0
   d_gain: -1.0
   action_noise: 0.5

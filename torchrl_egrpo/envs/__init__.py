@@ -1,14 +1,22 @@
+from torchrl_egrpo.envs.fetch import FETCH_BENCHMARKS, FETCH_EVAL_SEEDS, FetchTaskWrapper
 from torchrl_egrpo.envs.goal_env import (
+    BENCHMARK_FAMILIES,
     POINTMAZE_BENCHMARKS,
     MazeTaskWrapper,
     achieved_goal_dims,
+    benchmark_family,
     benchmark_layout,
+    default_episode_steps,
     make_goal_env,
 )
 from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
 from torchrl_egrpo.envs.transforms import ExplorationRewardTransform, SubgoalTransform
 
 __all__ = [
+    "BENCHMARK_FAMILIES",
+    "FETCH_BENCHMARKS",
+    "FETCH_EVAL_SEEDS",
+    "FetchTaskWrapper",
     "MAZE_MAPS",
     "POINTMAZE_BENCHMARKS",
     "ExplorationRewardTransform",
@@ -17,6 +25,8 @@ __all__ = [
     "MazeTaskWrapper",
     "SubgoalTransform",
     "achieved_goal_dims",
+    "benchmark_family",
     "benchmark_layout",
+    "default_episode_steps",
     "make_goal_env",
 ]

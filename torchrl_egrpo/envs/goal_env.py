@@ -9,11 +9,16 @@ Every env produced here has the same TensorDict layout, whatever the task:
 - ``done`` / ``terminated`` / ``truncated``: the episode ends at success or
   after ``max_episode_steps``.
 
-Each episode starts on an evaluation task: a fixed start cell and goal cell
+PointMaze: each episode starts on an evaluation task: a fixed start cell and goal cell
 (:attr:`MazeLayout.eval_tasks`: the long-horizon pairs D4RL and OGBench
 evaluate). The start is jittered within its cell by PointMaze's own reset
 noise. Training and evaluation use the same tasks: EGR-PO learns one hard
 task online, helped by the prior observations.
+
+Fetch (:mod:`torchrl_egrpo.envs.fetch`): training episodes draw the env's own
+random goals; ``evaluation=True`` gives fixed evaluation tasks (reset seeds
+:data:`~torchrl_egrpo.envs.fetch.FETCH_EVAL_SEEDS`). Episodes end on success,
+as in the mazes.
 
 Example:
     >>> from torchrl.envs.utils import check_env_specs
@@ -34,6 +39,7 @@ from torchrl.data import Categorical
 from torchrl.envs import DoubleToFloat, EnvBase, GymWrapper, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
+from torchrl_egrpo.envs.fetch import FETCH_BENCHMARKS, FETCH_EVAL_SEEDS, FetchTaskWrapper, make_fetch_env
 from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
 
 # benchmark name -> (maze name, gymnasium-robotics id, max episode steps); the
@@ -84,22 +90,43 @@ class MazeTaskWrapper(gym.Wrapper):
         return {**info, "success": np.array([bool(info.get("success", False))])}
 
 
+BENCHMARK_FAMILIES = {**{name: "pointmaze" for name in POINTMAZE_BENCHMARKS}, **{n: "fetch" for n in FETCH_BENCHMARKS}}
+
+
+def _unknown(benchmark: str) -> ValueError:
+    return ValueError(f"unknown benchmark {benchmark!r}; choose from {sorted(BENCHMARK_FAMILIES)}")
+
+
+def benchmark_family(benchmark: str) -> str:
+    """``"pointmaze"`` or ``"fetch"``."""
+    try:
+        return BENCHMARK_FAMILIES[benchmark]
+    except KeyError:
+        raise _unknown(benchmark) from None
+
+
 def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
     """The observation dims that are the achieved goal (PointMaze: x, y = observation[:2]).
 
     What turns a state into a goal, for methods whose subgoals are states (RIS).
+    FetchReach: the gripper position (0:3); FetchPickAndPlace: the object's (3:6).
     """
-    if benchmark in POINTMAZE_BENCHMARKS:
+    if benchmark_family(benchmark) == "pointmaze":
         return (0, 1)
-    raise ValueError(f"unknown benchmark {benchmark!r}; choose from {sorted(POINTMAZE_BENCHMARKS)}")
+    return FETCH_BENCHMARKS[benchmark][2]
+
+
+def default_episode_steps(benchmark: str) -> int:
+    """The benchmark's episode step limit (the env's own; giant / ultra: OGBench's 1000)."""
+    if benchmark_family(benchmark) == "pointmaze":
+        return POINTMAZE_BENCHMARKS[benchmark][2]
+    return FETCH_BENCHMARKS[benchmark][1]
 
 
 def benchmark_layout(benchmark: str, maze_map: Sequence[Sequence[int]] | None = None) -> MazeLayout:
-    try:
-        maze = POINTMAZE_BENCHMARKS[benchmark][0]
-    except KeyError:
-        raise ValueError(f"unknown benchmark {benchmark!r}; choose from {sorted(POINTMAZE_BENCHMARKS)}") from None
-    return MazeLayout.from_name(maze, maze_map)
+    if benchmark_family(benchmark) != "pointmaze":
+        raise ValueError(f"benchmark {benchmark!r} is not a maze: it has no layout")
+    return MazeLayout.from_name(POINTMAZE_BENCHMARKS[benchmark][0], maze_map)
 
 
 def make_goal_env(
@@ -110,12 +137,14 @@ def make_goal_env(
     maze_map: Sequence[Sequence[int]] | None = None,
     tasks: Sequence[MazeTask] | None = None,
     max_episode_steps: int | None = None,
+    evaluation: bool = False,
     device: str = "cpu",
 ) -> EnvBase:
     """The goal-conditioned TorchRL env of ``benchmark`` (see the module docstring).
 
     Args:
-        benchmark: a key of :data:`POINTMAZE_BENCHMARKS` (``pointmaze_umaze``, ...).
+        benchmark: a key of :data:`POINTMAZE_BENCHMARKS` (``pointmaze_umaze``, ...)
+            or of :data:`~torchrl_egrpo.envs.fetch.FETCH_BENCHMARKS` (``fetch_reach``, ...).
 
     Keyword Args:
         num_envs: > 1 gives a :class:`~torchrl.envs.SerialEnv` of that many
@@ -123,28 +152,36 @@ def make_goal_env(
             different tasks when there are several.
         seed: seeds the env (copy ``i`` gets ``seed + i``).
         maze_map: a custom map (1 wall, 0 free) instead of the benchmark's.
-        tasks: start/goal cell pairs (default: the layout's evaluation tasks).
+        tasks: PointMaze: start/goal cell pairs (default: the layout's evaluation tasks).
         max_episode_steps: default: the benchmark's.
+        evaluation: Fetch: fixed evaluation tasks instead of random goals (PointMaze: the same tasks either way).
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
-    layout = benchmark_layout(benchmark, maze_map)
-    _, env_id, default_steps = POINTMAZE_BENCHMARKS[benchmark]
-    steps = int(max_episode_steps or default_steps)
-    task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
+    steps = int(max_episode_steps or default_episode_steps(benchmark))
+    if benchmark_family(benchmark) == "pointmaze":
+        layout = benchmark_layout(benchmark, maze_map)
+        env_id = POINTMAZE_BENCHMARKS[benchmark][1]
+        task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
 
-    def factory(offset: int):
-        def make() -> EnvBase:
+        def make_gym(offset: int) -> gym.Env:
             import gymnasium_robotics  # noqa: F401  (registers the maze ids)
 
             env = gym.make(
-                env_id,
-                maze_map=layout.maze_map,
-                continuing_task=False,
-                reset_target=False,
-                max_episode_steps=steps,
+                env_id, maze_map=layout.maze_map, continuing_task=False, reset_target=False, max_episode_steps=steps
             )
-            env = GymWrapper(MazeTaskWrapper(env, task_list, offset), device=device)
+            return MazeTaskWrapper(env, task_list, offset)
+    else:
+        if maze_map is not None or tasks is not None:
+            raise ValueError(f"{benchmark} is not a maze: maze_map and tasks do not apply")
+
+        def make_gym(offset: int) -> gym.Env:
+            seeds = FETCH_EVAL_SEEDS if evaluation else None
+            return FetchTaskWrapper(make_fetch_env(benchmark, max_episode_steps=steps), seeds, offset)
+
+    def factory(offset: int):
+        def make() -> EnvBase:
+            env = GymWrapper(make_gym(offset), device=device)
             env.set_info_dict_reader(
                 default_info_dict_reader(["success"], spec={"success": Categorical(2, shape=(1,), dtype=torch.bool)})
             )
@@ -162,10 +199,13 @@ def make_goal_env(
 
 
 __all__ = [
+    "BENCHMARK_FAMILIES",
     "MAZE_MAPS",
     "POINTMAZE_BENCHMARKS",
     "MazeTaskWrapper",
     "achieved_goal_dims",
+    "benchmark_family",
     "benchmark_layout",
+    "default_episode_steps",
     "make_goal_env",
 ]

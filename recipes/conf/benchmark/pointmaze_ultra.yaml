@@ -2,6 +2,7 @@
 name: pointmaze_ultra
 family: pointmaze
 maze: ultra
+dataset_name: ${benchmark.maze}-${dataset.variant}   # the dataset id's name part
 maze_map: null              # set a list of rows (1 wall, 0 free) to use any other map
 env_id: PointMaze_Large-v3     # gymnasium-robotics id; the map above replaces its maze_map
 episode_length: 1000          # dataset episode length (Minari/D4RL pointmaze convention)

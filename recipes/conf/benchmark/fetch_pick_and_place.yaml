@@ -1,0 +1,21 @@
+# FetchPickAndPlace (gymnasium-robotics FetchPickAndPlace-v4): bring the cube to a goal within 5 cm,
+# on the table or (half of the goals) in the air. The long-horizon manipulation task of the paper.
+name: fetch_pick_and_place
+family: fetch
+task: pick_and_place
+env_id: FetchPickAndPlace-v4
+dataset_name: pick-and-place # dataset id egrpo/fetch/pick-and-place[-cpu|-tiny]-v0
+episode_length: 50
+goal_threshold: 0.05
+subgoal_steps: 15
+offline_obs_dims: null       # the whole 25-d state (gripper, object pose and velocities, fingers)
+generator:
+  # pick_place (phased controller to the goal), pick_elsewhere (to a random target),
+  # gripper_only (random waypoints, no grasp), random actions
+  behaviour_probs: [0.4, 0.2, 0.25, 0.15]
+  gain: 10.0
+  action_noise: 0.2
+  waypoint_steps: 12
+  grasp_fail_prob: 0.3       # pick_place episodes that close above the cube and miss it
+cpu_pretrain_updates: 20000
+cpu_online_env_steps: 50000

@@ -1,0 +1,133 @@
+"""Fetch benchmarks: the generators' data, the goal env, and a tiny end-to-end run per benchmark."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_egrpo.data.fetch import FetchDataConfig, generate_fetch_episodes, summarize_fetch_dataset
+from torchrl_egrpo.envs import FETCH_EVAL_SEEDS, achieved_goal_dims, default_episode_steps, make_goal_env
+
+
+@pytest.fixture(scope="module")
+def reach_data():
+    return generate_fetch_episodes(FetchDataConfig(task="reach", num_steps=3000, seed=0, show_progress=False))
+
+
+@pytest.fixture(scope="module")
+def pick_data():
+    return generate_fetch_episodes(FetchDataConfig(task="pick_and_place", num_steps=5000, seed=0, show_progress=False))
+
+
+def _flat(episodes):
+    from tensordict import TensorDict
+
+    rows = []
+    for e, ep in enumerate(episodes):
+        obs = {k: torch.as_tensor(v, dtype=torch.float32) for k, v in ep.observations.items()}
+        n = len(ep.actions)
+        rows.append(
+            TensorDict(
+                {
+                    "episode": torch.full((n,), e),
+                    "achieved_goal": obs["achieved_goal"][:-1],
+                    "next": {"achieved_goal": obs["achieved_goal"][1:], "desired_goal": obs["desired_goal"][1:]},
+                },
+                [n],
+            )
+        )
+    return torch.cat(rows)
+
+
+@pytest.mark.parametrize("task, obs_dim", [("reach", 10), ("pick_and_place", 25)])
+def test_generators_shapes_mix_and_success(task, obs_dim, reach_data, pick_data):
+    episodes, stats, env = reach_data if task == "reach" else pick_data
+    ep = episodes[0]
+    assert ep.observations["observation"].shape == (51, obs_dim)
+    assert ep.observations["achieved_goal"].shape == ep.observations["desired_goal"].shape == (51, 3)
+    assert ep.actions.shape == (50, 4) and np.abs(ep.actions).max() <= 1.0
+    assert ep.truncations[-1] and not ep.terminations.any()
+    assert stats["steps"] == 50 * len(episodes) and sum(stats["behaviour_counts"].values()) == len(episodes)
+    # non-expert: useful, not expert; the scripted goal-directed behaviour does succeed, random does not
+    assert 0.2 <= stats["data_success_rate"] <= 0.7, stats
+    first = "goal" if task == "reach" else "pick_place"
+    assert stats["behaviour_success"][first] >= 0.45 and stats["behaviour_success"]["random"] <= 0.2, stats
+    # the achieved goal is where the env says (the gripper, or the object)
+    dims = list(achieved_goal_dims(f"fetch_{task}"))
+    np.testing.assert_allclose(ep.observations["observation"][:, dims], ep.observations["achieved_goal"], atol=1e-6)
+    summary = summarize_fetch_dataset(_flat(episodes))
+    assert summary["success_rate"] == pytest.approx(stats["data_success_rate"])
+    if task == "reach":  # the gripper covers the goal box; in pick and place the object mostly stays low
+        assert summary["goal_cell_coverage"] > 0.5
+    else:
+        assert 0.02 < summary["lifted_share"] < 0.5, summary
+
+
+def test_generator_config_is_checked():
+    with pytest.raises(ValueError, match="behaviour_probs"):
+        FetchDataConfig(task="reach", behaviour_probs=[0.5, 0.5])
+    with pytest.raises(ValueError, match="task"):
+        FetchDataConfig(task="push")
+
+
+@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place"])
+def test_goal_env_specs_eval_tasks_and_termination(benchmark):
+    env = make_goal_env(benchmark, num_envs=2, seed=0)
+    check_env_specs(env)
+    td = env.reset()
+    assert td["achieved_goal"].shape == (2, 3) and td["success"].dtype == torch.bool
+    check_env_specs(make_goal_env(benchmark, seed=0))
+    assert default_episode_steps(benchmark) == 50
+    # evaluation tasks: the same goals in every evaluation env, in turn; training goals are random
+    goals = [make_goal_env(benchmark, num_envs=3, seed=s, evaluation=True).reset()["desired_goal"] for s in (0, 7)]
+    torch.testing.assert_close(goals[0], goals[1])
+    assert len(FETCH_EVAL_SEEDS) == 10
+    train = make_goal_env(benchmark, num_envs=3, seed=0)
+    assert not torch.allclose(train.reset()["desired_goal"], goals[0])
+
+
+def test_reaching_the_goal_ends_the_episode_with_success():
+    env = make_goal_env("fetch_reach", seed=0, evaluation=True)
+    td = env.reset()
+    for _ in range(50):
+        move = 10 * (td["desired_goal"] - td["achieved_goal"])
+        td["action"] = torch.cat([move, torch.zeros(1)]).clamp(-1, 1)
+        td = env.step(td)
+        if td["next", "done"].item():
+            break
+        td = td["next"]
+    assert td["next", "success"].item() and td["next", "terminated"].item()
+
+
+def _run(tmp_path, minari_root, benchmark, algo):
+    cmd = [
+        sys.executable, "-m", "egrpo_recipes.train", f"benchmark={benchmark}", f"algo={algo}", "preset=tiny",
+        f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
+        "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=null",
+    ]  # fmt: skip
+    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+
+
+@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place"])
+def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark):
+    """Dataset generated, offline stage trained, EGR-PO online: metrics and summary written."""
+    out = _run(tmp_path, minari_root, benchmark, "egrpo")
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads((tmp_path / "egrpo" / "summary.json").read_text())
+    assert summary["benchmark"] == benchmark and summary["env_steps"] == 120 and summary["updates"] > 0
+    assert 0.0 <= summary["final_success_rate"] <= 1.0
+    assert summary["config"]["dataset"]["id"].startswith(
+        f"egrpo/fetch/{summary['config']['benchmark']['dataset_name']}"
+    )
+
+
+def test_sac_her_runs_without_prior_data(tmp_path, minari_root):
+    out = _run(tmp_path, minari_root, "fetch_reach", "sac_her")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads((tmp_path / "sac_her" / "summary.json").read_text())["updates"] > 0

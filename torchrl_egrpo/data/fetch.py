@@ -1,0 +1,341 @@
+"""Fetch observation datasets: scripted noisy controllers, mixed with random and failing behaviour.
+
+Non-expert data, as SPEC and the manipulation issue ask: useful (it covers the
+workspace and often reaches goals) but far from optimal. Each 50-step episode
+(the env's own length, truncated, never terminated) draws one behaviour:
+
+FetchReach (``task="reach"``):
+
+* ``goal`` — a P controller toward the episode's goal, ``a = clip(gain (goal - gripper) + noise)``;
+* ``wander`` — the same controller toward random waypoints in the workspace,
+  a new one every ``waypoint_steps`` steps (covers the space, rarely on the goal);
+* ``random`` — uniform random actions.
+
+FetchPickAndPlace (``task="pick_and_place"``), a phased controller: approach
+above the object with the gripper open, descend, close, carry to a target,
+release there:
+
+* ``pick_place`` — to the episode's goal; with probability ``grasp_fail_prob``
+  the gripper closes a few centimetres above the object and misses it (it
+  then carries nothing, or pushes the object);
+* ``pick_elsewhere`` — the same to a random target (moves the object
+  somewhere, not to the goal);
+* ``gripper_only`` — the gripper moves among random waypoints and never grasps
+  on purpose;
+* ``random`` — uniform random actions.
+
+Gaussian noise of std ``action_noise`` is added to every scripted action.
+The behaviour mix is ``behaviour_probs`` (in the order above) and is stored
+in the dataset's metadata with the counts drawn and the data's own success
+rate (the env's ``is_success`` at any step of an episode).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from torchrl_egrpo.envs.fetch import make_fetch_env
+
+BEHAVIOURS = {
+    "reach": ("goal", "wander", "random"),
+    "pick_and_place": ("pick_place", "pick_elsewhere", "gripper_only", "random"),
+}
+DEFAULT_PROBS = {"reach": (0.4, 0.4, 0.2), "pick_and_place": (0.4, 0.2, 0.25, 0.15)}
+BENCHMARK_TASKS = {"fetch_reach": "reach", "fetch_pick_and_place": "pick_and_place"}
+# the table-top workspace the goals and waypoints are drawn from (the envs' target ranges, +-0.15 m
+# around the initial gripper position; heights from the table to 0.45 m above it)
+_CENTER = (1.34, 0.75)
+_HALF = 0.15
+_TABLE_Z = 0.42
+
+
+@dataclass
+class FetchDataConfig:
+    """Generator parameters (all stored in the dataset metadata).
+
+    Attributes:
+        task: ``reach`` or ``pick_and_place``.
+        num_steps: total env steps (rounded up to whole episodes).
+        episode_length: steps per episode (the env's 50).
+        behaviour_probs: the mix of behaviours (module docstring), ``None``: the task's default.
+        gain: P gain of the scripted controllers (actions move the gripper 5 cm per unit).
+        action_noise: std of the Gaussian noise on scripted actions.
+        waypoint_steps: steps per random waypoint (``wander`` / ``gripper_only``).
+        grasp_fail_prob: share of ``pick_place`` episodes whose grasp is aimed off the object.
+        seed: seeds the env and the generator's random stream.
+        show_progress: a tqdm progress bar.
+    """
+
+    task: str = "reach"
+    num_steps: int = 100_000
+    episode_length: int = 50
+    behaviour_probs: tuple | list | None = None
+    gain: float = 10.0
+    action_noise: float = 0.2
+    waypoint_steps: int = 12
+    grasp_fail_prob: float = 0.3
+    seed: int = 0
+    show_progress: bool = True
+    env_id: str = field(default="")
+
+    def __post_init__(self):
+        if self.task not in BEHAVIOURS:
+            raise ValueError(f"task must be one of {sorted(BEHAVIOURS)}, got {self.task!r}")
+        probs = DEFAULT_PROBS[self.task] if self.behaviour_probs is None else tuple(self.behaviour_probs)
+        if len(probs) != len(BEHAVIOURS[self.task]) or min(probs) < 0 or not math.isclose(sum(probs), 1.0):
+            raise ValueError(
+                f"behaviour_probs must be {len(BEHAVIOURS[self.task])} non-negative numbers summing to 1 "
+                f"(for {BEHAVIOURS[self.task]}), got {probs}"
+            )
+        self.behaviour_probs = [float(p) for p in probs]
+        if self.episode_length < 2 or self.num_steps < self.episode_length:
+            raise ValueError(
+                f"episode_length must be >= 2 and num_steps >= episode_length, got {self.episode_length}, {self.num_steps}"
+            )
+        if self.action_noise < 0 or self.gain <= 0 or self.waypoint_steps < 1 or not 0 <= self.grasp_fail_prob <= 1:
+            raise ValueError("action_noise >= 0, gain > 0, waypoint_steps >= 1 and grasp_fail_prob in [0, 1] needed")
+        if not self.env_id:
+            self.env_id = "FetchReach-v4" if self.task == "reach" else "FetchPickAndPlace-v4"
+
+    @property
+    def benchmark(self) -> str:
+        return "fetch_reach" if self.task == "reach" else "fetch_pick_and_place"
+
+    @property
+    def num_episodes(self) -> int:
+        return math.ceil(self.num_steps / self.episode_length)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("show_progress")
+        return d
+
+
+def _random_point(rng: np.random.Generator, air: bool = True) -> np.ndarray:
+    x, y = (c + rng.uniform(-_HALF, _HALF) for c in _CENTER)
+    z = _TABLE_Z + (rng.uniform(0.0, 0.45) if air else 0.0)
+    return np.array([x, y, z])
+
+
+class _Controller:
+    """The scripted behaviours, one episode at a time (P control on the gripper position)."""
+
+    def __init__(self, cfg: FetchDataConfig, rng: np.random.Generator):
+        self.cfg, self.rng = cfg, rng
+
+    def start(self, behaviour: str, goal: np.ndarray) -> None:
+        self.behaviour, self.goal, self.t = behaviour, goal, 0
+        self.phase, self.grasp_steps = 0, 0
+        self.waypoint = _random_point(self.rng)
+        self.target = goal if behaviour == "pick_place" else _random_point(self.rng, air=self.rng.random() < 0.5)
+        fail = behaviour == "pick_place" and self.rng.random() < self.cfg.grasp_fail_prob
+        # a failed grasp closes 4-6 cm above the object's centre, up to 2 cm off sideways: the fingers miss
+        angle = self.rng.uniform(0, 2 * np.pi)
+        radius = self.rng.uniform(0.0, 0.02)
+        lift = self.rng.uniform(0.04, 0.06)
+        self.grasp_offset = np.array([radius * np.cos(angle), radius * np.sin(angle), lift]) if fail else np.zeros(3)
+
+    def _move(self, target: np.ndarray, grip: np.ndarray) -> np.ndarray:
+        return self.cfg.gain * (target - grip)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        cfg, b = self.cfg, self.behaviour
+        self.t += 1
+        grip = obs[:3]
+        gripper_cmd = 1.0  # open
+        if b == "random":
+            return self.rng.uniform(-1.0, 1.0, size=4)
+        if b in ("wander", "gripper_only"):
+            if self.t % cfg.waypoint_steps == 0:
+                self.waypoint = _random_point(self.rng)
+            move = self._move(self.waypoint, grip)
+            gripper_cmd = self.rng.uniform(-1.0, 1.0) if b == "gripper_only" else 0.0
+        elif b == "goal":
+            move = self._move(self.goal, grip)
+        else:  # phased pick and place
+            obj = obs[3:6] + self.grasp_offset
+            above = obj + np.array([0.0, 0.0, 0.06])
+            if self.phase == 0:  # approach above the object, open
+                move = self._move(above, grip)
+                if np.abs(above - grip).max() < 0.015:
+                    self.phase = 1
+            elif self.phase == 1:  # descend, open
+                move = self._move(obj, grip)
+                if np.abs(obj - grip).max() < 0.01:
+                    self.phase = 2
+            elif self.phase == 2:  # close on it
+                move, gripper_cmd = self._move(obj, grip), -1.0
+                self.grasp_steps += 1
+                if self.grasp_steps >= 4:
+                    self.phase = 3
+            elif self.phase == 3:  # carry, closed
+                move, gripper_cmd = self._move(self.target, grip), -1.0
+                if np.abs(self.target - obs[3:6]).max() < 0.02:
+                    self.phase = 4
+            else:  # release at the target
+                move = np.zeros(3)
+        noise = self.rng.normal(0.0, cfg.action_noise, size=4)
+        action = np.concatenate([move, [gripper_cmd]]) + noise
+        return np.clip(action, -1.0, 1.0)
+
+
+def generate_fetch_episodes(cfg: FetchDataConfig):
+    """Roll out the behaviour mix; returns ``(episodes, stats, env)``.
+
+    ``episodes`` are :class:`minari.data_collector.EpisodeBuffer` s with the
+    env's dict observations, actions, sparse rewards and ``infos["success"]``;
+    ``stats`` has the behaviour counts, the episodes that reached their goal
+    (overall and per behaviour) and the data's success rate.
+    """
+    from minari.data_collector import EpisodeBuffer
+
+    env = make_fetch_env(cfg.benchmark, max_episode_steps=cfg.episode_length)
+    rng = np.random.default_rng(cfg.seed)
+    controller = _Controller(cfg, rng)
+    names = BEHAVIOURS[cfg.task]
+    L = cfg.episode_length
+    episodes = []
+    counts = {n: 0 for n in names}
+    reached = {n: 0 for n in names}
+    bar = tqdm(total=cfg.num_episodes * L, desc=f"fetch-{cfg.task}", unit="step", disable=not cfg.show_progress)
+    for ep in range(cfg.num_episodes):
+        obs, info = env.reset(seed=cfg.seed if ep == 0 else None)
+        behaviour = names[int(rng.choice(len(names), p=cfg.behaviour_probs))]
+        controller.start(behaviour, obs["desired_goal"].copy())
+        keys = ("observation", "achieved_goal", "desired_goal")
+        traj = {k: np.empty((L + 1, obs[k].shape[-1])) for k in keys}
+        act = np.empty((L, 4), dtype=np.float32)
+        rew = np.empty(L)
+        success = np.zeros(L + 1, dtype=bool)
+        for k in keys:
+            traj[k][0] = obs[k]
+        success[0] = bool(info.get("is_success", 0.0) > 0.5)
+        for t in range(L):
+            a = controller(obs["observation"])
+            obs, r, _, _, info = env.step(a)
+            act[t], rew[t] = a, r
+            for k in keys:
+                traj[k][t + 1] = obs[k]
+            success[t + 1] = bool(info.get("is_success", 0.0) > 0.5)
+        counts[behaviour] += 1
+        reached[behaviour] += int(success.any())
+        truncations = np.zeros(L, dtype=bool)
+        truncations[-1] = True
+        episodes.append(
+            EpisodeBuffer(
+                id=ep,
+                observations=traj,
+                actions=act,
+                rewards=rew,
+                terminations=np.zeros(L, dtype=bool),
+                truncations=truncations,
+                infos={"success": success},
+            )
+        )
+        bar.update(L)
+        bar.set_postfix(success=f"{sum(reached.values()) / (ep + 1):.2f}")
+    bar.close()
+    stats = {
+        "episodes": len(episodes),
+        "steps": len(episodes) * L,
+        "behaviour_counts": counts,
+        "behaviour_success": {n: reached[n] / max(counts[n], 1) for n in names},
+        "goals_reached": int(sum(reached.values())),
+        "data_success_rate": sum(reached.values()) / len(episodes),
+    }
+    return episodes, stats, env
+
+
+__all__ = ["BEHAVIOURS", "BENCHMARK_TASKS", "FetchDataConfig", "generate_fetch_episodes"]
+
+
+# ------------------------------------------------------------------ summary
+_VOXEL = 0.05  # coverage cells of the workspace box (m)
+
+
+def summarize_fetch_dataset(td, name: str = "dataset", threshold: float = 0.05) -> dict:
+    """Episodes, steps, the data's success rate and how much of the workspace its achieved goals cover.
+
+    ``td``: transitions as :func:`~torchrl_egrpo.data.datasets.load_transitions`
+    returns them (``episode``, ``achieved_goal``, ``next`` with ``achieved_goal``
+    and ``desired_goal``). Success of an episode: its achieved goal came within
+    ``threshold`` of its desired goal at some step (the env's ``is_success``).
+    Coverage: the share of the 5 cm cells of the goal box (x, y within 0.15 m
+    of the table centre, z from the table to 0.45 m above it) that an achieved
+    goal visits.
+    """
+    import torch
+
+    from torchrl_egrpo.data.datasets import episode_bounds
+
+    _, lengths = episode_bounds(td["episode"])
+    ag = td["next", "achieved_goal"]
+    out = {"dataset": name, "episodes": int(lengths.numel()), "steps": int(td.shape[0])}
+    out["mean_episode_length"] = float(lengths.float().mean())
+    if ("next", "desired_goal") in td.keys(True):
+        hit = torch.linalg.vector_norm(ag - td["next", "desired_goal"], dim=-1) <= threshold
+        per_episode = torch.zeros(int(td["episode"].max()) + 1, dtype=torch.bool).index_put_(
+            (td["episode"],), hit, accumulate=True
+        )
+        present = torch.unique(td["episode"])
+        out["success_rate"] = float(per_episode[present].float().mean())
+    lo = np.array([_CENTER[0] - _HALF, _CENTER[1] - _HALF, _TABLE_Z])
+    cells = np.floor((ag.numpy() - lo) / _VOXEL).astype(np.int64)
+    shape = np.array([round(2 * _HALF / _VOXEL), round(2 * _HALF / _VOXEL), round(0.45 / _VOXEL)])
+    inside = ((cells >= 0) & (cells < shape)).all(-1)
+    flat = np.ravel_multi_index(cells[inside].T, shape) if inside.any() else np.array([], dtype=np.int64)
+    out["goal_cells_visited"] = int(np.unique(flat).size)
+    out["goal_cell_coverage"] = np.unique(flat).size / int(shape.prod())
+    out["goal_spread_m"] = [round(float(s), 4) for s in ag.std(0).tolist()]
+    out["lifted_share"] = float((ag[:, 2] > _TABLE_Z + 0.03).float().mean())  # reach: the gripper above the table
+    return out
+
+
+def format_fetch_summary(summary: dict) -> str:
+    lines = [f"Dataset {summary['dataset']}"]
+    lines.append(f"  episodes            {summary['episodes']:>10d}   (length {summary['mean_episode_length']:.0f})")
+    lines.append(f"  steps               {summary['steps']:>10d}")
+    if "success_rate" in summary:
+        lines.append(f"  success rate        {summary['success_rate']:>10.1%}   (goal reached at some step)")
+    lines.append(
+        f"  goal coverage       {summary['goal_cell_coverage']:>10.1%}   ({summary['goal_cells_visited']} cells of 5 cm, "
+        f"spread {summary['goal_spread_m']} m)"
+    )
+    lines.append(f"  above the table     {summary['lifted_share']:>10.1%}   of achieved goals (> 3 cm)")
+    return "\n".join(lines)
+
+
+def plot_fetch_dataset(td, path, title: str = "", threshold: float = 0.05, max_points: int = 20_000):
+    """Achieved goals seen from above (x, y) and from the side (x, z); the reached ones in red."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import torch
+
+    ag = td["next", "achieved_goal"]
+    idx = torch.randperm(ag.shape[0], generator=torch.Generator().manual_seed(0))[:max_points]
+    ag = ag[idx].numpy()
+    hit = None
+    if ("next", "desired_goal") in td.keys(True):
+        dg = td["next", "desired_goal"][idx].numpy()
+        hit = np.linalg.norm(ag - dg, axis=-1) <= threshold
+    fig, axes = plt.subplots(1, 2, figsize=(9, 4))
+    for ax, (i, j), names in zip(axes, [(0, 1), (0, 2)], [("x", "y"), ("x", "z")]):
+        ax.scatter(ag[:, i], ag[:, j], s=1, alpha=0.3, c="tab:blue", label="achieved goal")
+        if hit is not None and hit.any():
+            ax.scatter(ag[hit, i], ag[hit, j], s=2, c="tab:red", label="goal reached")
+        ax.set(xlabel=f"{names[0]} (m)", ylabel=f"{names[1]} (m)", aspect="equal")
+    axes[0].legend(loc="upper right", markerscale=6, fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+__all__ += ["format_fetch_summary", "plot_fetch_dataset", "summarize_fetch_dataset"]

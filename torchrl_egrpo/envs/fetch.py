@@ -1,0 +1,81 @@
+"""Fetch manipulation tasks (gymnasium-robotics ``Fetch*-v4``) in the goal-env layout of :mod:`goal_env`.
+
+The robotics envs already return the dict observation the layout wants
+(``observation``, ``achieved_goal``, ``desired_goal``) and report
+``info["is_success"]`` (within 5 cm of the goal, the env's own
+``distance_threshold``). :class:`FetchTaskWrapper` adds what the mazes have:
+
+* ``info["success"]`` as a bool array, and the episode **terminates on
+  success** (the mazes' convention, which hindsight relabelling and the
+  evaluation also use: success is reaching the goal at any step; Fetch's
+  usual metric is success at the last of the 50 steps);
+* optionally, **fixed evaluation tasks**: each reset reseeds the env from a
+  list of seeds, in turn, so the goal (and the object's start) of every
+  evaluation episode comes from a fixed set. Training episodes draw fresh
+  random goals, as in the HER literature.
+
+Achieved goals: FetchReach's is the gripper position (``observation[0:3]``),
+FetchPickAndPlace's the object position (``observation[3:6]``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import gymnasium as gym
+import numpy as np
+
+# benchmark name -> (gymnasium-robotics id, max episode steps, observation dims of the achieved goal)
+FETCH_BENCHMARKS = {
+    "fetch_reach": ("FetchReach-v4", 50, (0, 1, 2)),
+    "fetch_pick_and_place": ("FetchPickAndPlace-v4", 50, (3, 4, 5)),
+}
+# reset seeds of the evaluation tasks (goal and object start): 10 per benchmark, disjoint from the
+# seeds the dataset generators and the training envs use (those start at 0 and count up)
+FETCH_EVAL_SEEDS = tuple(range(1_000_000, 1_000_010))
+
+
+class FetchTaskWrapper(gym.Wrapper):
+    """``info["success"]`` from ``is_success``, termination on success, optional fixed task seeds.
+
+    Args:
+        env: a ``Fetch*`` env (``gym.make``).
+        task_seeds: reset seeds cycled through in turn (``None``: the env's own random goals).
+        offset: which seed a copy starts with, so batched copies spread over the tasks.
+    """
+
+    def __init__(self, env: gym.Env, task_seeds: Sequence[int] | None = None, offset: int = 0):
+        super().__init__(env)
+        if task_seeds is not None and not len(task_seeds):
+            raise ValueError("task_seeds must hold at least one seed (or be None for random goals)")
+        self.task_seeds = list(task_seeds) if task_seeds is not None else None
+        self._next = int(offset)
+
+    def reset(self, *, seed=None, options=None):
+        if self.task_seeds is not None:
+            # a task seed wins over the collector's seed: the evaluation tasks stay fixed
+            seed = self.task_seeds[self._next % len(self.task_seeds)]
+            self._next += 1
+        obs, info = self.env.reset(seed=seed, options=options)
+        return obs, self._info(info)
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        info = self._info(info)
+        return obs, reward, bool(terminated or info["success"][0]), truncated, info
+
+    @staticmethod
+    def _info(info: dict) -> dict:
+        return {**info, "success": np.array([bool(info.get("is_success", 0.0) > 0.5)])}
+
+
+def make_fetch_env(benchmark: str, *, max_episode_steps: int | None = None, **kwargs) -> gym.Env:
+    """``gym.make`` of the benchmark's Fetch env (the raw env, as the dataset generators record it)."""
+    import gymnasium_robotics
+
+    gym.register_envs(gymnasium_robotics)
+    env_id, steps, _ = FETCH_BENCHMARKS[benchmark]
+    return gym.make(env_id, max_episode_steps=int(max_episode_steps or steps), **kwargs)
+
+
+__all__ = ["FETCH_BENCHMARKS", "FETCH_EVAL_SEEDS", "FetchTaskWrapper", "make_fetch_env"]
