@@ -91,17 +91,36 @@ def test_goal_env_specs_eval_tasks_and_termination(benchmark):
     assert not torch.allclose(train.reset()["desired_goal"], goals[0])
 
 
-def test_reaching_the_goal_ends_the_episode_with_success():
-    env = make_goal_env("fetch_reach", seed=0, evaluation=True)
+@pytest.mark.parametrize("evaluation", [False, True])
+def test_reaching_the_goal_ends_a_training_episode_not_an_evaluation_one(evaluation):
+    env = make_goal_env("fetch_reach", seed=0, evaluation=evaluation)
     td = env.reset()
+    steps, successes = 0, 0
     for _ in range(50):
         move = 10 * (td["desired_goal"] - td["achieved_goal"])
         td["action"] = torch.cat([move, torch.zeros(1)]).clamp(-1, 1)
         td = env.step(td)
+        steps += 1
+        successes += int(td["next", "success"].item())
         if td["next", "done"].item():
             break
         td = td["next"]
-    assert td["next", "success"].item() and td["next", "terminated"].item()
+    assert successes >= 1
+    if evaluation:  # the full 50 steps, truncated: every evaluation copy resets in step with the others
+        assert steps == 50 and td["next", "truncated"].item() and not td["next", "terminated"].item()
+    else:
+        assert steps < 50 and td["next", "success"].item() and td["next", "terminated"].item()
+
+
+def test_an_evaluation_covers_the_same_tasks_every_time():
+    from torchrl_egrpo.evaluation import evaluate_success
+
+    env = make_goal_env("fetch_reach", num_envs=len(FETCH_EVAL_SEEDS), seed=0, evaluation=True)
+    goals = []
+    for _ in range(2):
+        _, rollout = evaluate_success(env, None, 50)
+        goals.append(set(map(tuple, rollout[:, 0]["desired_goal"].mul(1e4).round().tolist())))
+    assert len(goals[0]) == len(FETCH_EVAL_SEEDS) and goals[0] == goals[1]
 
 
 def _run(tmp_path, minari_root, benchmark, algo):

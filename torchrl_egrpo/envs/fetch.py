@@ -5,14 +5,16 @@ The robotics envs already return the dict observation the layout wants
 ``info["is_success"]`` (within 5 cm of the goal, the env's own
 ``distance_threshold``). :class:`FetchTaskWrapper` adds what the mazes have:
 
-* ``info["success"]`` as a bool array, and the episode **terminates on
-  success** (the mazes' convention, which hindsight relabelling and the
-  evaluation also use: success is reaching the goal at any step; Fetch's
-  usual metric is success at the last of the 50 steps);
+* ``info["success"]`` as a bool array, and training episodes **terminate on
+  success** (the mazes' convention, which hindsight relabelling uses too);
 * optionally, **fixed evaluation tasks**: each reset reseeds the env from a
   list of seeds, in turn, so the goal (and the object's start) of every
-  evaluation episode comes from a fixed set. Training episodes draw fresh
-  random goals, as in the HER literature.
+  evaluation episode comes from a fixed set. Evaluation episodes run their 50
+  steps (no termination on success), so every copy of a batched evaluation
+  env resets exactly as often as the others and each evaluation covers the
+  same tasks. Success is reaching the goal at any step, as in the mazes
+  (Fetch's usual metric is success at the last step). Training episodes draw
+  fresh random goals, as in the HER literature.
 
 Achieved goals: FetchReach's is the gripper position (``observation[0:3]``),
 FetchPickAndPlace's the object position (``observation[3:6]``).
@@ -42,13 +44,22 @@ class FetchTaskWrapper(gym.Wrapper):
         env: a ``Fetch*`` env (``gym.make``).
         task_seeds: reset seeds cycled through in turn (``None``: the env's own random goals).
         offset: which seed a copy starts with, so batched copies spread over the tasks.
+        terminate_on_success: end the episode when the goal is reached (default: when
+            the goals are random, i.e. for training).
     """
 
-    def __init__(self, env: gym.Env, task_seeds: Sequence[int] | None = None, offset: int = 0):
+    def __init__(
+        self,
+        env: gym.Env,
+        task_seeds: Sequence[int] | None = None,
+        offset: int = 0,
+        terminate_on_success: bool | None = None,
+    ):
         super().__init__(env)
         if task_seeds is not None and not len(task_seeds):
             raise ValueError("task_seeds must hold at least one seed (or be None for random goals)")
         self.task_seeds = list(task_seeds) if task_seeds is not None else None
+        self.terminate_on_success = task_seeds is None if terminate_on_success is None else bool(terminate_on_success)
         self._next = int(offset)
 
     def reset(self, *, seed=None, options=None):
@@ -62,7 +73,7 @@ class FetchTaskWrapper(gym.Wrapper):
     def step(self, action):
         obs, reward, terminated, truncated, info = self.env.step(action)
         info = self._info(info)
-        return obs, reward, bool(terminated or info["success"][0]), truncated, info
+        return obs, reward, bool(terminated or (self.terminate_on_success and info["success"][0])), truncated, info
 
     @staticmethod
     def _info(info: dict) -> dict:

@@ -16,9 +16,9 @@ noise. Training and evaluation use the same tasks: EGR-PO learns one hard
 task online, helped by the prior observations.
 
 Fetch (:mod:`torchrl_egrpo.envs.fetch`): training episodes draw the env's own
-random goals; ``evaluation=True`` gives fixed evaluation tasks (reset seeds
-:data:`~torchrl_egrpo.envs.fetch.FETCH_EVAL_SEEDS`). Episodes end on success,
-as in the mazes.
+random goals and end on success, as in the mazes; ``evaluation=True`` gives
+fixed evaluation tasks (reset seeds :data:`~torchrl_egrpo.envs.fetch.FETCH_EVAL_SEEDS`)
+that run their full 50 steps, so a batched evaluation covers the same tasks each time.
 
 Example:
     >>> from torchrl.envs.utils import check_env_specs
