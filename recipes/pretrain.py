@@ -26,7 +26,7 @@ from tqdm.auto import tqdm
 from torchrl_egrpo.data.corruptions import apply_corruptions
 from torchrl_egrpo.data.datasets import dataset_exists, dataset_lock, load_transitions
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig
-from torchrl_egrpo.diagnostics import plot_offline_diagnostics, subgoal_quality, value_spearman
+from torchrl_egrpo.diagnostics import goal_space_diagnostics, plot_offline_diagnostics, subgoal_quality, value_spearman
 from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, PolicyConfig, ValueConfig
 
 from . import data as data_recipe
@@ -114,6 +114,14 @@ def build_stage(cfg: DictConfig, td) -> OfflineStage:
 
 
 def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: str) -> dict:
+    if layout is None:  # no maze (Fetch): against the Euclidean distance in goal space, on dataset states
+        data = stage.data
+        result = goal_space_diagnostics(
+            stage.value_loss.estimate_value, stage.policy, data.observations, data.achieved_goals, n_pairs=n_pairs
+        )
+        result["updates"] = stage.step
+        (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
+        return result
     spear = value_spearman(stage.value_loss.estimate_value, layout, n_pairs=n_pairs)
     quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1))
     result = {"value_spearman": spear["value_spearman"], **quality, "updates": stage.step}
@@ -157,11 +165,12 @@ def run(cfg: DictConfig) -> dict:
                 stage.save(run_dir, config)
     stage.save(run_dir, config)
     result = {"updates": stage.step, "run_dir": str(run_dir)}
-    if cfg.pretrain.diagnose and cfg.benchmark.family in ("pointmaze",):
+    if cfg.pretrain.diagnose:
         result.update(diagnose(stage, layout, run_dir, int(cfg.pretrain.diag_pairs), cfg.dataset.id))
+        free = f", in free space {result['subgoal_free']:.1%}" if "subgoal_free" in result else ""
         print(
             f"Diagnostics ({run_dir}): value Spearman {result['value_spearman']:.3f}, "
-            f"subgoals closer to the goal {result['subgoal_closer']:.1%}, in free space {result['subgoal_free']:.1%}"
+            f"subgoals closer to the goal {result['subgoal_closer']:.1%}{free}"
         )
     return result
 

@@ -150,3 +150,20 @@ def test_sac_her_runs_without_prior_data(tmp_path, minari_root):
     out = _run(tmp_path, minari_root, "fetch_reach", "sac_her")
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads((tmp_path / "sac_her" / "summary.json").read_text())["updates"] > 0
+
+
+def test_goal_space_diagnostics_on_a_perfect_value_and_policy():
+    from torchrl_egrpo.diagnostics import goal_space_diagnostics
+
+    class Halfway:  # a "policy" whose subgoals are halfway between the achieved goal and the goal
+        def sample(self, observation, goal, achieved_goal, generator=None):
+            return ((achieved_goal + goal) / 2).unsqueeze(-2)
+
+    obs = torch.randn(500, 10)
+    ag = obs[:, :3]
+    perfect = lambda td: -torch.linalg.vector_norm(td["observation"][:, :3] - td["goal"], dim=-1)  # noqa: E731
+    out = goal_space_diagnostics(perfect, Halfway(), obs, ag, n_pairs=400)
+    assert out["value_spearman"] == pytest.approx(1.0)
+    assert out["subgoal_closer"] > 0.95  # all but the pairs whose goal is the state's own
+    flipped = goal_space_diagnostics(lambda td: -perfect(td), Halfway(), obs, ag, n_pairs=400)
+    assert flipped["value_spearman"] == pytest.approx(-1.0)

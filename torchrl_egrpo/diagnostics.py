@@ -166,3 +166,43 @@ def plot_offline_diagnostics(
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+@torch.no_grad()
+def goal_space_diagnostics(
+    value_fn: Callable[[TensorDict], torch.Tensor],
+    policy,
+    observations: torch.Tensor,
+    achieved_goals: torch.Tensor,
+    *,
+    n_pairs: int = 4000,
+    seed: int = 0,
+) -> dict:
+    """The maze checks for tasks without a maze (Fetch): Euclidean goal-space distance as the reference.
+
+    Pairs are dataset states ``s`` and goals ``g`` that other dataset states
+    achieved. ``value_spearman``: Spearman rho between -V(s, g) and
+    ``||achieved_goal(s) - g||``, the distance the task's success is measured
+    in (exact for a free gripper, FetchReach; a lower bound of the effort for
+    moving an object). ``subgoal_closer``: the share of pi_h's subgoals (mean
+    of its samples) closer to g than ``achieved_goal(s)`` is.
+    """
+    from scipy.stats import spearmanr
+
+    g = torch.Generator().manual_seed(seed)
+    n = observations.shape[0]
+    i, j = torch.randint(n, (n_pairs,), generator=g), torch.randint(n, (n_pairs,), generator=g)
+    s, ag, goal = observations[i], achieved_goals[i], achieved_goals[j]
+    dist = torch.linalg.vector_norm(ag - goal, dim=-1)
+    v = value_fn(TensorDict({"observation": s, "goal": goal}, [n_pairs])).reshape(-1)
+    half = max(n_pairs // 2, 1)
+    sub = policy.sample(s[:half], goal[:half], ag[:half], generator=torch.Generator().manual_seed(seed + 1)).mean(-2)
+    closer = torch.linalg.vector_norm(sub - goal[:half], dim=-1) < dist[:half]
+    return {
+        "value_spearman": float(spearmanr(-v.numpy(), dist.numpy()).statistic),
+        "subgoal_closer": float(closer.float().mean()),
+        "n_pairs": n_pairs,
+    }
+
+
+__all__ += ["goal_space_diagnostics"]

@@ -18,4 +18,4 @@ generator:
   waypoint_steps: 12
   grasp_fail_prob: 0.3       # pick_place episodes that close above the cube and miss it
 cpu_pretrain_updates: 20000
-cpu_online_env_steps: 50000
+cpu_online_env_steps: 30000   # ~10 min per run on one core
