@@ -163,3 +163,15 @@ def test_awr_weights_and_eps_variant():
     assert out["adv_mean"].item() == pytest.approx(10.0)
     with pytest.raises(ValueError, match="awr"):
         SubgoalDiffusionLoss(policy, None, alpha=0.0, awr="log")
+
+
+def test_step_coefficients_are_kept_and_recomputed_after_a_load():
+    s = VPSchedule(5)
+    first = s.step_coefficients()
+    assert s.step_coefficients() is first and len(first) == 6
+    other = VPSchedule(5, beta_max=20.0)
+    s.load_state_dict(other.state_dict())
+    assert s.step_coefficients() is not first
+    assert s.step_coefficients() == pytest.approx(other.step_coefficients())
+    s.double()
+    assert s.step_coefficients() == pytest.approx(other.step_coefficients())

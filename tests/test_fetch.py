@@ -83,9 +83,10 @@ def test_goal_env_specs_eval_tasks_and_termination(benchmark):
     assert td["achieved_goal"].shape == (2, 3) and td["success"].dtype == torch.bool
     check_env_specs(make_goal_env(benchmark, seed=0))
     assert default_episode_steps(benchmark) == 50
-    # evaluation tasks: the same goals in every evaluation env, in turn; training goals are random
+    # evaluation tasks: the same goals in every evaluation env, whatever its seed; training goals are random
     goals = [make_goal_env(benchmark, num_envs=3, seed=s, evaluation=True).reset()["desired_goal"] for s in (0, 7)]
     torch.testing.assert_close(goals[0], goals[1])
+    assert len({tuple(g) for g in goals[0].tolist()}) == 3
     assert len(FETCH_EVAL_SEEDS) == 10
     train = make_goal_env(benchmark, num_envs=3, seed=0)
     assert not torch.allclose(train.reset()["desired_goal"], goals[0])
@@ -112,15 +113,19 @@ def test_reaching_the_goal_ends_a_training_episode_not_an_evaluation_one(evaluat
         assert steps < 50 and td["next", "success"].item() and td["next", "terminated"].item()
 
 
-def test_an_evaluation_covers_the_same_tasks_every_time():
+@pytest.mark.parametrize("copies", [5, 10, 20])
+def test_an_evaluation_covers_the_same_tasks_every_time(copies):
     from torchrl_egrpo.evaluation import evaluate_success
 
-    env = make_goal_env("fetch_reach", num_envs=len(FETCH_EVAL_SEEDS), seed=0, evaluation=True)
+    env = make_goal_env("fetch_reach", num_envs=copies, seed=0, evaluation=True)
     goals = []
-    for _ in range(2):
+    for _ in range(3):
         _, rollout = evaluate_success(env, None, 50)
-        goals.append(set(map(tuple, rollout[:, 0]["desired_goal"].mul(1e4).round().tolist())))
-    assert len(goals[0]) == len(FETCH_EVAL_SEEDS) and goals[0] == goals[1]
+        goals.append(rollout[:, 0]["desired_goal"])
+    torch.testing.assert_close(goals[0], goals[1])
+    torch.testing.assert_close(goals[0], goals[2])
+    distinct = {tuple(g) for g in goals[0].mul(1e4).round().tolist()}
+    assert len(distinct) == min(copies, len(FETCH_EVAL_SEEDS))
 
 
 def _run(tmp_path, minari_root, benchmark, algo):

@@ -70,3 +70,17 @@ def test_step_follows_a_loaded_state_dict():
         torch.testing.assert_close(_targets(ours)[key], value)
     td = TensorDict({"observation": torch.zeros(2, 4), "subgoal": torch.zeros(2, 2)}, [2])
     assert torch.isfinite(ours.actor_rsample(td)[1]).all()
+
+
+def test_step_follows_a_cast_of_the_loss():
+    """Moving or casting the loss swaps its tensors: the step still moves the loss's own targets."""
+    ours, ref = _guided(), _guided()
+    up_ours, up_ref = ForeachSoftUpdate(ours, tau=0.5), SoftUpdate(ref, tau=0.5)
+    up_ours.step(), up_ref.step()
+    ours.double(), ref.double()
+    _perturb(ours, 3), _perturb(ref, 3)
+    up_ours.step(), up_ref.step()
+    expected = _targets(ref)
+    for key, value in _targets(ours).items():
+        assert value.dtype == torch.float64
+        torch.testing.assert_close(value, expected[key])

@@ -98,8 +98,10 @@ class FetchDataConfig:
             )
         if self.action_noise < 0 or self.gain <= 0 or self.waypoint_steps < 1 or not 0 <= self.grasp_fail_prob <= 1:
             raise ValueError("action_noise >= 0, gain > 0, waypoint_steps >= 1 and grasp_fail_prob in [0, 1] needed")
-        if not self.env_id:
-            self.env_id = "FetchReach-v4" if self.task == "reach" else "FetchPickAndPlace-v4"
+        env_id = "FetchReach-v4" if self.task == "reach" else "FetchPickAndPlace-v4"
+        if self.env_id and self.env_id != env_id:
+            raise ValueError(f"task {self.task!r} runs on {env_id}, not on env_id={self.env_id!r}")
+        self.env_id = env_id
 
     @property
     def benchmark(self) -> str:

@@ -7,12 +7,12 @@ The robotics envs already return the dict observation the layout wants
 
 * ``info["success"]`` as a bool array, and training episodes **terminate on
   success** (the mazes' convention, which hindsight relabelling uses too);
-* optionally, **fixed evaluation tasks**: each reset reseeds the env from a
-  list of seeds, in turn, so the goal (and the object's start) of every
-  evaluation episode comes from a fixed set. Evaluation episodes run their 50
-  steps (no termination on success), so every copy of a batched evaluation
-  env resets exactly as often as the others and each evaluation covers the
-  same tasks. Success is reaching the goal at any step, as in the mazes
+* optionally, **fixed evaluation tasks**: copy ``i`` of a batched env reseeds
+  every reset with seed ``i`` of a list (modulo its length), so each copy
+  always plays the same task (goal and object start) and an evaluation over
+  N copies covers the first N tasks (all of them for N = 10, each twice for
+  20), every time. Evaluation episodes run their 50 steps (no termination on
+  success). Success is reaching the goal at any step, as in the mazes
   (Fetch's usual metric is success at the last step). Training episodes draw
   fresh random goals, as in the HER literature.
 
@@ -42,8 +42,8 @@ class FetchTaskWrapper(gym.Wrapper):
 
     Args:
         env: a ``Fetch*`` env (``gym.make``).
-        task_seeds: reset seeds cycled through in turn (``None``: the env's own random goals).
-        offset: which seed a copy starts with, so batched copies spread over the tasks.
+        task_seeds: reset seeds (``None``: the env's own random goals).
+        offset: which of them this copy resets with, always (copy ``i`` of a batched env: ``i``).
         terminate_on_success: end the episode when the goal is reached (default: when
             the goals are random, i.e. for training).
     """
@@ -60,13 +60,12 @@ class FetchTaskWrapper(gym.Wrapper):
             raise ValueError("task_seeds must hold at least one seed (or be None for random goals)")
         self.task_seeds = list(task_seeds) if task_seeds is not None else None
         self.terminate_on_success = task_seeds is None if terminate_on_success is None else bool(terminate_on_success)
-        self._next = int(offset)
+        self._offset = int(offset)
 
     def reset(self, *, seed=None, options=None):
         if self.task_seeds is not None:
-            # a task seed wins over the collector's seed: the evaluation tasks stay fixed
-            seed = self.task_seeds[self._next % len(self.task_seeds)]
-            self._next += 1
+            # the copy's task seed wins over the collector's seed: its evaluation task stays fixed
+            seed = self.task_seeds[self._offset % len(self.task_seeds)]
         obs, info = self.env.reset(seed=seed, options=options)
         return obs, self._info(info)
 

@@ -63,6 +63,7 @@ class VPSchedule(nn.Module):
         prev = torch.cat([torch.ones(1, dtype=torch.float64), alpha_bars[:-1]])
         # posterior q(x_{i-1} | x_i, x_0) = N(c0 x_0 + ci x_i, var)
         post_var = betas * (1 - prev) / (1 - alpha_bars).clamp_min(1e-12)
+        self._coefficients: list | None = None  # step_coefficients' floats, from the buffers below
         for name, value in {
             "betas": betas,
             "alphas": alphas,
@@ -100,8 +101,22 @@ class VPSchedule(nn.Module):
 
         For :meth:`step_at`: a chain where every row is at the same index needs
         no per-row gathers of the buffers (a fifth of a subgoal query's ops at
-        M = 32).
+        M = 32). Computed once (reading the buffers syncs a GPU) and again after
+        the schedule is moved, cast or loaded.
         """
+        if self._coefficients is None:
+            self._coefficients = self._step_coefficients()
+        return self._coefficients
+
+    def _apply(self, fn, *args, **kwargs):
+        self._coefficients = None
+        return super()._apply(fn, *args, **kwargs)
+
+    def _load_from_state_dict(self, *args, **kwargs):
+        self._coefficients = None
+        return super()._load_from_state_dict(*args, **kwargs)
+
+    def _step_coefficients(self) -> list[tuple[float, float, float, float, float]]:
         cols = (
             (1 - self.alpha_bars).sqrt(),
             self.alpha_bars.sqrt().reciprocal(),

@@ -135,21 +135,35 @@ class EnsembleSACLoss(SACLoss):
         value = ensemble_forward(net.module, self._module_tree(params), *(tensordict.get(k) for k in net.in_keys))
         return TensorDict({net.out_keys[0]: value}, batch_size=value.shape[:-1])
 
-    def _module_tree(self, params: TensorDictBase) -> dict:
-        """``params["module"]`` as plain dicts of the same tensors (:func:`parameter_tree`), kept per parameter set.
+    # the loss's own parameter sets, whose parameter_tree is kept (see _module_tree)
+    _TREE_SETS = (
+        "qvalue_network_params",
+        "target_qvalue_network_params",
+        "_cached_detached_qvalue_params",
+        "actor_network_params",
+        "guide_network_params",
+        "_cached_detached_guide_params",
+    )
 
-        Kept in the loss's ``_cache``, which torchrl erases whenever the loss
-        is moved or cast (``LossModule._apply``); ``load_state_dict`` copies
-        into the same tensors, so the dicts stay valid across a resume. The
-        entry holds ``params`` itself, so an identity match cannot be a reused id.
+    def _module_tree(self, params: TensorDictBase) -> dict:
+        """``params["module"]`` as plain dicts of the same tensors (:func:`parameter_tree`).
+
+        Kept for the loss's own parameter sets (``_TREE_SETS``), in the loss's
+        ``_cache``, which torchrl erases whenever the loss is moved or cast
+        (``LossModule._apply``); ``load_state_dict`` copies into the same
+        tensors, so the dicts stay valid across a resume. Each entry holds its
+        ``params``, so an identity match cannot be a reused id. Parameters from
+        elsewhere are converted on every call and not kept.
         """
-        trees = self.__dict__.setdefault("_cache", {}).setdefault("module_trees", [])
-        for held, tree in trees:
+        trees = self.__dict__.setdefault("_cache", {}).setdefault("module_trees", {})
+        for held, tree in trees.values():
             if held is params:
                 return tree
         tree = parameter_tree(params["module"])
-        if len(trees) < 8:  # the loss's own sets (online, target, detached, per network); others are not kept
-            trees.append((params, tree))
+        for name in self._TREE_SETS:
+            if getattr(self, name, None) is params:
+                trees[name] = (params, tree)
+                break
         return tree
 
     def critic_values(self, tensordict: TensorDictBase, action: torch.Tensor, params: TensorDictParams) -> torch.Tensor:
@@ -194,8 +208,9 @@ class EnsembleSACLoss(SACLoss):
         tree = self._module_tree(params)["0"]["module"]["net"]
         out = functional_forward(head.net, tree, *(tensordict.get(k) for k in keys))
         loc, scale = head.split(out)
-        if low is not None and low.device != loc.device:
+        if low is not None and low.device != loc.device:  # moved once, then kept on the actor's device
             low, high = low.to(loc.device), high.to(loc.device)
+            self._lean_actor = (keys, head, low, high)
         return tanh_normal_rsample(loc, scale, low, high)
 
     # --------------------------------------------------------------- target

@@ -3,10 +3,13 @@
 ``SoftUpdate.step`` walks the loss's parameter TensorDicts on every call
 (``items``, ``get`` of the target, ``.data`` views, a TensorDict ``lerp_``):
 at the cpu preset that was 2 ms of a 15 ms guided SAC update, more than the
-twin critics' forward (BENCHMARKS.md). The tensors it pairs never change (the
-loss keeps its parameters and loads state dicts into them in place), so here
-the (target, source) leaves are collected once and each step is a single
-``torch._foreach_lerp_``: the same ``target <- target + tau (source - target)``.
+twin critics' forward (BENCHMARKS.md). Here the (target, source) parameter
+objects are collected once and each step is a single ``torch._foreach_lerp_``
+on their current ``.data``: the same ``target <- target + tau (source - target)``.
+The loss loads state dicts into the same objects, and moving or casting it
+swaps their ``.data`` (read at every step); the objects are collected again
+whenever torchrl erases the loss's cache (``LossModule._apply``), in case a
+move replaced them.
 """
 
 from __future__ import annotations
@@ -30,13 +33,15 @@ class ForeachSoftUpdate(SoftUpdate):
         self._leaves = None
 
     def _pairs(self) -> tuple[list[torch.Tensor], list[torch.Tensor]]:
-        if self._leaves is None:
+        cache = self.loss_module.__dict__.setdefault("_cache", {})  # erased by LossModule._apply
+        if self._leaves is None or cache.get("foreach_soft_update") is not self:
             targets, sources = [], []
             for key, source in self._sources.items(include_nested=True, leaves_only=True):
                 key = (key,) if isinstance(key, str) else key
-                targets.append(self._targets.get((f"target_{key[0]}", *key[1:])).data)
-                sources.append(source.data)
+                targets.append(self._targets.get((f"target_{key[0]}", *key[1:])))
+                sources.append(source)
             self._leaves = targets, sources
+            cache["foreach_soft_update"] = self
         return self._leaves
 
     @torch.no_grad()
@@ -44,7 +49,7 @@ class ForeachSoftUpdate(SoftUpdate):
         if not self.initialized:
             raise RuntimeError(f"{type(self).__name__} must be initialized (`init_()`) before calling step()")
         targets, sources = self._pairs()
-        torch._foreach_lerp_(targets, sources, 1.0 - self.eps)
+        torch._foreach_lerp_([t.data for t in targets], [s.data for s in sources], 1.0 - self.eps)
 
 
 __all__ = ["ForeachSoftUpdate"]
