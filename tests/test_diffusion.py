@@ -171,7 +171,8 @@ def test_step_coefficients_are_kept_and_recomputed_after_a_load():
     assert s.step_coefficients() is first and len(first) == 6
     other = VPSchedule(5, beta_max=20.0)
     s.load_state_dict(other.state_dict())
+    flat = lambda sched: [c for row in sched.step_coefficients() for c in row]  # noqa: E731
     assert s.step_coefficients() is not first
-    assert s.step_coefficients() == pytest.approx(other.step_coefficients())
+    assert flat(s) == pytest.approx(flat(other)) and flat(s) != pytest.approx([c for row in first for c in row])
     s.double()
-    assert s.step_coefficients() == pytest.approx(other.step_coefficients())
+    assert flat(s) == pytest.approx(flat(other))
