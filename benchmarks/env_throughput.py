@@ -25,13 +25,13 @@ from online_throughput import _machine
 from torchrl.collectors import Collector
 
 from torchrl_egrpo.envs import default_episode_steps, make_goal_env
-from torchrl_egrpo.envs.fetch import FETCH_BENCHMARKS, make_fetch_env
+from torchrl_egrpo.envs.manipulation import MANIPULATION_BENCHMARKS, make_manipulation_env
 
 
 def _raw_env(benchmark: str) -> gym.Env:
-    if benchmark in FETCH_BENCHMARKS:
-        return make_fetch_env(benchmark)
-    raise ValueError(f"{benchmark!r}: this script covers the Fetch benchmarks {sorted(FETCH_BENCHMARKS)}")
+    if benchmark in MANIPULATION_BENCHMARKS:
+        return make_manipulation_env(benchmark)
+    raise ValueError(f"{benchmark!r}: this script covers the Fetch benchmarks {sorted(MANIPULATION_BENCHMARKS)}")
 
 
 def main() -> None:

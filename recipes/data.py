@@ -3,6 +3,7 @@
     egrpo-data benchmark=pointmaze_umaze preset=cpu            # egrpo/pointmaze/umaze-diverse-cpu-v0
     egrpo-data benchmark=pointmaze_large dataset.variant=play preset=paper seed=1
     egrpo-data benchmark=fetch_reach preset=paper              # egrpo/fetch/reach-v0
+    egrpo-data benchmark=sawyer_reach preset=cpu               # egrpo/sawyer/reach-cpu-v0
 
 If the dataset id already exists it is loaded, checked against the env and
 summarised instead (``dataset.overwrite=true`` regenerates it). The summary
@@ -25,26 +26,26 @@ from torchrl_egrpo.data.datasets import (
     read_generator_metadata,
     save_minari_dataset,
 )
-from torchrl_egrpo.data.fetch import (
-    FetchDataConfig,
-    format_fetch_summary,
-    generate_fetch_episodes,
-    plot_fetch_dataset,
-    summarize_fetch_dataset,
+from torchrl_egrpo.data.manipulation import (
+    ManipulationDataConfig,
+    format_manipulation_summary,
+    generate_manipulation_episodes,
+    plot_manipulation_dataset,
+    summarize_manipulation_dataset,
 )
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
 from torchrl_egrpo.data.summary import format_summary, plot_maze_dataset, summarize_maze_dataset
-from torchrl_egrpo.envs.fetch import make_fetch_env
+from torchrl_egrpo.envs.manipulation import make_manipulation_env
 
-FAMILIES = ("pointmaze", "fetch")
+FAMILIES = ("pointmaze", "fetch", "sawyer")
 
 
-def data_config(cfg: DictConfig) -> PointMazeDataConfig | FetchDataConfig:
+def data_config(cfg: DictConfig) -> PointMazeDataConfig | ManipulationDataConfig:
     """The generator config of a benchmark / preset / dataset config."""
     b = cfg.benchmark
-    if b.family == "fetch":
-        return FetchDataConfig(
-            task=b.task,
+    if b.family in ("fetch", "sawyer"):
+        return ManipulationDataConfig(
+            benchmark=b.name,
             num_steps=int(cfg.dataset.num_steps),
             episode_length=int(b.episode_length),
             seed=int(cfg.seed),
@@ -68,23 +69,23 @@ def data_config(cfg: DictConfig) -> PointMazeDataConfig | FetchDataConfig:
     )
 
 
-def dataset_env(gen: PointMazeDataConfig | FetchDataConfig):
+def dataset_env(gen: PointMazeDataConfig | ManipulationDataConfig):
     """The gymnasium env the dataset was recorded on (its spaces are what a loaded dataset must match)."""
-    if isinstance(gen, FetchDataConfig):
-        return make_fetch_env(gen.benchmark, max_episode_steps=gen.episode_length)
+    if isinstance(gen, ManipulationDataConfig):
+        return make_manipulation_env(gen.benchmark, max_episode_steps=gen.episode_length)
     return make_pointmaze_env(gen.layout(), gen.episode_length, gen.env_id)
 
 
-def _generate(gen: PointMazeDataConfig | FetchDataConfig, dataset_id: str):
-    if isinstance(gen, FetchDataConfig):
-        episodes, stats, env = generate_fetch_episodes(gen)
+def _generate(gen: PointMazeDataConfig | ManipulationDataConfig, dataset_id: str):
+    if isinstance(gen, ManipulationDataConfig):
+        episodes, stats, env = generate_manipulation_episodes(gen)
         probs = dict(zip(stats["behaviour_counts"], gen.behaviour_probs))
         description = (
-            f"{gen.env_id}: non-expert observation data, one scripted behaviour per 50-step episode, "
-            f"mixed as {probs} (torchrl_egrpo.data.fetch), Gaussian action noise std {gen.action_noise}; "
+            f"{gen.env_id}: non-expert observation data, one scripted behaviour per {gen.episode_length}-step episode, "
+            f"mixed as {probs} (torchrl_egrpo.data.manipulation), Gaussian action noise std {gen.action_noise}; "
             f"the data reaches its goal in {stats['data_success_rate']:.0%} of the episodes."
         )
-        algorithm = f"scripted-{gen.task}-mixture"
+        algorithm = f"scripted-{gen.benchmark}-mixture"
     else:
         episodes, stats, env = generate_pointmaze_episodes(gen)
         layout = gen.layout()
@@ -106,9 +107,9 @@ def _generate(gen: PointMazeDataConfig | FetchDataConfig, dataset_id: str):
 
 
 def _summary(td, gen, name: str) -> tuple[dict, str]:
-    if isinstance(gen, FetchDataConfig):
-        summary = summarize_fetch_dataset(td, name)
-        return summary, format_fetch_summary(summary)
+    if isinstance(gen, ManipulationDataConfig):
+        summary = summarize_manipulation_dataset(td, name, benchmark=gen.benchmark)
+        return summary, format_manipulation_summary(summary)
     summary = summarize_maze_dataset(td, gen.layout(), name)
     return summary, format_summary(summary)
 
@@ -145,7 +146,7 @@ def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
             if layout is not None:
                 png = plot_maze_dataset(td, layout, out_dir / "dataset.png", title=summary["dataset"])
             else:
-                png = plot_fetch_dataset(td, out_dir / "dataset.png", title=summary["dataset"])
+                png = plot_manipulation_dataset(td, out_dir / "dataset.png", title=summary["dataset"])
             print(f"  picture             {png}")
     env.close()
     return summary

@@ -58,7 +58,6 @@ from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, fin
 from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
 from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
-from torchrl_egrpo.envs.fetch import make_fetch_env
 from torchrl_egrpo.envs.goal_env import (
     BENCHMARK_FAMILIES,
     achieved_goal_dims,
@@ -66,6 +65,7 @@ from torchrl_egrpo.envs.goal_env import (
     benchmark_layout,
     default_episode_steps,
 )
+from torchrl_egrpo.envs.manipulation import make_manipulation_env
 from torchrl_egrpo.evaluation import evaluate_success
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
@@ -168,13 +168,13 @@ def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generat
 
 
 def check_dataset_benchmark(cfg: DictConfig) -> None:
-    """The dataset must come from the benchmark's maze (every PointMaze is 4-d) or Fetch task."""
+    """The dataset must come from the benchmark's maze (every PointMaze is 4-d) or manipulation task."""
     stored = read_generator_metadata(cfg.dataset.id)
-    if benchmark_family(cfg.benchmark.name) == "fetch":
-        if stored and "task" in stored and stored["task"] != cfg.benchmark.task:
+    if benchmark_family(cfg.benchmark.name) != "pointmaze":
+        if stored and "benchmark" in stored and stored["benchmark"] != cfg.benchmark.name:
             raise DatasetError(
-                f"dataset {cfg.dataset.id} was generated on Fetch task {stored['task']!r}, not on "
-                f"{cfg.benchmark.task!r} (benchmark {cfg.benchmark.name}); pass its dataset (dataset.id=...)"
+                f"dataset {cfg.dataset.id} was generated on {stored['benchmark']!r}, not on benchmark "
+                f"{cfg.benchmark.name!r}; pass its dataset (dataset.id=...)"
             )
         return
     if not stored or "maze_map" not in stored:
@@ -239,7 +239,7 @@ def _geometry_normalizers(cfg: DictConfig, layout, obs_dim: int, goal_dim: int) 
 def _random_rollout_normalizers(benchmark: str, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
     import numpy as np
 
-    env = make_fetch_env(benchmark)
+    env = make_manipulation_env(benchmark)
     rng = np.random.default_rng(0)
     obs, goals = [], []
     for episode in range(20):

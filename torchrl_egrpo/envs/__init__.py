@@ -1,4 +1,3 @@
-from torchrl_egrpo.envs.fetch import FETCH_BENCHMARKS, FETCH_EVAL_SEEDS, FetchTaskWrapper
 from torchrl_egrpo.envs.goal_env import (
     BENCHMARK_FAMILIES,
     POINTMAZE_BENCHMARKS,
@@ -9,14 +8,21 @@ from torchrl_egrpo.envs.goal_env import (
     default_episode_steps,
     make_goal_env,
 )
+from torchrl_egrpo.envs.manipulation import (
+    EVAL_TASK_SEEDS,
+    MANIPULATION_BENCHMARKS,
+    GoalTaskWrapper,
+    SawyerReachGoalEnv,
+)
 from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
 from torchrl_egrpo.envs.transforms import ExplorationRewardTransform, SubgoalTransform
 
 __all__ = [
     "BENCHMARK_FAMILIES",
-    "FETCH_BENCHMARKS",
-    "FETCH_EVAL_SEEDS",
-    "FetchTaskWrapper",
+    "MANIPULATION_BENCHMARKS",
+    "EVAL_TASK_SEEDS",
+    "GoalTaskWrapper",
+    "SawyerReachGoalEnv",
     "MAZE_MAPS",
     "POINTMAZE_BENCHMARKS",
     "ExplorationRewardTransform",

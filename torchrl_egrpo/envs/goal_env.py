@@ -15,9 +15,9 @@ evaluate). The start is jittered within its cell by PointMaze's own reset
 noise. Training and evaluation use the same tasks: EGR-PO learns one hard
 task online, helped by the prior observations.
 
-Fetch (:mod:`torchrl_egrpo.envs.fetch`): training episodes draw the env's own
-random goals and end on success, as in the mazes; ``evaluation=True`` gives
-fixed evaluation tasks (reset seeds :data:`~torchrl_egrpo.envs.fetch.FETCH_EVAL_SEEDS`)
+Fetch and SawyerReach (:mod:`torchrl_egrpo.envs.manipulation`): training episodes draw the
+env's own random goals and end on success, as in the mazes; ``evaluation=True`` gives
+fixed evaluation tasks (reset seeds :data:`~torchrl_egrpo.envs.manipulation.EVAL_TASK_SEEDS`)
 that run their full 50 steps, so a batched evaluation covers the same tasks each time.
 
 Example:
@@ -39,7 +39,12 @@ from torchrl.data import Categorical
 from torchrl.envs import DoubleToFloat, EnvBase, GymWrapper, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
-from torchrl_egrpo.envs.fetch import FETCH_BENCHMARKS, FETCH_EVAL_SEEDS, FetchTaskWrapper, make_fetch_env
+from torchrl_egrpo.envs.manipulation import (
+    EVAL_TASK_SEEDS,
+    MANIPULATION_BENCHMARKS,
+    GoalTaskWrapper,
+    make_manipulation_env,
+)
 from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
 
 # benchmark name -> (maze name, gymnasium-robotics id, max episode steps); the
@@ -90,7 +95,10 @@ class MazeTaskWrapper(gym.Wrapper):
         return {**info, "success": np.array([bool(info.get("success", False))])}
 
 
-BENCHMARK_FAMILIES = {**{name: "pointmaze" for name in POINTMAZE_BENCHMARKS}, **{n: "fetch" for n in FETCH_BENCHMARKS}}
+BENCHMARK_FAMILIES = {
+    **{name: "pointmaze" for name in POINTMAZE_BENCHMARKS},
+    **{name: name.split("_")[0] for name in MANIPULATION_BENCHMARKS},  # fetch, sawyer
+}
 
 
 def _unknown(benchmark: str) -> ValueError:
@@ -98,7 +106,7 @@ def _unknown(benchmark: str) -> ValueError:
 
 
 def benchmark_family(benchmark: str) -> str:
-    """``"pointmaze"`` or ``"fetch"``."""
+    """``"pointmaze"``, ``"fetch"`` or ``"sawyer"``."""
     try:
         return BENCHMARK_FAMILIES[benchmark]
     except KeyError:
@@ -109,18 +117,19 @@ def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
     """The observation dims that are the achieved goal (PointMaze: x, y = observation[:2]).
 
     What turns a state into a goal, for methods whose subgoals are states (RIS).
-    FetchReach: the gripper position (0:3); FetchPickAndPlace: the object's (3:6).
+    FetchReach: the gripper position (0:3); FetchPickAndPlace: the object's (3:6);
+    SawyerReach: the whole 3-d state (the end-effector position).
     """
     if benchmark_family(benchmark) == "pointmaze":
         return (0, 1)
-    return FETCH_BENCHMARKS[benchmark][2]
+    return MANIPULATION_BENCHMARKS[benchmark][2]
 
 
 def default_episode_steps(benchmark: str) -> int:
     """The benchmark's episode step limit (the env's own; giant / ultra: OGBench's 1000)."""
     if benchmark_family(benchmark) == "pointmaze":
         return POINTMAZE_BENCHMARKS[benchmark][2]
-    return FETCH_BENCHMARKS[benchmark][1]
+    return MANIPULATION_BENCHMARKS[benchmark][1]
 
 
 def benchmark_layout(benchmark: str, maze_map: Sequence[Sequence[int]] | None = None) -> MazeLayout:
@@ -144,7 +153,7 @@ def make_goal_env(
 
     Args:
         benchmark: a key of :data:`POINTMAZE_BENCHMARKS` (``pointmaze_umaze``, ...)
-            or of :data:`~torchrl_egrpo.envs.fetch.FETCH_BENCHMARKS` (``fetch_reach``, ...).
+            or of :data:`~torchrl_egrpo.envs.manipulation.MANIPULATION_BENCHMARKS` (``fetch_reach``, ``sawyer_reach``, ...).
 
     Keyword Args:
         num_envs: > 1 gives a :class:`~torchrl.envs.SerialEnv` of that many
@@ -154,7 +163,7 @@ def make_goal_env(
         maze_map: a custom map (1 wall, 0 free) instead of the benchmark's.
         tasks: PointMaze: start/goal cell pairs (default: the layout's evaluation tasks).
         max_episode_steps: default: the benchmark's.
-        evaluation: Fetch: fixed evaluation tasks instead of random goals (PointMaze: the same tasks either way).
+        evaluation: Fetch / Sawyer: fixed evaluation tasks instead of random goals (PointMaze: the same tasks either way).
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -176,8 +185,8 @@ def make_goal_env(
             raise ValueError(f"{benchmark} is not a maze: maze_map and tasks do not apply")
 
         def make_gym(offset: int) -> gym.Env:
-            seeds = FETCH_EVAL_SEEDS if evaluation else None
-            return FetchTaskWrapper(make_fetch_env(benchmark, max_episode_steps=steps), seeds, offset)
+            seeds = EVAL_TASK_SEEDS if evaluation else None
+            return GoalTaskWrapper(make_manipulation_env(benchmark, max_episode_steps=steps), seeds, offset)
 
     def factory(offset: int):
         def make() -> EnvBase:

@@ -2,7 +2,6 @@
 # on the table or (half of the goals) in the air. The long-horizon manipulation task of the paper.
 name: fetch_pick_and_place
 family: fetch
-task: pick_and_place
 env_id: FetchPickAndPlace-v4
 dataset_name: pick-and-place # dataset id egrpo/fetch/pick-and-place[-cpu|-tiny]-v0
 episode_length: 50

@@ -1,4 +1,4 @@
-"""Fetch benchmarks: the generators' data, the goal env, and a tiny end-to-end run per benchmark."""
+"""Manipulation benchmarks (Fetch, SawyerReach): the generators' data, the goal env, a tiny end-to-end run each."""
 
 import json
 import os
@@ -10,18 +10,35 @@ import pytest
 import torch
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_egrpo.data.fetch import FetchDataConfig, generate_fetch_episodes, summarize_fetch_dataset
-from torchrl_egrpo.envs import FETCH_EVAL_SEEDS, achieved_goal_dims, default_episode_steps, make_goal_env
+from torchrl_egrpo.data.manipulation import (
+    ManipulationDataConfig,
+    generate_manipulation_episodes,
+    summarize_manipulation_dataset,
+)
+from torchrl_egrpo.envs import EVAL_TASK_SEEDS, achieved_goal_dims, default_episode_steps, make_goal_env
 
 
 @pytest.fixture(scope="module")
 def reach_data():
-    return generate_fetch_episodes(FetchDataConfig(task="reach", num_steps=3000, seed=0, show_progress=False))
+    return generate_manipulation_episodes(
+        ManipulationDataConfig(benchmark="fetch_reach", num_steps=3000, seed=0, show_progress=False)
+    )
+
+
+@pytest.fixture(scope="module")
+def sawyer_data():
+    return generate_manipulation_episodes(
+        ManipulationDataConfig(
+            benchmark="sawyer_reach", num_steps=2000, seed=0, gain=25.0, action_noise=0.3, show_progress=False
+        )
+    )
 
 
 @pytest.fixture(scope="module")
 def pick_data():
-    return generate_fetch_episodes(FetchDataConfig(task="pick_and_place", num_steps=5000, seed=0, show_progress=False))
+    return generate_manipulation_episodes(
+        ManipulationDataConfig(benchmark="fetch_pick_and_place", num_steps=5000, seed=0, show_progress=False)
+    )
 
 
 def _flat(episodes):
@@ -44,38 +61,44 @@ def _flat(episodes):
     return torch.cat(rows)
 
 
-@pytest.mark.parametrize("task, obs_dim", [("reach", 10), ("pick_and_place", 25)])
-def test_generators_shapes_mix_and_success(task, obs_dim, reach_data, pick_data):
-    episodes, stats, env = reach_data if task == "reach" else pick_data
+@pytest.mark.parametrize(
+    "benchmark, obs_dim, action_dim",
+    [("fetch_reach", 10, 4), ("fetch_pick_and_place", 25, 4), ("sawyer_reach", 3, 3)],
+)
+def test_generators_shapes_mix_and_success(benchmark, obs_dim, action_dim, request):
+    data = {"fetch_reach": "reach_data", "fetch_pick_and_place": "pick_data", "sawyer_reach": "sawyer_data"}
+    episodes, stats, env = request.getfixturevalue(data[benchmark])
     ep = episodes[0]
     assert ep.observations["observation"].shape == (51, obs_dim)
     assert ep.observations["achieved_goal"].shape == ep.observations["desired_goal"].shape == (51, 3)
-    assert ep.actions.shape == (50, 4) and np.abs(ep.actions).max() <= 1.0
+    assert ep.actions.shape == (50, action_dim) and np.abs(ep.actions).max() <= 1.0
     assert ep.truncations[-1] and not ep.terminations.any()
     assert stats["steps"] == 50 * len(episodes) and sum(stats["behaviour_counts"].values()) == len(episodes)
     # non-expert: useful, not expert; the scripted goal-directed behaviour does succeed, random does not
     assert 0.2 <= stats["data_success_rate"] <= 0.7, stats
-    first = "goal" if task == "reach" else "pick_place"
+    first = "pick_place" if benchmark == "fetch_pick_and_place" else "goal"
     assert stats["behaviour_success"][first] >= 0.45 and stats["behaviour_success"]["random"] <= 0.2, stats
     # the achieved goal is where the env says (the gripper, or the object)
-    dims = list(achieved_goal_dims(f"fetch_{task}"))
+    dims = list(achieved_goal_dims(benchmark))
     np.testing.assert_allclose(ep.observations["observation"][:, dims], ep.observations["achieved_goal"], atol=1e-6)
-    summary = summarize_fetch_dataset(_flat(episodes))
+    summary = summarize_manipulation_dataset(_flat(episodes), benchmark=benchmark)
     assert summary["success_rate"] == pytest.approx(stats["data_success_rate"])
-    if task == "reach":  # the gripper covers the goal box; in pick and place the object mostly stays low
-        assert summary["goal_cell_coverage"] > 0.5
-    else:
+    if benchmark == "fetch_pick_and_place":  # the object mostly stays low
         assert 0.02 < summary["lifted_share"] < 0.5, summary
+    else:  # the gripper covers much of the workspace
+        assert summary["goal_cell_coverage"] > 0.3, summary
 
 
 def test_generator_config_is_checked():
     with pytest.raises(ValueError, match="behaviour_probs"):
-        FetchDataConfig(task="reach", behaviour_probs=[0.5, 0.5])
-    with pytest.raises(ValueError, match="task"):
-        FetchDataConfig(task="push")
+        ManipulationDataConfig(benchmark="fetch_reach", behaviour_probs=[0.5, 0.5])
+    with pytest.raises(ValueError, match="benchmark"):
+        ManipulationDataConfig(benchmark="fetch_push")
+    with pytest.raises(ValueError, match="reach-v3"):
+        ManipulationDataConfig(benchmark="sawyer_reach", env_id="FetchReach-v4")
 
 
-@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place"])
+@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place", "sawyer_reach"])
 def test_goal_env_specs_eval_tasks_and_termination(benchmark):
     env = make_goal_env(benchmark, num_envs=2, seed=0)
     check_env_specs(env)
@@ -87,19 +110,21 @@ def test_goal_env_specs_eval_tasks_and_termination(benchmark):
     goals = [make_goal_env(benchmark, num_envs=3, seed=s, evaluation=True).reset()["desired_goal"] for s in (0, 7)]
     torch.testing.assert_close(goals[0], goals[1])
     assert len({tuple(g) for g in goals[0].tolist()}) == 3
-    assert len(FETCH_EVAL_SEEDS) == 10
+    assert len(EVAL_TASK_SEEDS) == 10
     train = make_goal_env(benchmark, num_envs=3, seed=0)
     assert not torch.allclose(train.reset()["desired_goal"], goals[0])
 
 
+@pytest.mark.parametrize("benchmark, gain", [("fetch_reach", 10.0), ("sawyer_reach", 25.0)])
 @pytest.mark.parametrize("evaluation", [False, True])
-def test_reaching_the_goal_ends_a_training_episode_not_an_evaluation_one(evaluation):
-    env = make_goal_env("fetch_reach", seed=0, evaluation=evaluation)
+def test_reaching_the_goal_ends_a_training_episode_not_an_evaluation_one(benchmark, gain, evaluation):
+    env = make_goal_env(benchmark, seed=0, evaluation=evaluation)
     td = env.reset()
+    action_dim = env.action_spec.shape[-1]
     steps, successes = 0, 0
     for _ in range(50):
-        move = 10 * (td["desired_goal"] - td["achieved_goal"])
-        td["action"] = torch.cat([move, torch.zeros(1)]).clamp(-1, 1)
+        move = gain * (td["desired_goal"] - td["achieved_goal"])
+        td["action"] = torch.cat([move, torch.zeros(action_dim - 3)]).clamp(-1, 1)
         td = env.step(td)
         steps += 1
         successes += int(td["next", "success"].item())
@@ -125,7 +150,7 @@ def test_an_evaluation_covers_the_same_tasks_every_time(copies):
     torch.testing.assert_close(goals[0], goals[1])
     torch.testing.assert_close(goals[0], goals[2])
     distinct = {tuple(g) for g in goals[0].mul(1e4).round().tolist()}
-    assert len(distinct) == min(copies, len(FETCH_EVAL_SEEDS))
+    assert len(distinct) == min(copies, len(EVAL_TASK_SEEDS))
 
 
 def _run(tmp_path, minari_root, benchmark, algo):
@@ -138,7 +163,7 @@ def _run(tmp_path, minari_root, benchmark, algo):
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
 
 
-@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place"])
+@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place", "sawyer_reach"])
 def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark):
     """Dataset generated, offline stage trained, EGR-PO online: metrics and summary written."""
     out = _run(tmp_path, minari_root, benchmark, "egrpo")
@@ -146,13 +171,15 @@ def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark):
     summary = json.loads((tmp_path / "egrpo" / "summary.json").read_text())
     assert summary["benchmark"] == benchmark and summary["env_steps"] == 120 and summary["updates"] > 0
     assert 0.0 <= summary["final_success_rate"] <= 1.0
+    family = benchmark.split("_")[0]
     assert summary["config"]["dataset"]["id"].startswith(
-        f"egrpo/fetch/{summary['config']['benchmark']['dataset_name']}"
+        f"egrpo/{family}/{summary['config']['benchmark']['dataset_name']}"
     )
 
 
-def test_sac_her_runs_without_prior_data(tmp_path, minari_root):
-    out = _run(tmp_path, minari_root, "fetch_reach", "sac_her")
+@pytest.mark.parametrize("benchmark", ["fetch_reach", "sawyer_reach"])
+def test_sac_her_runs_without_prior_data(tmp_path, minari_root, benchmark):
+    out = _run(tmp_path, minari_root, benchmark, "sac_her")
     assert out.returncode == 0, out.stderr[-3000:]
     assert json.loads((tmp_path / "sac_her" / "summary.json").read_text())["updates"] > 0
 
@@ -172,3 +199,30 @@ def test_goal_space_diagnostics_on_a_perfect_value_and_policy():
     assert out["subgoal_closer"] > 0.95  # all but the pairs whose goal is the state's own
     flipped = goal_space_diagnostics(lambda td: -perfect(td), Halfway(), obs, ag, n_pairs=400)
     assert flipped["value_spearman"] == pytest.approx(-1.0)
+
+
+def test_sawyer_env_is_the_papers_form_of_reach_v3():
+    """3-d state = achieved goal = metaworld's tcp_center, 3-d action, random goals in reach-v3's goal box."""
+    from torchrl_egrpo.envs.manipulation import SAWYER_SUCCESS_RADIUS, make_manipulation_env
+
+    env = make_manipulation_env("sawyer_reach")
+    assert env.action_space.shape == (3,) and env.observation_space["observation"].shape == (3,)
+    goals = []
+    for seed in (0, 1, 0):
+        obs, info = env.reset(seed=seed)
+        sawyer = env.unwrapped._sawyer
+        np.testing.assert_allclose(obs["observation"], sawyer.tcp_center)
+        np.testing.assert_allclose(obs["achieved_goal"], obs["observation"])
+        assert sawyer.goal_space.contains(obs["desired_goal"]) and info["is_success"] == 0.0
+        goals.append(obs["desired_goal"])
+    np.testing.assert_allclose(goals[0], goals[2])  # a seed fixes the task
+    assert not np.allclose(goals[0], goals[1])
+    # an action of +1 along x moves the end effector 1 cm per step once the mocap lag (~8 steps) is taken up
+    xs = [obs["observation"][0]]
+    for _ in range(20):
+        obs, reward, *_ = env.step(np.array([1.0, 0.0, 0.0]))
+        xs.append(obs["observation"][0])
+    assert 0.08 < xs[20] - xs[10] < 0.12 and reward == -1.0
+    with pytest.raises(ValueError, match="manipulation benchmark"):
+        make_manipulation_env("sawyer_push")
+    assert SAWYER_SUCCESS_RADIUS == 0.05

@@ -1,17 +1,17 @@
-"""Fetch observation datasets: scripted noisy controllers, mixed with random and failing behaviour.
+"""Manipulation observation datasets: scripted noisy controllers, mixed with random and failing behaviour.
 
 Non-expert data, as SPEC and the manipulation issue ask: useful (it covers the
 workspace and often reaches goals) but far from optimal. Each 50-step episode
 (the env's own length, truncated, never terminated) draws one behaviour:
 
-FetchReach (``task="reach"``):
+FetchReach and SawyerReach (``benchmark="fetch_reach"`` / ``"sawyer_reach"``):
 
 * ``goal`` — a P controller toward the episode's goal, ``a = clip(gain (goal - gripper) + noise)``;
 * ``wander`` — the same controller toward random waypoints in the workspace,
   a new one every ``waypoint_steps`` steps (covers the space, rarely on the goal);
 * ``random`` — uniform random actions.
 
-FetchPickAndPlace (``task="pick_and_place"``), a phased controller: approach
+FetchPickAndPlace (``benchmark="fetch_pick_and_place"``), a phased controller: approach
 above the object with the gripper open, descend, close, carry to a target,
 release there:
 
@@ -38,31 +38,61 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-from torchrl_egrpo.envs.fetch import make_fetch_env
+from torchrl_egrpo.envs.manipulation import MANIPULATION_BENCHMARKS, make_manipulation_env
 
+_REACH = ("goal", "wander", "random")
 BEHAVIOURS = {
-    "reach": ("goal", "wander", "random"),
-    "pick_and_place": ("pick_place", "pick_elsewhere", "gripper_only", "random"),
+    "fetch_reach": _REACH,
+    "fetch_pick_and_place": ("pick_place", "pick_elsewhere", "gripper_only", "random"),
+    "sawyer_reach": _REACH,
 }
-DEFAULT_PROBS = {"reach": (0.4, 0.4, 0.2), "pick_and_place": (0.4, 0.2, 0.25, 0.15)}
-BENCHMARK_TASKS = {"fetch_reach": "reach", "fetch_pick_and_place": "pick_and_place"}
-# the table-top workspace the goals and waypoints are drawn from (the envs' target ranges, +-0.15 m
-# around the initial gripper position; heights from the table to 0.45 m above it)
-_CENTER = (1.34, 0.75)
-_HALF = 0.15
-_TABLE_Z = 0.42
+DEFAULT_PROBS = {
+    "fetch_reach": (0.4, 0.4, 0.2),
+    "fetch_pick_and_place": (0.4, 0.2, 0.25, 0.15),
+    "sawyer_reach": (0.4, 0.4, 0.2),
+}
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """The box (m) that waypoints are drawn from and that goal coverage is counted in (5 cm cells).
+
+    ``table_z``: the table's height where there is an object on it (``None``: no table task).
+    """
+
+    low: tuple[float, float, float]
+    high: tuple[float, float, float]
+    table_z: float | None = None
+
+    def sample(self, rng: np.random.Generator, air: bool = True) -> np.ndarray:
+        point = rng.uniform(self.low, self.high)
+        if not air:
+            point[2] = self.low[2]
+        return point
+
+
+WORKSPACES = {
+    # the Fetch envs' target ranges: +-0.15 m around the initial gripper position, from the table
+    # (z = 0.42) to 0.45 m above it
+    "fetch_reach": Workspace((1.19, 0.60, 0.42), (1.49, 0.90, 0.87), table_z=0.42),
+    "fetch_pick_and_place": Workspace((1.19, 0.60, 0.42), (1.49, 0.90, 0.87), table_z=0.42),
+    # reach-v3: the end effector starts at (0, 0.6, 0.15), goals lie in x [-0.1, 0.1],
+    # y [0.8, 0.9], z [0.05, 0.3]; the box holds both with 0.1 m to spare sideways
+    "sawyer_reach": Workspace((-0.2, 0.55, 0.05), (0.2, 0.95, 0.35)),
+}
 
 
 @dataclass
-class FetchDataConfig:
+class ManipulationDataConfig:
     """Generator parameters (all stored in the dataset metadata).
 
     Attributes:
-        task: ``reach`` or ``pick_and_place``.
+        benchmark: ``fetch_reach``, ``fetch_pick_and_place`` or ``sawyer_reach``.
         num_steps: total env steps (rounded up to whole episodes).
         episode_length: steps per episode (the env's 50).
         behaviour_probs: the mix of behaviours (module docstring), ``None``: the task's default.
-        gain: P gain of the scripted controllers (actions move the gripper 5 cm per unit).
+        gain: P gain of the scripted controllers (an action unit moves Fetch's gripper 5 cm,
+            the Sawyer's 1 cm).
         action_noise: std of the Gaussian noise on scripted actions.
         waypoint_steps: steps per random waypoint (``wander`` / ``gripper_only``).
         grasp_fail_prob: share of ``pick_place`` episodes whose grasp is aimed off the object.
@@ -70,7 +100,7 @@ class FetchDataConfig:
         show_progress: a tqdm progress bar.
     """
 
-    task: str = "reach"
+    benchmark: str = "fetch_reach"
     num_steps: int = 100_000
     episode_length: int = 50
     behaviour_probs: tuple | list | None = None
@@ -83,13 +113,13 @@ class FetchDataConfig:
     env_id: str = field(default="")
 
     def __post_init__(self):
-        if self.task not in BEHAVIOURS:
-            raise ValueError(f"task must be one of {sorted(BEHAVIOURS)}, got {self.task!r}")
-        probs = DEFAULT_PROBS[self.task] if self.behaviour_probs is None else tuple(self.behaviour_probs)
-        if len(probs) != len(BEHAVIOURS[self.task]) or min(probs) < 0 or not math.isclose(sum(probs), 1.0):
+        if self.benchmark not in BEHAVIOURS:
+            raise ValueError(f"benchmark must be one of {sorted(BEHAVIOURS)}, got {self.benchmark!r}")
+        names = BEHAVIOURS[self.benchmark]
+        probs = DEFAULT_PROBS[self.benchmark] if self.behaviour_probs is None else tuple(self.behaviour_probs)
+        if len(probs) != len(names) or min(probs) < 0 or not math.isclose(sum(probs), 1.0):
             raise ValueError(
-                f"behaviour_probs must be {len(BEHAVIOURS[self.task])} non-negative numbers summing to 1 "
-                f"(for {BEHAVIOURS[self.task]}), got {probs}"
+                f"behaviour_probs must be {len(names)} non-negative numbers summing to 1 (for {names}), got {probs}"
             )
         self.behaviour_probs = [float(p) for p in probs]
         if self.episode_length < 2 or self.num_steps < self.episode_length:
@@ -98,14 +128,14 @@ class FetchDataConfig:
             )
         if self.action_noise < 0 or self.gain <= 0 or self.waypoint_steps < 1 or not 0 <= self.grasp_fail_prob <= 1:
             raise ValueError("action_noise >= 0, gain > 0, waypoint_steps >= 1 and grasp_fail_prob in [0, 1] needed")
-        env_id = "FetchReach-v4" if self.task == "reach" else "FetchPickAndPlace-v4"
+        env_id = MANIPULATION_BENCHMARKS[self.benchmark][0]
         if self.env_id and self.env_id != env_id:
-            raise ValueError(f"task {self.task!r} runs on {env_id}, not on env_id={self.env_id!r}")
+            raise ValueError(f"{self.benchmark} runs on {env_id}, not on env_id={self.env_id!r}")
         self.env_id = env_id
 
     @property
-    def benchmark(self) -> str:
-        return "fetch_reach" if self.task == "reach" else "fetch_pick_and_place"
+    def workspace(self) -> Workspace:
+        return WORKSPACES[self.benchmark]
 
     @property
     def num_episodes(self) -> int:
@@ -117,23 +147,18 @@ class FetchDataConfig:
         return d
 
 
-def _random_point(rng: np.random.Generator, air: bool = True) -> np.ndarray:
-    x, y = (c + rng.uniform(-_HALF, _HALF) for c in _CENTER)
-    z = _TABLE_Z + (rng.uniform(0.0, 0.45) if air else 0.0)
-    return np.array([x, y, z])
-
-
 class _Controller:
     """The scripted behaviours, one episode at a time (P control on the gripper position)."""
 
-    def __init__(self, cfg: FetchDataConfig, rng: np.random.Generator):
+    def __init__(self, cfg: ManipulationDataConfig, rng: np.random.Generator):
         self.cfg, self.rng = cfg, rng
+        self.space = cfg.workspace
 
     def start(self, behaviour: str, goal: np.ndarray) -> None:
         self.behaviour, self.goal, self.t = behaviour, goal, 0
         self.phase, self.grasp_steps = 0, 0
-        self.waypoint = _random_point(self.rng)
-        self.target = goal if behaviour == "pick_place" else _random_point(self.rng, air=self.rng.random() < 0.5)
+        self.waypoint = self.space.sample(self.rng)
+        self.target = goal if behaviour == "pick_place" else self.space.sample(self.rng, air=self.rng.random() < 0.5)
         fail = behaviour == "pick_place" and self.rng.random() < self.cfg.grasp_fail_prob
         # a failed grasp closes 4-6 cm above the object's centre, up to 2 cm off sideways: the fingers miss
         angle = self.rng.uniform(0, 2 * np.pi)
@@ -153,7 +178,7 @@ class _Controller:
             return self.rng.uniform(-1.0, 1.0, size=4)
         if b in ("wander", "gripper_only"):
             if self.t % cfg.waypoint_steps == 0:
-                self.waypoint = _random_point(self.rng)
+                self.waypoint = self.space.sample(self.rng)
             move = self._move(self.waypoint, grip)
             gripper_cmd = self.rng.uniform(-1.0, 1.0) if b == "gripper_only" else 0.0
         elif b == "goal":
@@ -185,7 +210,7 @@ class _Controller:
         return np.clip(action, -1.0, 1.0)
 
 
-def generate_fetch_episodes(cfg: FetchDataConfig):
+def generate_manipulation_episodes(cfg: ManipulationDataConfig):
     """Roll out the behaviour mix; returns ``(episodes, stats, env)``.
 
     ``episodes`` are :class:`minari.data_collector.EpisodeBuffer` s with the
@@ -195,29 +220,30 @@ def generate_fetch_episodes(cfg: FetchDataConfig):
     """
     from minari.data_collector import EpisodeBuffer
 
-    env = make_fetch_env(cfg.benchmark, max_episode_steps=cfg.episode_length)
+    env = make_manipulation_env(cfg.benchmark, max_episode_steps=cfg.episode_length)
     rng = np.random.default_rng(cfg.seed)
     controller = _Controller(cfg, rng)
-    names = BEHAVIOURS[cfg.task]
+    names = BEHAVIOURS[cfg.benchmark]
+    action_dim = env.action_space.shape[0]  # the controllers' 4th entry is Fetch's gripper
     L = cfg.episode_length
     episodes = []
     counts = {n: 0 for n in names}
     reached = {n: 0 for n in names}
-    bar = tqdm(total=cfg.num_episodes * L, desc=f"fetch-{cfg.task}", unit="step", disable=not cfg.show_progress)
+    bar = tqdm(total=cfg.num_episodes * L, desc=cfg.benchmark, unit="step", disable=not cfg.show_progress)
     for ep in range(cfg.num_episodes):
         obs, info = env.reset(seed=cfg.seed if ep == 0 else None)
         behaviour = names[int(rng.choice(len(names), p=cfg.behaviour_probs))]
         controller.start(behaviour, obs["desired_goal"].copy())
         keys = ("observation", "achieved_goal", "desired_goal")
         traj = {k: np.empty((L + 1, obs[k].shape[-1])) for k in keys}
-        act = np.empty((L, 4), dtype=np.float32)
+        act = np.empty((L, action_dim), dtype=np.float32)
         rew = np.empty(L)
         success = np.zeros(L + 1, dtype=bool)
         for k in keys:
             traj[k][0] = obs[k]
         success[0] = bool(info.get("is_success", 0.0) > 0.5)
         for t in range(L):
-            a = controller(obs["observation"])
+            a = controller(obs["observation"])[:action_dim]
             obs, r, _, _, info = env.step(a)
             act[t], rew[t] = a, r
             for k in keys:
@@ -252,23 +278,26 @@ def generate_fetch_episodes(cfg: FetchDataConfig):
     return episodes, stats, env
 
 
-__all__ = ["BEHAVIOURS", "BENCHMARK_TASKS", "FetchDataConfig", "generate_fetch_episodes"]
+__all__ = ["BEHAVIOURS", "WORKSPACES", "ManipulationDataConfig", "Workspace", "generate_manipulation_episodes"]
 
 
 # ------------------------------------------------------------------ summary
 _VOXEL = 0.05  # coverage cells of the workspace box (m)
 
 
-def summarize_fetch_dataset(td, name: str = "dataset", threshold: float = 0.05) -> dict:
+def summarize_manipulation_dataset(
+    td, name: str = "dataset", threshold: float = 0.05, benchmark: str = "fetch_reach"
+) -> dict:
     """Episodes, steps, the data's success rate and how much of the workspace its achieved goals cover.
 
     ``td``: transitions as :func:`~torchrl_egrpo.data.datasets.load_transitions`
     returns them (``episode``, ``achieved_goal``, ``next`` with ``achieved_goal``
     and ``desired_goal``). Success of an episode: its achieved goal came within
     ``threshold`` of its desired goal at some step (the env's ``is_success``).
-    Coverage: the share of the 5 cm cells of the goal box (x, y within 0.15 m
-    of the table centre, z from the table to 0.45 m above it) that an achieved
-    goal visits.
+    Coverage: the share of the 5 cm cells of the benchmark's :data:`WORKSPACES`
+    box (Fetch: x, y within 0.15 m of the table centre, z from the table to
+    0.45 m above it) that an achieved goal visits. Where there is a table, the
+    share of achieved goals more than 3 cm above it (``lifted_share``).
     """
     import torch
 
@@ -285,19 +314,21 @@ def summarize_fetch_dataset(td, name: str = "dataset", threshold: float = 0.05) 
         )
         present = torch.unique(td["episode"])
         out["success_rate"] = float(per_episode[present].float().mean())
-    lo = np.array([_CENTER[0] - _HALF, _CENTER[1] - _HALF, _TABLE_Z])
+    space = WORKSPACES[benchmark]
+    lo = np.asarray(space.low)
     cells = np.floor((ag.numpy() - lo) / _VOXEL).astype(np.int64)
-    shape = np.array([round(2 * _HALF / _VOXEL), round(2 * _HALF / _VOXEL), round(0.45 / _VOXEL)])
+    shape = np.round((np.asarray(space.high) - lo) / _VOXEL).astype(np.int64)
     inside = ((cells >= 0) & (cells < shape)).all(-1)
     flat = np.ravel_multi_index(cells[inside].T, shape) if inside.any() else np.array([], dtype=np.int64)
     out["goal_cells_visited"] = int(np.unique(flat).size)
     out["goal_cell_coverage"] = np.unique(flat).size / int(shape.prod())
     out["goal_spread_m"] = [round(float(s), 4) for s in ag.std(0).tolist()]
-    out["lifted_share"] = float((ag[:, 2] > _TABLE_Z + 0.03).float().mean())  # reach: the gripper above the table
+    if space.table_z is not None:  # reach: the gripper above the table
+        out["lifted_share"] = float((ag[:, 2] > space.table_z + 0.03).float().mean())
     return out
 
 
-def format_fetch_summary(summary: dict) -> str:
+def format_manipulation_summary(summary: dict) -> str:
     lines = [f"Dataset {summary['dataset']}"]
     lines.append(f"  episodes            {summary['episodes']:>10d}   (length {summary['mean_episode_length']:.0f})")
     lines.append(f"  steps               {summary['steps']:>10d}")
@@ -307,11 +338,12 @@ def format_fetch_summary(summary: dict) -> str:
         f"  goal coverage       {summary['goal_cell_coverage']:>10.1%}   ({summary['goal_cells_visited']} cells of 5 cm, "
         f"spread {summary['goal_spread_m']} m)"
     )
-    lines.append(f"  above the table     {summary['lifted_share']:>10.1%}   of achieved goals (> 3 cm)")
+    if "lifted_share" in summary:
+        lines.append(f"  above the table     {summary['lifted_share']:>10.1%}   of achieved goals (> 3 cm)")
     return "\n".join(lines)
 
 
-def plot_fetch_dataset(td, path, title: str = "", threshold: float = 0.05, max_points: int = 20_000):
+def plot_manipulation_dataset(td, path, title: str = "", threshold: float = 0.05, max_points: int = 20_000):
     """Achieved goals seen from above (x, y) and from the side (x, z); the reached ones in red."""
     import matplotlib
 
@@ -340,4 +372,4 @@ def plot_fetch_dataset(td, path, title: str = "", threshold: float = 0.05, max_p
     return path
 
 
-__all__ += ["format_fetch_summary", "plot_fetch_dataset", "summarize_fetch_dataset"]
+__all__ += ["format_manipulation_summary", "plot_manipulation_dataset", "summarize_manipulation_dataset"]

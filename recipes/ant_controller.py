@@ -1,0 +1,209 @@
+"""egrpo-ant-controller: train the ant goal-reaching controller (SAC on :class:`AntTargetEnv`).
+
+    egrpo-ant-controller seed=0
+    egrpo-ant-controller seed=0 env_steps=600000          # extend a finished run
+    egrpo-ant-controller seed=0 export=torchrl_egrpo/assets/ant_controller.pt
+
+The learner is the online stage's SAC (:class:`~torchrl_egrpo.online.OnlineLearner`
+without a guide: torchrl's SACLoss with our lean paths) on the networks of
+:func:`~torchrl_egrpo.online.make_low_level_networks`, with the target offset as the
+goal input. Every ``eval_every`` env steps: :func:`~torchrl_egrpo.ant_controller.evaluate_controller`
+(10 targets 5-10 m away, fixed seeds), a row of ``metrics.csv``, ``controller.pt`` and a
+checkpoint (learner, replay buffer, RNG), so a killed run resumes where its last
+checkpoint was and loses no row already written.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from pathlib import Path
+
+import hydra
+import torch
+from omegaconf import DictConfig, OmegaConf
+from torchrl.collectors import Collector
+from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from torchrl.envs import Compose, DoubleToFloat, GymWrapper, RewardSum, StepCounter, TransformedEnv
+from tqdm.auto import tqdm
+
+from torchrl_egrpo.ant_controller import AntController, evaluate_controller
+from torchrl_egrpo.envs.ant import ANT_OBS_DIM, AntTargetEnv
+from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
+from torchrl_egrpo.pretrain import CHECKPOINT, atomic_save
+
+from .train import METRICS, _Means, _read_metrics, _write_metrics
+
+CONTROLLER = "controller.pt"
+
+
+def make_env(cfg: DictConfig) -> TransformedEnv:
+    import gymnasium as gym
+
+    e = cfg.env
+    if int(e.max_episode_steps) < 1:
+        raise ValueError(f"env.max_episode_steps must be >= 1, got {e.max_episode_steps}")
+    ant = AntTargetEnv(
+        target_distance=tuple(e.target_distance),
+        target_radius=float(e.target_radius),
+        healthy_reward=float(e.healthy_reward),
+        reset_noise_scale=float(e.reset_noise_scale),
+    )
+    env = GymWrapper(gym.wrappers.TimeLimit(ant, int(e.max_episode_steps)))
+    return TransformedEnv(env, Compose(DoubleToFloat(), StepCounter(), RewardSum()))
+
+
+def _check(cfg: DictConfig) -> None:
+    for key in ("env_steps", "frames_per_batch", "batch_size", "buffer_size", "eval_every", "eval_episodes"):
+        if int(cfg[key]) < 1:
+            raise ValueError(f"{key} must be >= 1, got {cfg[key]}")
+    if int(cfg.warmup_frames) < 0 or float(cfg.utd) <= 0:
+        raise ValueError(f"warmup_frames must be >= 0 and utd > 0, got {cfg.warmup_frames}, {cfg.utd}")
+
+
+def run(cfg: DictConfig) -> dict:
+    _check(cfg)
+    torch.set_num_threads(int(cfg.threads))
+    run_dir = Path(cfg.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config.pop("hydra", None)
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(config))
+    torch.manual_seed(int(cfg.seed))
+    env = make_env(cfg)
+    env.set_seed(int(cfg.seed))
+    llc = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
+    actor, qnet, _ = make_low_level_networks(ANT_OBS_DIM, 2, env.action_spec_unbatched, llc, goal_key="target")
+    learner = OnlineLearner(actor, qnet, None, llc)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(cfg.buffer_size)), batch_size=int(cfg.batch_size))
+    env_steps, rows, wall = 0, [], 0.0
+    ckpt_path = run_dir / CHECKPOINT
+    if ckpt_path.exists():
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        learner.load_state_dict(state["learner"])
+        buffer.load_state_dict(state["buffer"])
+        torch.set_rng_state(state["rng"])
+        env_steps, wall = int(state["env_steps"]), float(state["wall_time"])
+        rows = _read_metrics(run_dir / METRICS, env_steps)
+        print(f"Resuming {run_dir} at {env_steps} env steps ({learner.updates} updates, {len(buffer)} transitions)")
+    total, fpb, warmup = int(cfg.env_steps), int(cfg.frames_per_batch), int(cfg.warmup_frames)
+    means, episodes = _Means(), {"n": 0, "return": 0.0, "steps": 0}
+    t_start = time.perf_counter()
+
+    def controller() -> AntController:
+        return AntController.from_actor(learner.actor, llc)
+
+    def evaluate() -> dict:
+        t0 = time.perf_counter()
+        m = evaluate_controller(
+            controller().act, episodes=int(cfg.eval_episodes), max_steps=int(cfg.eval_max_steps), seed=1_000_000
+        )
+        row = {
+            "env_steps": env_steps,
+            "updates": learner.updates,
+            **{k: v for k, v in m.items() if k != "episodes"},
+            "train_episode_return": episodes["return"] / max(episodes["n"], 1),
+            "train_episode_steps": episodes["steps"] / max(episodes["n"], 1),
+            "wall_time": wall + time.perf_counter() - t_start,
+            "eval_seconds": time.perf_counter() - t0,
+            **means.pop(),
+        }
+        episodes.update(n=0, steps=0)
+        episodes["return"] = 0.0
+        return row
+
+    def save() -> None:
+        controller().save(run_dir / CONTROLLER, env_steps=env_steps, seed=int(cfg.seed))
+        atomic_save(
+            {
+                "learner": learner.state_dict(),
+                "buffer": buffer.state_dict(),
+                "env_steps": env_steps,
+                "wall_time": wall + time.perf_counter() - t_start,
+                "rng": torch.get_rng_state(),
+                "config": config,
+            },
+            ckpt_path,
+        )
+        _write_metrics(run_dir / METRICS, rows)
+        plot_controller_curve(rows, run_dir / "training_curve.png")
+
+    if not rows:
+        rows.append(evaluate())
+    remaining = total - env_steps
+    if remaining > 0:
+        collector = Collector(
+            env,
+            learner.actor,
+            frames_per_batch=fpb,
+            total_frames=-(-remaining // fpb) * fpb,
+            init_random_frames=max(0, warmup - env_steps),
+            auto_register_policy_transforms=False,  # the actor is a plain MLP: it needs no env transform
+        )
+        every = int(cfg.eval_every)
+        with tqdm(total=total, initial=env_steps, desc="ant controller", unit="step", disable=not cfg.progress) as bar:
+            for data in collector:
+                data = data.exclude("collector")
+                done = data.get(("next", "done")).squeeze(-1)
+                episodes["n"] += int(done.sum())
+                episodes["return"] += float(data.get(("next", "episode_reward")).squeeze(-1)[done].sum())
+                episodes["steps"] += int(data.get(("next", "step_count")).squeeze(-1)[done].sum())
+                buffer.extend(data.reshape(-1))
+                env_steps += data.numel()
+                bar.update(data.numel())
+                if env_steps > warmup and len(buffer) >= int(cfg.batch_size):
+                    for _ in range(max(1, round(data.numel() * float(cfg.utd)))):
+                        means.add(learner.update(buffer.sample()))
+                if env_steps // every > (env_steps - data.numel()) // every or env_steps >= total:
+                    rows.append(evaluate())
+                    bar.set_postfix(reach=f"{rows[-1]['reach_rate']:.1f}", speed=f"{rows[-1]['speed_mps']:.2f}")
+                    save()
+                if env_steps >= total:
+                    break
+        collector.shutdown()
+    else:
+        save()
+    summary = {"seed": int(cfg.seed), "env_steps": env_steps, "updates": learner.updates, **rows[-1]}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    if cfg.export:
+        Path(cfg.export).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(run_dir / CONTROLLER, cfg.export)
+        print(f"controller exported to {cfg.export}")
+    print(
+        f"ant controller: reaches {rows[-1]['reach_rate']:.0%} of targets 5-10 m away at "
+        f"{rows[-1]['speed_mps']:.2f} m/s after {env_steps} env steps; {run_dir / CONTROLLER}"
+    )
+    env.close(raise_if_closed=False)
+    return summary
+
+
+def plot_controller_curve(rows: list[dict], path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [float(r["env_steps"]) for r in rows]
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
+    for ax, key, label in zip(
+        axes,
+        ("reach_rate", "speed_mps", "train_episode_return"),
+        ("targets reached (5-10 m, 20 s)", "speed towards the target (m/s)", "training episode return"),
+    ):
+        ax.plot(steps, [float(r[key]) for r in rows], marker="o", ms=3)
+        ax.set(xlabel="env steps", title=label)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="ant_controller")
+def main(cfg: DictConfig) -> None:
+    run(cfg)
+
+
+if __name__ == "__main__":
+    main()

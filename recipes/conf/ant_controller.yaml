@@ -1,0 +1,39 @@
+# egrpo-ant-controller: SAC on the AntMaze ant in open space, reaching random targets
+# (torchrl_egrpo/envs/ant.py); the controller the AntMaze dataset generators follow waypoints with.
+#   egrpo-ant-controller seed=0                                   # ~400k env steps, hours on 2 cores
+#   egrpo-ant-controller seed=0 export=torchrl_egrpo/assets/ant_controller.pt
+# A killed run resumes from run_dir's checkpoint (learner, replay buffer, RNG, metrics).
+seed: 0
+run_dir: runs/ant_controller/seed${seed}
+env_steps: 300000
+warmup_frames: 10000          # uniform random actions first, no updates
+frames_per_batch: 100
+utd: 1.0                      # updates per env step
+batch_size: 128                # 2 cores: half the update cost of 256
+buffer_size: 1000000
+eval_every: 20000             # env steps; evaluation and checkpoint
+eval_episodes: 10
+eval_max_steps: 400           # 20 s to reach a target 5-10 m away
+export: null                  # also copy the final controller here (the committed one: torchrl_egrpo/assets/ant_controller.pt)
+progress: true
+threads: 1                    # torch threads (2 cores: leave one to the env / another job)
+env:
+  target_distance: [2.0, 8.0] # m, new targets around the ant
+  target_radius: 0.5          # reached within (D4RL's AntMaze success radius)
+  healthy_reward: 0.5
+  reset_noise_scale: 0.1
+  max_episode_steps: 500      # 25 s
+low_level:                    # torchrl_egrpo.online.LowLevelConfig: SAC with a tuned temperature
+  hidden: 256
+  depth: 2
+  act: relu
+  actor_lr: 3.0e-4
+  critic_lr: 3.0e-4
+  alpha: 0.1
+  fixed_alpha: false          # tuned to the target entropy -|A| = -8
+  gamma: 0.99
+  polyak: 0.005
+hydra:
+  run:
+    dir: ${run_dir}/hydra
+  output_subdir: null

@@ -1,0 +1,104 @@
+"""The ant controller: its env, its recipe (train, resume, export) and the committed weights."""
+
+import csv
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController, evaluate_controller
+from torchrl_egrpo.envs.ant import ANT_OBS_DIM, ANT_STATE_DIM, AntTargetEnv, controller_input, torso_yaw
+
+
+def test_env_is_antmaze_s_ant_with_a_target():
+    env = AntTargetEnv(target_distance=(3.0, 3.0))
+    obs, info = env.reset(seed=0)
+    assert obs["observation"].shape == (ANT_OBS_DIM,) and obs["target"].shape == (2,)
+    assert env.state.shape == (ANT_STATE_DIM,) and env.ant.dt == pytest.approx(0.05)
+    np.testing.assert_allclose(obs["observation"], env.state[2:])
+    assert info["distance"] == pytest.approx(3.0) and np.linalg.norm(obs["target"]) == pytest.approx(3.0)
+    # a target that is reached is replaced, and the reward pays the speed towards it
+    env.set_target(env.state[:2] + np.array([0.3, 0.0]))
+    obs, reward, terminated, truncated, info = env.step(np.zeros(8))
+    assert info["reached"] and info["distance"] == pytest.approx(3.0, abs=0.05)
+    assert not terminated and not truncated and np.isfinite(reward)
+    with pytest.raises(ValueError, match="target_distance"):
+        AntTargetEnv(target_distance=(5.0, 1.0))
+
+
+@pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5, np.pi])
+def test_target_is_given_in_the_heading_frame(yaw):
+    state = np.zeros(ANT_STATE_DIM)
+    state[:2] = [1.0, -2.0]
+    state[3:7] = [np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)]  # a rotation about z
+    assert torso_yaw(state) == pytest.approx(np.arctan2(np.sin(yaw), np.cos(yaw)))
+    ahead = state[:2] + 2.0 * np.array([np.cos(yaw), np.sin(yaw)])
+    left = state[:2] + 1.5 * np.array([-np.sin(yaw), np.cos(yaw)])
+    obs, target = controller_input(state, ahead)
+    np.testing.assert_allclose(target, [2.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(controller_input(state, left)[1], [0.0, 1.5], atol=1e-9)
+    np.testing.assert_allclose(obs, state[2:])
+    batch = controller_input(np.stack([state, state]), np.stack([ahead, left]))[1]  # batched
+    np.testing.assert_allclose(batch, [[2.0, 0.0], [0.0, 1.5]], atol=1e-9)
+
+
+def _train(run_dir, steps, *extra):
+    cmd = [
+        sys.executable, "-m", "egrpo_recipes.ant_controller", f"run_dir={run_dir}", f"env_steps={steps}",
+        "warmup_frames=100", "frames_per_batch=50", "eval_every=100", "eval_episodes=1", "eval_max_steps=20",
+        "batch_size=32", "low_level.hidden=32", "progress=false", *extra,
+    ]  # fmt: skip
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=dict(os.environ))
+
+
+def test_recipe_trains_resumes_and_exports(tmp_path):
+    run_dir, export = tmp_path / "run", tmp_path / "assets" / "ant.pt"
+    out = _train(run_dir, 200)
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(run_dir / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in rows] == [0, 100, 200]
+    assert int(rows[-1]["updates"]) == 100  # updates start after the 100-frame warm-up, one per env step
+    # extending the run resumes from its checkpoint: the rows already written stay, new ones follow
+    out = _train(run_dir, 300, f"export={export}")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Resuming" in out.stdout
+    with open(run_dir / "metrics.csv") as f:
+        again = list(csv.DictReader(f))
+    assert again[:3] == rows and [int(r["env_steps"]) for r in again] == [0, 100, 200, 300]
+    assert int(again[-1]["updates"]) == 200
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["env_steps"] == 300 and 0.0 <= summary["reach_rate"] <= 1.0
+    controller = AntController.load(export)
+    action = controller.act(np.zeros(ANT_OBS_DIM), np.array([1.0, 0.0]))
+    assert action.shape == (8,) and np.abs(action).max() <= 1.0
+    # the exported controller is the run's actor: the same actions as the run's own file
+    same = AntController.load(run_dir / "controller.pt")
+    obs = torch.randn(5, ANT_OBS_DIM)
+    tgt = torch.randn(5, 2)
+    torch.testing.assert_close(controller(obs, tgt), same(obs, tgt))
+
+
+def test_bad_config_is_refused(tmp_path):
+    out = _train(tmp_path / "bad", 0)
+    assert out.returncode != 0 and "env_steps must be >= 1" in out.stderr
+
+
+def test_missing_controller_file_says_how_to_get_one(tmp_path):
+    with pytest.raises(FileNotFoundError, match="egrpo-ant-controller"):
+        AntController.load(tmp_path / "none.pt")
+
+
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
+def test_committed_controller_walks_to_targets():
+    """The committed weights move the ant towards targets 5-10 m away (BENCHMARKS.md, Ant controller)."""
+    controller = AntController.load()
+    m = evaluate_controller(controller.act, episodes=3, max_steps=200)
+    assert m["speed_mps"] > 0.3, m
+    rng = np.random.default_rng(0)
+    random = evaluate_controller(lambda o, t: rng.uniform(-1, 1, 8), episodes=3, max_steps=200)
+    assert m["speed_mps"] > random["speed_mps"] + 0.2, (m, random)
