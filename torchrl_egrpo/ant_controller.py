@@ -108,7 +108,8 @@ def evaluate_controller(
         obs, info = env.reset(seed=seed + ep)
         start = info["distance"]
         t, done = 0, False
-        for t in range(1, max_steps + 1):
+        while t < max_steps:
+            t += 1
             obs, _, terminated, _, info = env.step(policy(obs["observation"], obs["target"]))
             if info["reached"] or terminated:
                 falls += int(terminated and not info["reached"])
