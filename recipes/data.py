@@ -4,6 +4,7 @@
     egrpo-data benchmark=pointmaze_large dataset.variant=play preset=paper seed=1
     egrpo-data benchmark=fetch_reach preset=paper              # egrpo/fetch/reach-v0
     egrpo-data benchmark=sawyer_reach preset=cpu               # egrpo/sawyer/reach-cpu-v0
+    egrpo-data benchmark=antmaze_medium preset=cpu             # egrpo/antmaze/medium-diverse-cpu-v0
 
 If the dataset id already exists it is loaded, checked against the env and
 summarised instead (``dataset.overwrite=true`` regenerates it). The summary
@@ -19,6 +20,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from torchrl_egrpo.data.antmaze import AntMazeDataConfig, generate_antmaze_episodes
 from torchrl_egrpo.data.corruptions import apply_corruptions
 from torchrl_egrpo.data.datasets import (
     dataset_exists,
@@ -35,14 +37,28 @@ from torchrl_egrpo.data.manipulation import (
 )
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
 from torchrl_egrpo.data.summary import format_summary, plot_maze_dataset, summarize_maze_dataset
+from torchrl_egrpo.envs.antmaze import make_antmaze_env
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
 
-FAMILIES = ("pointmaze", "fetch", "sawyer")
+FAMILIES = ("pointmaze", "antmaze", "fetch", "sawyer")
 
 
-def data_config(cfg: DictConfig) -> PointMazeDataConfig | ManipulationDataConfig:
+def data_config(cfg: DictConfig) -> PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig:
     """The generator config of a benchmark / preset / dataset config."""
     b = cfg.benchmark
+    if b.family == "antmaze":
+        maze_map = OmegaConf.to_container(b.maze_map) if b.maze_map is not None else None
+        return AntMazeDataConfig(
+            maze=b.maze,
+            maze_map=maze_map,
+            variant=cfg.dataset.variant,
+            num_steps=int(cfg.dataset.num_steps),
+            episode_length=int(b.episode_length),
+            seed=int(cfg.seed),
+            env_id=b.env_id,
+            show_progress=bool(cfg.progress),
+            **OmegaConf.to_container(b.generator, resolve=True),
+        )
     if b.family in ("fetch", "sawyer"):
         return ManipulationDataConfig(
             benchmark=b.name,
@@ -69,15 +85,26 @@ def data_config(cfg: DictConfig) -> PointMazeDataConfig | ManipulationDataConfig
     )
 
 
-def dataset_env(gen: PointMazeDataConfig | ManipulationDataConfig):
+def dataset_env(gen: PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig):
     """The gymnasium env the dataset was recorded on (its spaces are what a loaded dataset must match)."""
+    if isinstance(gen, AntMazeDataConfig):
+        return make_antmaze_env(gen.layout().maze_map, gen.env_id, gen.episode_length, continuing=True)
     if isinstance(gen, ManipulationDataConfig):
         return make_manipulation_env(gen.benchmark, max_episode_steps=gen.episode_length)
     return make_pointmaze_env(gen.layout(), gen.episode_length, gen.env_id)
 
 
-def _generate(gen: PointMazeDataConfig | ManipulationDataConfig, dataset_id: str):
-    if isinstance(gen, ManipulationDataConfig):
+def _generate(gen: PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig, dataset_id: str):
+    if isinstance(gen, AntMazeDataConfig):
+        episodes, stats, env = generate_antmaze_episodes(gen)
+        layout = gen.layout()
+        description = (
+            f"AntMaze {layout.name} ({gen.variant}): BFS waypoint planner + our SAC ant controller "
+            f"(egrpo-ant-controller) with Gaussian action noise (std {gen.action_noise}); new goal on success "
+            "(D4RL's AntMaze procedure). Observations: the 29-d ant state (qpos, qvel; x, y first)."
+        )
+        algorithm = "bfs-waypoint-sac-ant-controller"
+    elif isinstance(gen, ManipulationDataConfig):
         episodes, stats, env = generate_manipulation_episodes(gen)
         probs = dict(zip(stats["behaviour_counts"], gen.behaviour_probs))
         description = (
@@ -117,7 +144,7 @@ def _summary(td, gen, name: str) -> tuple[dict, str]:
 def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     """Generate (or load) the dataset of ``cfg``; returns its summary."""
     gen = data_config(cfg)
-    layout = gen.layout() if isinstance(gen, PointMazeDataConfig) else None
+    layout = gen.layout() if isinstance(gen, (PointMazeDataConfig, AntMazeDataConfig)) else None
     dataset_id = cfg.dataset.id
     if dataset_exists(dataset_id) and not cfg.dataset.overwrite:
         env = dataset_env(gen)

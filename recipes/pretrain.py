@@ -23,10 +23,17 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tqdm.auto import tqdm
 
+from torchrl_egrpo.data.antmaze import AntMazeDataConfig
 from torchrl_egrpo.data.corruptions import apply_corruptions
 from torchrl_egrpo.data.datasets import dataset_exists, dataset_lock, load_transitions
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig
-from torchrl_egrpo.diagnostics import goal_space_diagnostics, plot_offline_diagnostics, subgoal_quality, value_spearman
+from torchrl_egrpo.diagnostics import (
+    goal_space_diagnostics,
+    maze_observation_fn,
+    plot_offline_diagnostics,
+    subgoal_quality,
+    value_spearman,
+)
 from torchrl_egrpo.pretrain import CHECKPOINT, OfflineStage, PolicyConfig, ValueConfig
 
 from . import data as data_recipe
@@ -88,7 +95,7 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
     ``with_actions=True`` keeps the dataset's actions (baselines that need action labels only).
     """
     gen = data_recipe.data_config(cfg)
-    layout = gen.layout() if isinstance(gen, PointMazeDataConfig) else None  # mazes only
+    layout = gen.layout() if isinstance(gen, (PointMazeDataConfig, AntMazeDataConfig)) else None  # mazes only
     with dataset_lock(cfg.dataset.id):  # a parallel job generating it: wait, then load it
         if not dataset_exists(cfg.dataset.id):
             print(f"Dataset {cfg.dataset.id} not found: generating it first.")
@@ -122,11 +129,18 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
         result["updates"] = stage.step
         (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
         return result
-    spear = value_spearman(stage.value_loss.estimate_value, layout, n_pairs=n_pairs)
-    quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1))
+    at_rest = maze_observation_fn(stage.data.observations.shape[-1])  # PointMaze or AntMaze state
+    spear = value_spearman(stage.value_loss.estimate_value, layout, n_pairs=n_pairs, observation_fn=at_rest)
+    quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1), observation_fn=at_rest)
     result = {"value_spearman": spear["value_spearman"], **quality, "updates": stage.step}
     plot_offline_diagnostics(
-        stage.value_loss.estimate_value, stage.policy, layout, spear, run_dir / "diagnostics.png", title
+        stage.value_loss.estimate_value,
+        stage.policy,
+        layout,
+        spear,
+        run_dir / "diagnostics.png",
+        title,
+        observation_fn=at_rest,
     )
     (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
     return result

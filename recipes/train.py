@@ -139,7 +139,7 @@ def prior_stage(cfg: DictConfig) -> tuple[OfflineStage | None, object]:
 
 
 def _layout(cfg: DictConfig):
-    if benchmark_family(cfg.benchmark.name) != "pointmaze":
+    if benchmark_family(cfg.benchmark.name) not in ("pointmaze", "antmaze"):
         return None
     return benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
 
@@ -170,7 +170,7 @@ def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generat
 def check_dataset_benchmark(cfg: DictConfig) -> None:
     """The dataset must come from the benchmark's maze (every PointMaze is 4-d) or manipulation task."""
     stored = read_generator_metadata(cfg.dataset.id)
-    if benchmark_family(cfg.benchmark.name) != "pointmaze":
+    if benchmark_family(cfg.benchmark.name) not in ("pointmaze", "antmaze"):
         if stored and "benchmark" in stored and stored["benchmark"] != cfg.benchmark.name:
             raise DatasetError(
                 f"dataset {cfg.dataset.id} was generated on {stored['benchmark']!r}, not on benchmark "
@@ -222,8 +222,9 @@ def _geometry_normalizers(cfg: DictConfig, layout, obs_dim: int, goal_dim: int) 
     """Normalisers from the benchmark alone, for methods that get no prior data.
 
     PointMaze: observation = (x, y, vx, vy), goal = (x, y); positions are
-    scaled by the spread of the free cells' centres, velocities left as they are.
-    Fetch: fitted on 20 episodes of uniform random actions from fixed seeds
+    scaled by the spread of the free cells' centres, velocities left as they are
+    (AntMaze: the same for the torso x, y; the rest of the ant's state as it is).
+    Fetch / Sawyer: fitted on 20 episodes of uniform random actions from fixed seeds
     (what the env shows without any data; the goals are the episodes' desired goals).
     """
     if layout is None:

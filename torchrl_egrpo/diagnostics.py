@@ -35,6 +35,23 @@ def pointmaze_observation(xy: torch.Tensor) -> torch.Tensor:
     return torch.cat([xy, torch.zeros_like(xy)], dim=-1)
 
 
+def antmaze_observation(xy: torch.Tensor) -> torch.Tensor:
+    """AntMaze state of the ant standing at rest at ``xy``: Ant-v5's initial pose (torso 0.75 m up,
+    upright, legs at 0), zero velocities; 29-d (qpos, qvel) with x, y first."""
+    rest = torch.zeros(*xy.shape[:-1], 27, dtype=xy.dtype)
+    rest[..., 0] = 0.75
+    rest[..., 1] = 1.0  # quaternion w
+    return torch.cat([xy, rest], dim=-1)
+
+
+def maze_observation_fn(obs_dim: int) -> Callable[[torch.Tensor], torch.Tensor]:
+    """The at-rest state at a position, for a maze dataset's observation size (4: PointMaze, 29: AntMaze)."""
+    fns = {4: pointmaze_observation, 29: antmaze_observation}
+    if obs_dim not in fns:
+        raise ValueError(f"no at-rest maze state for {obs_dim}-d observations (PointMaze 4, AntMaze 29)")
+    return fns[obs_dim]
+
+
 def random_free_positions(layout: MazeLayout, n: int, rng: np.random.Generator, jitter: float = 0.35) -> np.ndarray:
     """Uniform free cells, uniform offsets within +-jitter (cell units) of their centres."""
     cells = rng.integers(layout.num_free_cells, size=n)
@@ -117,7 +134,13 @@ def subgoal_chain(
 
 @torch.no_grad()
 def plot_offline_diagnostics(
-    value_fn, policy, layout: MazeLayout, spearman: dict, path: str | Path, title: str = ""
+    value_fn,
+    policy,
+    layout: MazeLayout,
+    spearman: dict,
+    path: str | Path,
+    title: str = "",
+    observation_fn: Callable[[torch.Tensor], torch.Tensor] = pointmaze_observation,
 ) -> Path:
     """Three panels: -V vs geodesic distance, V(., g_eval) heatmap with the subgoal chain, and the maze."""
     import matplotlib
@@ -149,12 +172,12 @@ def plot_offline_diagnostics(
     p = torch.as_tensor(pts, dtype=torch.float32)
     v = value_fn(
         TensorDict(
-            {"observation": pointmaze_observation(p), "goal": torch.as_tensor(goal).float().expand(len(p), 2)}, [len(p)]
+            {"observation": observation_fn(p), "goal": torch.as_tensor(goal).float().expand(len(p), 2)}, [len(p)]
         )
     )
     sc = ax.scatter(pts[:, 0], pts[:, 1], c=v.reshape(-1).numpy(), s=18 / res * 4, marker="s", cmap="viridis", lw=0)
     fig.colorbar(sc, ax=ax, label="V(s, g_eval)")
-    chain = subgoal_chain(policy, start, goal)
+    chain = subgoal_chain(policy, start, goal, observation_fn=observation_fn, reach=0.5 * layout.scaling)
     ax.plot(chain[:, 0], chain[:, 1], "-o", c="tab:red", ms=3, lw=1, label="subgoal chain")
     ax.scatter(*start, marker="o", s=90, c="tab:orange", edgecolors="k", zorder=5, label="eval start")
     ax.scatter(*goal, marker="*", s=160, c="tab:orange", edgecolors="k", zorder=5, label="eval goal")

@@ -111,9 +111,12 @@ class WaypointController:
     Runs once per env step, so it works on Python floats and precomputed
     tables rather than small numpy arrays: at ~30k env steps/s, a handful of
     2-element numpy calls would cost as much as the MuJoCo step itself.
+    :meth:`waypoint` alone is the planner the AntMaze generator follows with its ant controller.
+
+    ``cfg``: has ``waypoint_jitter`` (and ``p_gain``, ``d_gain`` for the PD action).
     """
 
-    def __init__(self, layout: MazeLayout, cfg: PointMazeDataConfig, rng: np.random.Generator):
+    def __init__(self, layout: MazeLayout, cfg, rng: np.random.Generator):
         self.layout, self.cfg, self.rng = layout, cfg, rng
         self._grid = layout._index_grid.tolist()
         self._next_hop = layout.next_hop.tolist()
@@ -134,22 +137,26 @@ class WaypointController:
             return self._grid[r][c]
         return -1
 
-    def __call__(self, obs: np.ndarray, goal_cell: int, goal_xy: np.ndarray, noise: np.ndarray) -> np.ndarray:
-        x, y, vx, vy = obs[:4].tolist()
+    def waypoint(self, x: float, y: float, goal_cell: int, goal_xy: np.ndarray) -> tuple[float, float]:
+        """The point to head for from ``(x, y)``: the goal in its cell, else the next cell's (jittered) centre."""
         cell = self.cell(x, y)
         if cell < 0:  # numerically on a wall boundary: keep planning from the last cell
             cell = self._last_cell
         self._last_cell = cell
         if cell == goal_cell:
-            tx, ty = goal_xy.tolist()
-        else:
-            nxt = self._next_hop[cell][goal_cell]
-            if nxt != self._wp_cell:
-                self._wp_cell = nxt
-                jx, jy = self.rng.uniform(-self.cfg.waypoint_jitter, self.cfg.waypoint_jitter, size=2).tolist()
-                cx, cy = self._centers[nxt]
-                self._wp = (cx + jx * self.layout.scaling, cy + jy * self.layout.scaling)
-            tx, ty = self._wp
+            return tuple(goal_xy.tolist())
+        nxt = self._next_hop[cell][goal_cell]
+        if nxt != self._wp_cell:
+            self._wp_cell = nxt
+            jitter = self.cfg.waypoint_jitter
+            jx, jy = self.rng.uniform(-jitter, jitter, size=2).tolist()
+            cx, cy = self._centers[nxt]
+            self._wp = (cx + jx * self.layout.scaling, cy + jy * self.layout.scaling)
+        return self._wp
+
+    def __call__(self, obs: np.ndarray, goal_cell: int, goal_xy: np.ndarray, noise: np.ndarray) -> np.ndarray:
+        x, y, vx, vy = obs[:4].tolist()
+        tx, ty = self.waypoint(x, y, goal_cell, goal_xy)
         p, d = self.cfg.p_gain, self.cfg.d_gain
         nx, ny = noise.tolist()
         ax = p * (tx - x) + d * vx + nx

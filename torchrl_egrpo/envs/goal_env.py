@@ -39,6 +39,7 @@ from torchrl.data import Categorical
 from torchrl.envs import DoubleToFloat, EnvBase, GymWrapper, SerialEnv, TransformedEnv
 from torchrl.envs.libs.gym import default_info_dict_reader
 
+from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, ANTMAZE_SCALING, make_antmaze_env
 from torchrl_egrpo.envs.manipulation import (
     EVAL_TASK_SEEDS,
     MANIPULATION_BENCHMARKS,
@@ -97,6 +98,7 @@ class MazeTaskWrapper(gym.Wrapper):
 
 BENCHMARK_FAMILIES = {
     **{name: "pointmaze" for name in POINTMAZE_BENCHMARKS},
+    **{name: "antmaze" for name in ANTMAZE_BENCHMARKS},
     **{name: name.split("_")[0] for name in MANIPULATION_BENCHMARKS},  # fetch, sawyer
 }
 
@@ -106,7 +108,7 @@ def _unknown(benchmark: str) -> ValueError:
 
 
 def benchmark_family(benchmark: str) -> str:
-    """``"pointmaze"``, ``"fetch"`` or ``"sawyer"``."""
+    """``"pointmaze"``, ``"antmaze"``, ``"fetch"`` or ``"sawyer"``."""
     try:
         return BENCHMARK_FAMILIES[benchmark]
     except KeyError:
@@ -120,20 +122,28 @@ def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
     FetchReach: the gripper position (0:3); FetchPickAndPlace: the object's (3:6);
     SawyerReach: the whole 3-d state (the end-effector position).
     """
-    if benchmark_family(benchmark) == "pointmaze":
+    if benchmark_family(benchmark) in ("pointmaze", "antmaze"):
         return (0, 1)
     return MANIPULATION_BENCHMARKS[benchmark][2]
 
 
 def default_episode_steps(benchmark: str) -> int:
-    """The benchmark's episode step limit (the env's own; giant / ultra: OGBench's 1000)."""
+    """The benchmark's episode step limit (the env's own; PointMaze giant / ultra: OGBench's 1000)."""
     if benchmark_family(benchmark) == "pointmaze":
         return POINTMAZE_BENCHMARKS[benchmark][2]
+    if benchmark_family(benchmark) == "antmaze":
+        return ANTMAZE_BENCHMARKS[benchmark][2]
     return MANIPULATION_BENCHMARKS[benchmark][1]
 
 
 def benchmark_layout(benchmark: str, maze_map: Sequence[Sequence[int]] | None = None) -> MazeLayout:
-    if benchmark_family(benchmark) != "pointmaze":
+    """The maze's layout. AntMaze: 4 m cells, and one evaluation task, D4RL's (the layout's first)."""
+    family = benchmark_family(benchmark)
+    if family == "antmaze":
+        layout = MazeLayout.from_name(ANTMAZE_BENCHMARKS[benchmark][0], maze_map, scaling=ANTMAZE_SCALING)
+        layout.eval_tasks = layout.eval_tasks[:1]
+        return layout
+    if family != "pointmaze":
         raise ValueError(f"benchmark {benchmark!r} is not a maze: it has no layout")
     return MazeLayout.from_name(POINTMAZE_BENCHMARKS[benchmark][0], maze_map)
 
@@ -168,7 +178,15 @@ def make_goal_env(
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     steps = int(max_episode_steps or default_episode_steps(benchmark))
-    if benchmark_family(benchmark) == "pointmaze":
+    family = benchmark_family(benchmark)
+    if family == "antmaze":
+        layout = benchmark_layout(benchmark, maze_map)
+        env_id = ANTMAZE_BENCHMARKS[benchmark][1]
+        task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
+
+        def make_gym(offset: int) -> gym.Env:
+            return MazeTaskWrapper(make_antmaze_env(layout.maze_map, env_id, steps), task_list, offset)
+    elif family == "pointmaze":
         layout = benchmark_layout(benchmark, maze_map)
         env_id = POINTMAZE_BENCHMARKS[benchmark][1]
         task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)

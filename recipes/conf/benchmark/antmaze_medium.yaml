@@ -1,0 +1,20 @@
+# AntMaze medium (gymnasium-robotics AntMaze_Medium-v5; torchrl_egrpo/envs/antmaze.py): the ant of
+# egrpo-ant-controller in 4 m maze cells, evaluated at D4RL's goal, success within 0.5.
+name: antmaze_medium
+family: antmaze
+maze: medium
+dataset_name: ${benchmark.maze}-${dataset.variant}   # the dataset id's name part
+maze_map: null              # set a list of rows (1 wall, 0 free) to use any other map
+env_id: AntMaze_Medium-v5
+episode_length: 1000         # dataset episode length (D4RL AntMaze: 1000)
+goal_threshold: 0.5         # success radius (D4RL AntMaze)
+subgoal_steps: 25           # k (SPEC 1b)
+# V and pi_h see the torso x, y, as in PointMaze: the maze's distances are about positions; null
+# gives them the whole 29-d state.
+offline_obs_dims: [0, 1]
+generator:                  # torchrl_egrpo.data.antmaze (D4RL's procedure)
+  action_noise: 0.2
+  waypoint_jitter: 0.2
+  controller: null          # null: the committed controller (torchrl_egrpo/assets/ant_controller.pt)
+cpu_pretrain_updates: 20000
+cpu_online_env_steps: 200000

@@ -1,0 +1,113 @@
+"""AntMaze: the goal env, the waypoint + controller dataset generator, and tiny end-to-end runs."""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+from torchrl.data import Bounded
+from torchrl.envs.utils import check_env_specs
+
+from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController
+from torchrl_egrpo.data.antmaze import AntMazeDataConfig, generate_antmaze_episodes
+from torchrl_egrpo.envs import achieved_goal_dims, benchmark_layout, default_episode_steps, make_goal_env
+from torchrl_egrpo.envs.ant import ANT_OBS_DIM, ANT_STATE_DIM
+from torchrl_egrpo.envs.antmaze import ANTMAZE_SUCCESS_RADIUS, make_antmaze_env
+from torchrl_egrpo.envs.mazes import MAZE_MAPS
+from torchrl_egrpo.online import LowLevelConfig, make_low_level_networks
+
+
+@pytest.fixture(scope="module")
+def untrained_controller(tmp_path_factory):
+    """A controller of the right shape with random weights (the tests do not depend on the committed one)."""
+    torch.manual_seed(0)
+    cfg = LowLevelConfig(hidden=32, depth=2)
+    actor, _, _ = make_low_level_networks(ANT_OBS_DIM, 2, Bounded(-1.0, 1.0, (8,)), cfg, goal_key="target")
+    controller = AntController.from_actor(actor, cfg)
+    path = controller.save(tmp_path_factory.mktemp("ctrl") / "controller.pt")
+    return controller, path
+
+
+@pytest.mark.parametrize("benchmark, steps", [("antmaze_umaze", 700), ("antmaze_medium", 1000)])
+def test_goal_env_specs_and_state(benchmark, steps):
+    env = make_goal_env(benchmark, num_envs=2, seed=0)
+    check_env_specs(env)
+    td = env.reset()
+    assert td["observation"].shape == (2, ANT_STATE_DIM) and td["achieved_goal"].shape == (2, 2)
+    torch.testing.assert_close(td["observation"][:, :2], td["achieved_goal"])  # D4RL's state: x, y first
+    assert default_episode_steps(benchmark) == steps and achieved_goal_dims(benchmark) == (0, 1)
+    layout = benchmark_layout(benchmark)
+    assert layout.scaling == 4.0 and len(layout.eval_tasks) == 1  # D4RL's one evaluation goal
+    goal = layout.cell_center(layout.eval_tasks[0].goal)
+    assert np.linalg.norm(td["desired_goal"][0].numpy() - goal) < 0.25 * 4.0 + 1e-6  # the env's goal noise
+
+
+def test_success_is_d4rl_s_radius_and_ends_the_episode():
+    env = make_antmaze_env(MAZE_MAPS["umaze"], max_episode_steps=50)
+    obs, _ = env.reset(seed=0, options={"reset_cell": np.array([3, 1]), "goal_cell": np.array([1, 1])})
+    inner = env.unwrapped
+    for offset, expected in ((0.45, True), (0.6, False)):
+        inner.goal = obs["achieved_goal"] + np.array([offset, 0.0])
+        obs, reward, terminated, _, info = env.step(np.zeros(8))
+        near = np.linalg.norm(obs["achieved_goal"] - obs["desired_goal"]) <= ANTMAZE_SUCCESS_RADIUS
+        assert bool(info["success"][0]) == near == expected and terminated == expected and reward == float(expected)
+
+
+def test_generator_shapes_metadata_and_coverage(untrained_controller):
+    controller, path = untrained_controller
+    cfg = AntMazeDataConfig(maze="umaze", num_steps=400, episode_length=200, seed=0, show_progress=False)
+    episodes, stats, env = generate_antmaze_episodes(cfg, controller)
+    assert len(episodes) == 2 and stats["steps"] == 400 and 0.0 <= stats["fallen_share"] <= 1.0
+    ep = episodes[0]
+    assert ep.observations["observation"].shape == (201, ANT_STATE_DIM) and ep.actions.shape == (200, 8)
+    np.testing.assert_allclose(ep.observations["observation"][:, :2], ep.observations["achieved_goal"])
+    assert np.abs(ep.actions).max() <= 1.0 and ep.truncations[-1] and not ep.terminations.any()
+    # the same config and controller give the same data
+    again, _, _ = generate_antmaze_episodes(cfg, AntController.load(path))
+    np.testing.assert_allclose(again[0].observations["observation"], ep.observations["observation"], atol=1e-5)
+    assert cfg.to_dict()["maze_map"] == MAZE_MAPS["umaze"] and cfg.layout().scaling == 4.0
+    with pytest.raises(ValueError, match="variant"):
+        AntMazeDataConfig(variant="expert")
+
+
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
+def test_committed_controller_covers_the_umaze():
+    """With the trained controller, the data visits every cell of the U-maze and reaches goals."""
+    from torchrl_egrpo.data.summary import summarize_maze_dataset
+
+    cfg = AntMazeDataConfig(maze="umaze", num_steps=3000, episode_length=1000, seed=0, show_progress=False)
+    episodes, stats, _ = generate_antmaze_episodes(cfg)
+    from tensordict import TensorDict
+
+    ag = torch.as_tensor(np.concatenate([e.observations["achieved_goal"][:-1] for e in episodes]), dtype=torch.float32)
+    td = TensorDict({"episode": torch.arange(3).repeat_interleave(1000), "achieved_goal": ag}, [3000])
+    summary = summarize_maze_dataset(td, cfg.layout())
+    assert summary["cell_coverage"] >= 5 / 7, summary
+    assert stats["goals_reached"] >= 1, stats
+
+
+def _run(tmp_path, minari_root, controller, algo):
+    cmd = [
+        sys.executable, "-m", "egrpo_recipes.train", "benchmark=antmaze_umaze", f"algo={algo}", "preset=tiny",
+        f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
+        "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=40",
+        f"benchmark.generator.controller={controller}", "benchmark.episode_length=300",
+    ]  # fmt: skip
+    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+
+
+@pytest.mark.parametrize("algo", ["egrpo", "sac_her"])
+def test_tiny_end_to_end_run(tmp_path, minari_root, untrained_controller, algo):
+    """Dataset generated with the controller, offline stage (EGR-PO), online run: metrics and summary written."""
+    out = _run(tmp_path, minari_root, untrained_controller[1], algo)
+    assert out.returncode == 0, out.stderr[-3000:]
+    summary = json.loads((tmp_path / algo / "summary.json").read_text())
+    assert summary["benchmark"] == "antmaze_umaze" and summary["env_steps"] == 120 and summary["updates"] > 0
+    if algo == "egrpo":
+        assert summary["config"]["dataset"]["id"] == "egrpo/antmaze/umaze-diverse-tiny-v0"
+        diag = json.loads((tmp_path / "pretrain" / "diagnostics.json").read_text())
+        assert -1.0 <= diag["value_spearman"] <= 1.0 and 0.0 <= diag["subgoal_closer"] <= 1.0

@@ -1,0 +1,187 @@
+"""AntMaze observation datasets, made the way D4RL's were: a waypoint planner and an ant controller.
+
+The planner is PointMaze's (:meth:`~torchrl_egrpo.data.pointmaze.WaypointController.waypoint`:
+exact BFS over maze cells, the next cell's jittered centre, the goal itself in
+its cell). The ant controller (:class:`~torchrl_egrpo.ant_controller.AntController`,
+trained by ``egrpo-ant-controller``) walks to that waypoint, with Gaussian
+action noise of std ``action_noise`` (D4RL: 0.2). Each episode starts in a
+random free cell; its goal cell is drawn from the ``play`` goal set (fixed
+cells) or from every free cell (``diverse``), and a new one is drawn each time
+the ant gets within 0.5 of the goal (D4RL's procedure). Episodes have a fixed
+length (paper scale: 1000 steps) and are truncated, not terminated.
+
+Recorded per step: ``observation`` (the 29-d ant state, torso x, y first),
+``achieved_goal`` (x, y), ``desired_goal``, the action, the sparse reward and
+``infos["success"]``. An ant that falls over (torso outside Ant-v5's healthy
+height) stays in the data, as D4RL's did, until the episode's end.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from torchrl_egrpo.data.pointmaze import VARIANTS, WaypointController
+from torchrl_egrpo.envs.ant import controller_input
+from torchrl_egrpo.envs.antmaze import ANTMAZE_SCALING, make_antmaze_env
+from torchrl_egrpo.envs.mazes import MazeLayout
+
+
+@dataclass
+class AntMazeDataConfig:
+    """Generator parameters (all stored in the dataset metadata).
+
+    Attributes:
+        maze: built-in maze name (``umaze``, ``medium``, ``large``, ``ultra``) or the label of ``maze_map``.
+        maze_map: an explicit map (``1`` wall, ``0`` free); ``None`` uses ``maze``.
+        variant: ``play`` (goals from a fixed cell set) or ``diverse`` (any free cell).
+        num_steps: total env steps (rounded up to whole episodes).
+        episode_length: steps per episode (paper scale 1000).
+        action_noise: std of the Gaussian noise on the controller's actions (D4RL 0.2).
+        waypoint_jitter: waypoints within +-jitter (cell units) of the next cell's centre.
+        controller: path of the ant controller (``None``: the committed one).
+        seed: seeds the env and the generator's random stream.
+    """
+
+    maze: str = "umaze"
+    maze_map: list | None = None
+    variant: str = "diverse"
+    num_steps: int = 100_000
+    episode_length: int = 1000
+    action_noise: float = 0.2
+    waypoint_jitter: float = 0.2
+    controller: str | None = None
+    seed: int = 0
+    show_progress: bool = True
+    env_id: str = field(default="AntMaze_UMaze-v5")
+
+    def __post_init__(self):
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.episode_length < 2 or self.num_steps < self.episode_length:
+            raise ValueError(
+                f"episode_length must be >= 2 and num_steps >= episode_length, got {self.episode_length}, {self.num_steps}"
+            )
+        if self.action_noise < 0 or not 0 <= self.waypoint_jitter < 0.5:
+            raise ValueError(
+                f"action_noise must be >= 0 and waypoint_jitter in [0, 0.5), got {self.action_noise}, {self.waypoint_jitter}"
+            )
+
+    @property
+    def num_episodes(self) -> int:
+        return math.ceil(self.num_steps / self.episode_length)
+
+    def layout(self) -> MazeLayout:
+        return MazeLayout.from_name(self.maze, self.maze_map, scaling=ANTMAZE_SCALING)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("show_progress")
+        d["maze_map"] = self.layout().maze_map
+        return d
+
+
+def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
+    """Roll out the planner and the noisy ant controller; returns ``(episodes, stats, env)``.
+
+    ``controller``: an :class:`~torchrl_egrpo.ant_controller.AntController`
+    (default: loaded from ``cfg.controller``). ``stats``: goals reached, episodes,
+    steps and the share of steps with the ant fallen over.
+    """
+    from minari.data_collector import EpisodeBuffer
+
+    from torchrl_egrpo.ant_controller import AntController
+
+    policy = controller if controller is not None else AntController.load(cfg.controller)
+    layout = cfg.layout()
+    env = make_antmaze_env(layout.maze_map, cfg.env_id, cfg.episode_length, continuing=True)
+    inner = env.unwrapped
+    rng = np.random.default_rng(cfg.seed)
+    planner = WaypointController(layout, cfg, rng)
+    goal_cells = (
+        [layout.cell_index[c] for c in layout.play_goal_cells]
+        if cfg.variant == "play"
+        else list(range(layout.num_free_cells))
+    )
+    healthy_z = inner.ant_env._healthy_z_range
+    L = cfg.episode_length
+    episodes, reached_per_episode, fallen_steps = [], [], 0
+
+    def draw_goal(exclude: int) -> int:
+        choices = [g for g in goal_cells if g != exclude] or goal_cells
+        return int(choices[rng.integers(len(choices))])
+
+    bar = tqdm(
+        total=cfg.num_episodes * L,
+        desc=f"antmaze-{layout.name}-{cfg.variant}",
+        unit="step",
+        disable=not cfg.show_progress,
+    )
+    for ep in range(cfg.num_episodes):
+        start = int(rng.integers(layout.num_free_cells))
+        goal = draw_goal(start)
+        obs, info = env.reset(
+            seed=cfg.seed if ep == 0 else None,
+            options={"reset_cell": np.array(layout.free_cells[start]), "goal_cell": np.array(layout.free_cells[goal])},
+        )
+        planner.reset()
+        noise = rng.normal(0.0, cfg.action_noise, size=(L, env.action_space.shape[0]))
+        ob = np.empty((L + 1, obs["observation"].shape[-1]))
+        ag, dg = np.empty((L + 1, 2)), np.empty((L + 1, 2))
+        act = np.empty((L, env.action_space.shape[0]), dtype=np.float32)
+        rew = np.empty(L)
+        success = np.zeros(L + 1, dtype=bool)
+        ob[0], ag[0], dg[0], success[0] = (
+            obs["observation"],
+            obs["achieved_goal"],
+            obs["desired_goal"],
+            info["success"][0],
+        )
+        reached = 0
+        for t in range(L):
+            x, y = ob[t, 0], ob[t, 1]
+            waypoint = np.array(planner.waypoint(x, y, goal, inner.goal))
+            ant_obs, target = controller_input(ob[t], waypoint)
+            a = np.clip(policy.act(ant_obs, target) + noise[t], -1.0, 1.0)
+            obs, r, _, _, info = env.step(a)
+            act[t], rew[t] = a, r
+            ob[t + 1], ag[t + 1], dg[t + 1] = obs["observation"], obs["achieved_goal"], obs["desired_goal"]
+            success[t + 1] = info["success"][0]
+            fallen_steps += int(not healthy_z[0] <= ob[t + 1, 2] <= healthy_z[1])
+            if success[t + 1]:
+                reached += 1
+                goal = draw_goal(goal)
+                inner.goal = inner.add_xy_position_noise(layout.cell_center(layout.free_cells[goal]))
+                inner.update_target_site_pos()
+                planner.reset()
+        bar.update(L)
+        reached_per_episode.append(reached)
+        bar.set_postfix(goals_reached=sum(reached_per_episode))
+        truncations = np.zeros(L, dtype=bool)
+        truncations[-1] = True
+        episodes.append(
+            EpisodeBuffer(
+                id=ep,
+                observations={"observation": ob, "achieved_goal": ag, "desired_goal": dg},
+                actions=act,
+                rewards=rew,
+                terminations=np.zeros(L, dtype=bool),
+                truncations=truncations,
+                infos={"success": success},
+            )
+        )
+    bar.close()
+    steps = len(episodes) * L
+    stats = {
+        "goals_reached": int(sum(reached_per_episode)),
+        "episodes": len(episodes),
+        "steps": steps,
+        "fallen_share": fallen_steps / steps,
+    }
+    return episodes, stats, env
+
+
+__all__ = ["AntMazeDataConfig", "generate_antmaze_episodes"]
