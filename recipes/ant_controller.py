@@ -82,7 +82,10 @@ def run(cfg: DictConfig) -> dict:
     if ckpt_path.exists():
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         learner.load_state_dict(state["learner"])
-        buffer.load_state_dict(state["buffer"])
+        if "transitions" in state:
+            buffer.extend(state["transitions"])
+        else:  # a checkpoint of the first version: the whole preallocated storage
+            buffer.load_state_dict(state["buffer"])
         torch.set_rng_state(state["rng"])
         env_steps, wall = int(state["env_steps"]), float(state["wall_time"])
         rows = _read_metrics(run_dir / METRICS, env_steps)
@@ -118,7 +121,8 @@ def run(cfg: DictConfig) -> dict:
         atomic_save(
             {
                 "learner": learner.state_dict(),
-                "buffer": buffer.state_dict(),
+                # the filled rows only: the storage's state dict is the whole preallocated buffer_size
+                "transitions": buffer[: len(buffer)],
                 "env_steps": env_steps,
                 "wall_time": wall + time.perf_counter() - t_start,
                 "rng": torch.get_rng_state(),
