@@ -2,6 +2,7 @@
 
     python benchmarks/env_throughput.py --benchmark fetch_reach
     python benchmarks/env_throughput.py --benchmark fetch_pick_and_place
+    python benchmarks/env_throughput.py --benchmark sawyer_reach
 
 Variants, all with uniform random actions, interleaved in timing windows:
 
@@ -31,7 +32,7 @@ from torchrl_egrpo.envs.manipulation import MANIPULATION_BENCHMARKS, make_manipu
 def _raw_env(benchmark: str) -> gym.Env:
     if benchmark in MANIPULATION_BENCHMARKS:
         return make_manipulation_env(benchmark)
-    raise ValueError(f"{benchmark!r}: this script covers the Fetch benchmarks {sorted(MANIPULATION_BENCHMARKS)}")
+    raise ValueError(f"{benchmark!r}: this script covers the manipulation benchmarks {sorted(MANIPULATION_BENCHMARKS)}")
 
 
 def main() -> None:

@@ -3,6 +3,7 @@
     egrpo-ant-controller seed=0
     egrpo-ant-controller seed=0 env_steps=600000          # extend a finished run
     egrpo-ant-controller seed=0 export=torchrl_egrpo/assets/ant_controller.pt
+    egrpo-ant-controller seed=0 init_from=<learner.pt> env_steps=400000   # continue on a fresh machine
 
 The learner is the online stage's SAC (:class:`~torchrl_egrpo.online.OnlineLearner`
 without a guide: torchrl's SACLoss with our lean paths) on the networks of
@@ -10,7 +11,9 @@ without a guide: torchrl's SACLoss with our lean paths) on the networks of
 goal input. Every ``eval_every`` env steps: :func:`~torchrl_egrpo.ant_controller.evaluate_controller`
 (10 targets 5-10 m away, fixed seeds), a row of ``metrics.csv``, ``controller.pt`` and a
 checkpoint (learner, replay buffer, RNG), so a killed run resumes where its last
-checkpoint was and loses no row already written.
+checkpoint was and loses no row already written. ``learner.pt`` is the same without
+the replay buffer (a few MB): ``init_from`` continues a run from it on another machine,
+refilling the buffer with ``warmup_frames`` of the loaded policy's data first.
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ from torchrl_egrpo.pretrain import CHECKPOINT, atomic_save
 from .train import METRICS, _Means, _read_metrics, _write_metrics
 
 CONTROLLER = "controller.pt"
+LEARNER = "learner.pt"  # actor, critics, optimiser and metrics, without the replay buffer
 
 
 def make_env(cfg: DictConfig) -> TransformedEnv:
@@ -91,6 +95,15 @@ def run(cfg: DictConfig) -> dict:
         rows = _read_metrics(run_dir / METRICS, env_steps)
         print(f"Resuming {run_dir} at {env_steps} env steps ({learner.updates} updates, {len(buffer)} transitions)")
     total, fpb, warmup = int(cfg.env_steps), int(cfg.frames_per_batch), int(cfg.warmup_frames)
+    random_frames, updates_from = max(0, warmup - env_steps), warmup
+    if not ckpt_path.exists() and cfg.init_from:
+        # another machine's run, from its learner file (no replay buffer: a fresh machine refills it
+        # with warmup_frames of the loaded policy's own data before the updates go on)
+        state = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
+        learner.load_state_dict(state["learner"])
+        env_steps, wall, rows = int(state["env_steps"]), float(state["wall_time"]), list(state["rows"])
+        random_frames, updates_from = 0, env_steps + warmup
+        print(f"Continuing {cfg.init_from} at {env_steps} env steps ({learner.updates} updates), buffer refilled first")
     means, episodes = _Means(), {"n": 0, "return": 0.0, "steps": 0}
     t_start = time.perf_counter()
 
@@ -118,18 +131,16 @@ def run(cfg: DictConfig) -> dict:
 
     def save() -> None:
         controller().save(run_dir / CONTROLLER, env_steps=env_steps, seed=int(cfg.seed))
-        atomic_save(
-            {
-                "learner": learner.state_dict(),
-                # the filled rows only: the storage's state dict is the whole preallocated buffer_size
-                "transitions": buffer[: len(buffer)],
-                "env_steps": env_steps,
-                "wall_time": wall + time.perf_counter() - t_start,
-                "rng": torch.get_rng_state(),
-                "config": config,
-            },
-            ckpt_path,
-        )
+        learner_state = {
+            "learner": learner.state_dict(),
+            "env_steps": env_steps,
+            "wall_time": wall + time.perf_counter() - t_start,
+            "rows": rows,
+            "config": config,
+        }
+        atomic_save(learner_state, run_dir / LEARNER)  # small: what init_from continues from elsewhere
+        # the filled rows only: the storage's state dict is the whole preallocated buffer_size
+        atomic_save({**learner_state, "transitions": buffer[: len(buffer)], "rng": torch.get_rng_state()}, ckpt_path)
         _write_metrics(run_dir / METRICS, rows)
         plot_controller_curve(rows, run_dir / "training_curve.png")
 
@@ -142,7 +153,7 @@ def run(cfg: DictConfig) -> dict:
             learner.actor,
             frames_per_batch=fpb,
             total_frames=-(-remaining // fpb) * fpb,
-            init_random_frames=max(0, warmup - env_steps),
+            init_random_frames=random_frames,
             auto_register_policy_transforms=False,  # the actor is a plain MLP: it needs no env transform
         )
         every = int(cfg.eval_every)
@@ -156,7 +167,7 @@ def run(cfg: DictConfig) -> dict:
                 buffer.extend(data.reshape(-1))
                 env_steps += data.numel()
                 bar.update(data.numel())
-                if env_steps > warmup and len(buffer) >= int(cfg.batch_size):
+                if env_steps > updates_from and len(buffer) >= int(cfg.batch_size):
                     for _ in range(max(1, round(data.numel() * float(cfg.utd)))):
                         means.add(learner.update(buffer.sample()))
                 if env_steps // every > (env_steps - data.numel()) // every or env_steps >= total:
@@ -170,10 +181,11 @@ def run(cfg: DictConfig) -> dict:
         save()
     summary = {"seed": int(cfg.seed), "env_steps": env_steps, "updates": learner.updates, **rows[-1]}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
-    if cfg.export:
-        Path(cfg.export).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copyfile(run_dir / CONTROLLER, cfg.export)
-        print(f"controller exported to {cfg.export}")
+    for src, dst in ((CONTROLLER, cfg.export), (LEARNER, cfg.export_learner)):
+        if dst:
+            Path(dst).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(run_dir / src, dst)
+            print(f"{src} exported to {dst}")
     print(
         f"ant controller: reaches {rows[-1]['reach_rate']:.0%} of targets 5-10 m away at "
         f"{rows[-1]['speed_mps']:.2f} m/s after {env_steps} env steps; {run_dir / CONTROLLER}"

@@ -83,6 +83,20 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
     torch.testing.assert_close(controller(obs, tgt), same(obs, tgt))
 
 
+def test_a_run_continues_from_its_learner_file_elsewhere(tmp_path):
+    out = _train(tmp_path / "a", 200, f"export_learner={tmp_path / 'learner.pt'}")
+    assert out.returncode == 0, out.stderr[-3000:]
+    # a fresh run directory (another machine): the learner goes on, the buffer refills first
+    out = _train(tmp_path / "b", 400, f"init_from={tmp_path / 'learner.pt'}")
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Continuing" in out.stdout
+    with open(tmp_path / "b" / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(r["env_steps"]) for r in rows] == [0, 100, 200, 300, 400]
+    # 100 updates before; 100 refill frames (warmup_frames) at 200-300 without updates; then 100 more
+    assert [int(r["updates"]) for r in rows[2:]] == [100, 100, 200]
+
+
 def test_bad_config_is_refused(tmp_path):
     out = _train(tmp_path / "bad", 0)
     assert out.returncode != 0 and "env_steps must be >= 1" in out.stderr

@@ -15,6 +15,8 @@ eval_every: 20000             # env steps; evaluation and checkpoint
 eval_episodes: 10
 eval_max_steps: 400           # 20 s to reach a target 5-10 m away
 export: null                  # also copy the final controller here (the committed one: torchrl_egrpo/assets/ant_controller.pt)
+export_learner: null          # and its learner.pt (no replay buffer) here, for init_from on another machine
+init_from: null               # a learner.pt to continue from when run_dir has no checkpoint
 progress: true
 threads: 1                    # torch threads (2 cores: leave one to the env / another job)
 env:
