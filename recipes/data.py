@@ -46,43 +46,25 @@ FAMILIES = ("pointmaze", "antmaze", "fetch", "sawyer")
 def data_config(cfg: DictConfig) -> PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig:
     """The generator config of a benchmark / preset / dataset config."""
     b = cfg.benchmark
-    if b.family == "antmaze":
-        maze_map = OmegaConf.to_container(b.maze_map) if b.maze_map is not None else None
-        return AntMazeDataConfig(
-            maze=b.maze,
-            maze_map=maze_map,
-            variant=cfg.dataset.variant,
-            num_steps=int(cfg.dataset.num_steps),
-            episode_length=int(b.episode_length),
-            seed=int(cfg.seed),
-            env_id=b.env_id,
-            show_progress=bool(cfg.progress),
-            **OmegaConf.to_container(b.generator, resolve=True),
-        )
-    if b.family in ("fetch", "sawyer"):
-        return ManipulationDataConfig(
-            benchmark=b.name,
-            num_steps=int(cfg.dataset.num_steps),
-            episode_length=int(b.episode_length),
-            seed=int(cfg.seed),
-            env_id=b.env_id,
-            show_progress=bool(cfg.progress),
-            **OmegaConf.to_container(b.generator, resolve=True),
-        )
-    if b.family != "pointmaze":
+    if b.family not in FAMILIES:
         raise ValueError(f"egrpo-data has no generator for benchmark family {b.family!r}; it knows {FAMILIES}")
-    maze_map = OmegaConf.to_container(b.maze_map) if b.maze_map is not None else None
-    return PointMazeDataConfig(
-        maze=b.maze,
-        maze_map=maze_map,
-        variant=cfg.dataset.variant,
+    common = dict(
         num_steps=int(cfg.dataset.num_steps),
         episode_length=int(b.episode_length),
         seed=int(cfg.seed),
         env_id=b.env_id,
         show_progress=bool(cfg.progress),
-        **OmegaConf.to_container(cfg.generator),
     )
+    if b.family in ("fetch", "sawyer"):
+        return ManipulationDataConfig(benchmark=b.name, **common, **OmegaConf.to_container(b.generator, resolve=True))
+    maze = dict(
+        maze=b.maze,
+        maze_map=OmegaConf.to_container(b.maze_map) if b.maze_map is not None else None,
+        variant=cfg.dataset.variant,
+    )
+    if b.family == "antmaze":  # its generator options live with the benchmark (the controller, its noise)
+        return AntMazeDataConfig(**maze, **common, **OmegaConf.to_container(b.generator, resolve=True))
+    return PointMazeDataConfig(**maze, **common, **OmegaConf.to_container(cfg.generator))
 
 
 def dataset_env(gen: PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig):

@@ -24,7 +24,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-from torchrl_egrpo.data.pointmaze import VARIANTS, WaypointController
+from torchrl_egrpo.data.pointmaze import VARIANTS, WaypointController, move_goal, truncated_episode
 from torchrl_egrpo.envs.ant import controller_input
 from torchrl_egrpo.envs.antmaze import ANTMAZE_SCALING, make_antmaze_env
 from torchrl_egrpo.envs.mazes import MazeLayout
@@ -91,8 +91,6 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
     (default: loaded from ``cfg.controller``). ``stats``: goals reached, episodes,
     steps and the share of steps with the ant fallen over.
     """
-    from minari.data_collector import EpisodeBuffer
-
     from torchrl_egrpo.ant_controller import AntController
 
     policy = controller if controller is not None else AntController.load(cfg.controller)
@@ -154,24 +152,13 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
             if success[t + 1]:
                 reached += 1
                 goal = draw_goal(goal)
-                inner.goal = inner.add_xy_position_noise(layout.cell_center(layout.free_cells[goal]))
-                inner.update_target_site_pos()
+                move_goal(inner, layout, goal)
                 planner.reset()
         bar.update(L)
         reached_per_episode.append(reached)
         bar.set_postfix(goals_reached=sum(reached_per_episode))
-        truncations = np.zeros(L, dtype=bool)
-        truncations[-1] = True
         episodes.append(
-            EpisodeBuffer(
-                id=ep,
-                observations={"observation": ob, "achieved_goal": ag, "desired_goal": dg},
-                actions=act,
-                rewards=rew,
-                terminations=np.zeros(L, dtype=bool),
-                truncations=truncations,
-                infos={"success": success},
-            )
+            truncated_episode(ep, {"observation": ob, "achieved_goal": ag, "desired_goal": dg}, act, rew, success)
         )
     bar.close()
     steps = len(episodes) * L

@@ -38,6 +38,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
+from torchrl_egrpo.data.pointmaze import truncated_episode
 from torchrl_egrpo.envs.manipulation import MANIPULATION_BENCHMARKS, make_manipulation_env
 
 _REACH = ("goal", "wander", "random")
@@ -218,8 +219,6 @@ def generate_manipulation_episodes(cfg: ManipulationDataConfig):
     ``stats`` has the behaviour counts, the episodes that reached their goal
     (overall and per behaviour) and the data's success rate.
     """
-    from minari.data_collector import EpisodeBuffer
-
     env = make_manipulation_env(cfg.benchmark, max_episode_steps=cfg.episode_length)
     rng = np.random.default_rng(cfg.seed)
     controller = _Controller(cfg, rng)
@@ -251,19 +250,7 @@ def generate_manipulation_episodes(cfg: ManipulationDataConfig):
             success[t + 1] = bool(info.get("is_success", 0.0) > 0.5)
         counts[behaviour] += 1
         reached[behaviour] += int(success.any())
-        truncations = np.zeros(L, dtype=bool)
-        truncations[-1] = True
-        episodes.append(
-            EpisodeBuffer(
-                id=ep,
-                observations=traj,
-                actions=act,
-                rewards=rew,
-                terminations=np.zeros(L, dtype=bool),
-                truncations=truncations,
-                infos={"success": success},
-            )
-        )
+        episodes.append(truncated_episode(ep, traj, act, rew, success))
         bar.update(L)
         bar.set_postfix(success=f"{sum(reached.values()) / (ep + 1):.2f}")
     bar.close()

@@ -164,6 +164,30 @@ class WaypointController:
         return np.array([min(1.0, max(-1.0, ax)), min(1.0, max(-1.0, ay))])
 
 
+def move_goal(maze_env, layout: MazeLayout, cell: int) -> None:
+    """Put a gymnasium-robotics maze env's goal in free cell ``cell`` (with the env's own position noise)."""
+    maze_env.goal = maze_env.add_xy_position_noise(layout.cell_center(layout.free_cells[cell]))
+    maze_env.update_target_site_pos()
+
+
+def truncated_episode(episode_id: int, observations: dict, actions, rewards, success):
+    """A Minari ``EpisodeBuffer`` of a fixed-length episode that its step limit ended (never terminated)."""
+    from minari.data_collector import EpisodeBuffer
+
+    length = len(actions)
+    truncations = np.zeros(length, dtype=bool)
+    truncations[-1] = True
+    return EpisodeBuffer(
+        id=episode_id,
+        observations=observations,
+        actions=actions,
+        rewards=rewards,
+        terminations=np.zeros(length, dtype=bool),
+        truncations=truncations,
+        infos={"success": success},
+    )
+
+
 def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
     """Roll out the noisy waypoint controller; returns ``(episodes, stats, env)``.
 
@@ -172,8 +196,6 @@ def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
     ``desired_goal`` 2-d), the actions, the env's sparse rewards, and
     ``infos["success"]``. ``stats`` counts the goals reached.
     """
-    from minari.data_collector import EpisodeBuffer
-
     layout = cfg.layout()
     env = make_pointmaze_env(layout, cfg.episode_length, cfg.env_id)
     inner = env.unwrapped
@@ -227,24 +249,13 @@ def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
             if info["success"]:
                 reached += 1
                 goal = draw_goal(goal)
-                inner.goal = inner.add_xy_position_noise(layout.cell_center(layout.free_cells[goal]))
-                inner.update_target_site_pos()
+                move_goal(inner, layout, goal)
                 controller.reset()
         pbar.update(L)
         pbar.set_postfix(goals_reached=sum(successes_per_episode) + reached)
         successes_per_episode.append(reached)
-        truncations = np.zeros(L, dtype=bool)
-        truncations[-1] = True
         episodes.append(
-            EpisodeBuffer(
-                id=ep,
-                observations={"observation": ob, "achieved_goal": ag, "desired_goal": dg},
-                actions=act,
-                rewards=rew,
-                terminations=np.zeros(L, dtype=bool),
-                truncations=truncations,
-                infos={"success": success},
-            )
+            truncated_episode(ep, {"observation": ob, "achieved_goal": ag, "desired_goal": dg}, act, rew, success)
         )
     pbar.close()
     stats = {"goals_reached": int(sum(successes_per_episode)), "episodes": len(episodes), "steps": len(episodes) * L}
