@@ -18,20 +18,18 @@ height) stays in the data, as D4RL's did, until the episode's end.
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from torchrl_egrpo.data.pointmaze import VARIANTS, WaypointController, move_goal, truncated_episode
+from torchrl_egrpo.data.pointmaze import MazeDataMixin, WaypointController, move_goal, truncated_episode
 from torchrl_egrpo.envs.ant import controller_input
 from torchrl_egrpo.envs.antmaze import ANTMAZE_SCALING, make_antmaze_env
-from torchrl_egrpo.envs.mazes import MazeLayout
 
 
 @dataclass
-class AntMazeDataConfig:
+class AntMazeDataConfig(MazeDataMixin):
     """Generator parameters (all stored in the dataset metadata).
 
     Attributes:
@@ -58,30 +56,10 @@ class AntMazeDataConfig:
     show_progress: bool = True
     env_id: str = field(default="AntMaze_UMaze-v5")
 
+    scaling = ANTMAZE_SCALING
+
     def __post_init__(self):
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
-        if self.episode_length < 2 or self.num_steps < self.episode_length:
-            raise ValueError(
-                f"episode_length must be >= 2 and num_steps >= episode_length, got {self.episode_length}, {self.num_steps}"
-            )
-        if self.action_noise < 0 or not 0 <= self.waypoint_jitter < 0.5:
-            raise ValueError(
-                f"action_noise must be >= 0 and waypoint_jitter in [0, 0.5), got {self.action_noise}, {self.waypoint_jitter}"
-            )
-
-    @property
-    def num_episodes(self) -> int:
-        return math.ceil(self.num_steps / self.episode_length)
-
-    def layout(self) -> MazeLayout:
-        return MazeLayout.from_name(self.maze, self.maze_map, scaling=ANTMAZE_SCALING)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d.pop("show_progress")
-        d["maze_map"] = self.layout().maze_map
-        return d
+        self.check()
 
 
 def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):

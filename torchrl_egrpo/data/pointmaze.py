@@ -30,8 +30,46 @@ from torchrl_egrpo.envs.mazes import MazeLayout
 VARIANTS = ("play", "diverse")
 
 
+class MazeDataMixin:
+    """What the maze dataset configs share: their checks, episode count, layout and metadata.
+
+    A subclass is a dataclass with ``maze``, ``maze_map``, ``variant``, ``num_steps``,
+    ``episode_length``, ``action_noise``, ``waypoint_jitter`` and ``show_progress``;
+    ``scaling`` is its maze's cell size.
+    """
+
+    scaling = 1.0
+
+    def check(self) -> None:
+        if self.variant not in VARIANTS:
+            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.episode_length < 2:
+            raise ValueError(f"episode_length must be >= 2, got {self.episode_length}")
+        if self.num_steps < self.episode_length:
+            raise ValueError(
+                f"num_steps ({self.num_steps}) must cover at least one episode of episode_length={self.episode_length}"
+            )
+        if self.action_noise < 0 or not 0 <= self.waypoint_jitter < 0.5:
+            raise ValueError(
+                f"action_noise must be >= 0 and waypoint_jitter in [0, 0.5), got {self.action_noise}, {self.waypoint_jitter}"
+            )
+
+    @property
+    def num_episodes(self) -> int:
+        return math.ceil(self.num_steps / self.episode_length)
+
+    def layout(self) -> MazeLayout:
+        return MazeLayout.from_name(self.maze, self.maze_map, scaling=self.scaling)
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d.pop("show_progress")
+        d["maze_map"] = self.layout().maze_map
+        return d
+
+
 @dataclass
-class PointMazeDataConfig:
+class PointMazeDataConfig(MazeDataMixin):
     """Generator parameters (all stored in the dataset metadata).
 
     Attributes:
@@ -62,31 +100,7 @@ class PointMazeDataConfig:
     env_id: str = field(default="PointMaze_UMaze-v3")
 
     def __post_init__(self):
-        if self.variant not in VARIANTS:
-            raise ValueError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
-        if self.episode_length < 2:
-            raise ValueError(f"episode_length must be >= 2, got {self.episode_length}")
-        if self.num_steps < self.episode_length:
-            raise ValueError(
-                f"num_steps ({self.num_steps}) must cover at least one episode of episode_length={self.episode_length}"
-            )
-        if self.action_noise < 0 or not 0 <= self.waypoint_jitter < 0.5:
-            raise ValueError(
-                f"action_noise must be >= 0 and waypoint_jitter in [0, 0.5), got {self.action_noise}, {self.waypoint_jitter}"
-            )
-
-    @property
-    def num_episodes(self) -> int:
-        return math.ceil(self.num_steps / self.episode_length)
-
-    def layout(self) -> MazeLayout:
-        return MazeLayout.from_name(self.maze, self.maze_map)
-
-    def to_dict(self) -> dict:
-        d = asdict(self)
-        d.pop("show_progress")
-        d["maze_map"] = self.layout().maze_map
-        return d
+        self.check()
 
 
 def make_pointmaze_env(
