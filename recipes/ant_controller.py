@@ -139,8 +139,10 @@ def run(cfg: DictConfig) -> dict:
             "config": config,
         }
         atomic_save(learner_state, run_dir / LEARNER)  # small: what init_from continues from elsewhere
-        # the filled rows only: the storage's state dict is the whole preallocated buffer_size
-        atomic_save({**learner_state, "transitions": buffer[: len(buffer)], "rng": torch.get_rng_state()}, ckpt_path)
+        # the filled rows only, as a copy: the storage's state dict, or a slice of it (a view), would
+        # save the whole preallocated buffer_size (373 MB at 1M rows)
+        filled = buffer[: len(buffer)].clone()
+        atomic_save({**learner_state, "transitions": filled, "rng": torch.get_rng_state()}, ckpt_path)
         _write_metrics(run_dir / METRICS, rows)
         plot_controller_curve(rows, run_dir / "training_curve.png")
 

@@ -71,6 +71,8 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
         again = list(csv.DictReader(f))
     assert again[:3] == rows and [int(r["env_steps"]) for r in again] == [0, 100, 200, 300]
     assert int(again[-1]["updates"]) == 200
+    # the checkpoint holds the 300 filled replay rows, not the preallocated million
+    assert (run_dir / "checkpoint.pt").stat().st_size < 5_000_000
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["env_steps"] == 300 and 0.0 <= summary["reach_rate"] <= 1.0
     controller = AntController.load(export)
