@@ -36,8 +36,8 @@ from torchrl_egrpo.data.manipulation import (
     summarize_manipulation_dataset,
 )
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
-from torchrl_egrpo.data.summary import format_summary, plot_maze_dataset, summarize_maze_dataset
-from torchrl_egrpo.envs.antmaze import make_antmaze_env
+from torchrl_egrpo.data.summary import ENV_SUCCESS_RADIUS, format_summary, plot_maze_dataset, summarize_maze_dataset
+from torchrl_egrpo.envs.antmaze import ANTMAZE_SUCCESS_RADIUS, make_antmaze_env
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
 
 FAMILIES = ("pointmaze", "antmaze", "fetch", "sawyer")
@@ -119,7 +119,8 @@ def _summary(td, gen, name: str) -> tuple[dict, str]:
     if isinstance(gen, ManipulationDataConfig):
         summary = summarize_manipulation_dataset(td, name, benchmark=gen.benchmark)
         return summary, format_manipulation_summary(summary)
-    summary = summarize_maze_dataset(td, gen.layout(), name)
+    radius = ANTMAZE_SUCCESS_RADIUS if isinstance(gen, AntMazeDataConfig) else ENV_SUCCESS_RADIUS
+    summary = summarize_maze_dataset(td, gen.layout(), name, radius=radius)
     return summary, format_summary(summary)
 
 
@@ -153,7 +154,8 @@ def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
         (out_dir / "summary.json").write_text(json.dumps(summary, indent=2))
         if cfg.plot:
             if layout is not None:
-                png = plot_maze_dataset(td, layout, out_dir / "dataset.png", title=summary["dataset"])
+                radius = ANTMAZE_SUCCESS_RADIUS if isinstance(gen, AntMazeDataConfig) else ENV_SUCCESS_RADIUS
+                png = plot_maze_dataset(td, layout, out_dir / "dataset.png", title=summary["dataset"], radius=radius)
             else:
                 png = plot_manipulation_dataset(td, out_dir / "dataset.png", title=summary["dataset"])
             print(f"  picture             {png}")

@@ -78,15 +78,29 @@ def test_committed_controller_covers_the_umaze():
     """With the trained controller, the data visits every cell of the U-maze and reaches goals."""
     from torchrl_egrpo.data.summary import summarize_maze_dataset
 
-    cfg = AntMazeDataConfig(maze="umaze", num_steps=3000, episode_length=1000, seed=0, show_progress=False)
-    episodes, stats, _ = generate_antmaze_episodes(cfg)
     from tensordict import TensorDict
 
-    ag = torch.as_tensor(np.concatenate([e.observations["achieved_goal"][:-1] for e in episodes]), dtype=torch.float32)
-    td = TensorDict({"episode": torch.arange(3).repeat_interleave(1000), "achieved_goal": ag}, [3000])
-    summary = summarize_maze_dataset(td, cfg.layout())
+    from torchrl_egrpo.envs.antmaze import ANTMAZE_SUCCESS_RADIUS
+
+    cfg = AntMazeDataConfig(maze="umaze", num_steps=3000, episode_length=1000, seed=0, show_progress=False)
+    episodes, stats, _ = generate_antmaze_episodes(cfg)
+
+    def cat(key):
+        return torch.as_tensor(np.concatenate([e.observations[key] for e in episodes]), dtype=torch.float32)
+
+    first = torch.cat([torch.arange(1000) + 1001 * e for e in range(3)])  # rows 0..999 of each 1001-state episode
+    ag, dg = cat("achieved_goal"), cat("desired_goal")
+    td = TensorDict(
+        {
+            "episode": torch.arange(3).repeat_interleave(1000),
+            "achieved_goal": ag[first],
+            "next": {"achieved_goal": ag[first + 1], "desired_goal": dg[first + 1]},
+        },
+        [3000],
+    )
+    summary = summarize_maze_dataset(td, cfg.layout(), radius=ANTMAZE_SUCCESS_RADIUS)
     assert summary["cell_coverage"] >= 5 / 7, summary
-    assert stats["goals_reached"] >= 1, stats
+    assert summary["goal_successes"] == stats["goals_reached"]  # the summary counts what the generator saw
 
 
 def _run(tmp_path, minari_root, controller, algo):

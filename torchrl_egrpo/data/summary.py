@@ -30,8 +30,11 @@ def goal_successes(td: TensorDict, radius: float = ENV_SUCCESS_RADIUS) -> torch.
     return d <= radius
 
 
-def summarize_maze_dataset(td: TensorDict, layout: MazeLayout, name: str = "dataset") -> dict:
-    """Episodes, steps, goal successes, free-cell coverage and success coverage."""
+def summarize_maze_dataset(
+    td: TensorDict, layout: MazeLayout, name: str = "dataset", radius: float = ENV_SUCCESS_RADIUS
+) -> dict:
+    """Episodes, steps, goal successes (within ``radius``: PointMaze 0.45, AntMaze 0.5), free-cell coverage
+    and success coverage."""
     _, lengths = episode_bounds(td["episode"])
     xy = td["achieved_goal"].numpy()
     cells = layout.cell_ids(xy)
@@ -47,7 +50,7 @@ def summarize_maze_dataset(td: TensorDict, layout: MazeLayout, name: str = "data
         "cell_coverage": visited.size / layout.num_free_cells,
     }
     if ("next", "desired_goal") in td.keys(True):
-        succ = goal_successes(td).numpy()
+        succ = goal_successes(td, radius).numpy()
         succ_cells = layout.cell_ids(td["next", "achieved_goal"].numpy()[succ])
         succ_cells = np.unique(succ_cells[succ_cells >= 0])
         out.update(
@@ -94,7 +97,12 @@ def draw_maze(ax, layout: MazeLayout, color: str = "0.25") -> None:
 
 
 def plot_maze_dataset(
-    td: TensorDict, layout: MazeLayout, path: str | Path, title: str = "", max_points: int = 20000
+    td: TensorDict,
+    layout: MazeLayout,
+    path: str | Path,
+    title: str = "",
+    max_points: int = 20000,
+    radius: float = ENV_SUCCESS_RADIUS,
 ) -> Path:
     """Save a PNG: dataset states (coloured by episode), reached goals, evaluation task."""
     import matplotlib
@@ -108,7 +116,7 @@ def plot_maze_dataset(
     step = max(1, xy.shape[0] // max_points)
     ax.scatter(xy[::step, 0], xy[::step, 1], c=td["episode"].numpy()[::step], s=1, cmap="viridis", alpha=0.5, lw=0)
     if ("next", "desired_goal") in td.keys(True):
-        hits = td["next", "achieved_goal"].numpy()[goal_successes(td).numpy()]
+        hits = td["next", "achieved_goal"].numpy()[goal_successes(td, radius).numpy()]
         hits = hits[:: max(1, hits.shape[0] // 400)]  # a readable sample, not a red carpet
         ax.scatter(hits[:, 0], hits[:, 1], marker="x", s=8, c="tab:red", lw=0.6, alpha=0.7, label="goal reached")
     task = layout.eval_tasks[0]
