@@ -76,10 +76,9 @@ def test_generator_shapes_metadata_and_coverage(untrained_controller):
 @pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
 def test_committed_controller_covers_the_umaze():
     """With the trained controller, the data visits every cell of the U-maze and reaches goals."""
-    from torchrl_egrpo.data.summary import summarize_maze_dataset
-
     from tensordict import TensorDict
 
+    from torchrl_egrpo.data.summary import summarize_maze_dataset
     from torchrl_egrpo.envs.antmaze import ANTMAZE_SUCCESS_RADIUS
 
     cfg = AntMazeDataConfig(maze="umaze", num_steps=3000, episode_length=1000, seed=0, show_progress=False)
