@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-from torchrl_egrpo.data.pointmaze import MazeDataMixin, WaypointController, move_goal, truncated_episode
+from torchrl_egrpo.data.pointmaze import GoalCells, MazeDataMixin, WaypointController, move_goal, truncated_episode
 from torchrl_egrpo.envs.ant import controller_input
 from torchrl_egrpo.envs.antmaze import ANTMAZE_SCALING, make_antmaze_env
 
@@ -77,18 +77,10 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
     inner = env.unwrapped
     rng = np.random.default_rng(cfg.seed)
     planner = WaypointController(layout, cfg, rng)
-    goal_cells = (
-        [layout.cell_index[c] for c in layout.play_goal_cells]
-        if cfg.variant == "play"
-        else list(range(layout.num_free_cells))
-    )
+    goals = GoalCells(layout, cfg.variant, rng)
     healthy_z = inner.ant_env._healthy_z_range
     L = cfg.episode_length
     episodes, reached_per_episode, fallen_steps = [], [], 0
-
-    def draw_goal(exclude: int) -> int:
-        choices = [g for g in goal_cells if g != exclude] or goal_cells
-        return int(choices[rng.integers(len(choices))])
 
     bar = tqdm(
         total=cfg.num_episodes * L,
@@ -97,12 +89,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
         disable=not cfg.show_progress,
     )
     for ep in range(cfg.num_episodes):
-        start = int(rng.integers(layout.num_free_cells))
-        goal = draw_goal(start)
-        obs, info = env.reset(
-            seed=cfg.seed if ep == 0 else None,
-            options={"reset_cell": np.array(layout.free_cells[start]), "goal_cell": np.array(layout.free_cells[goal])},
-        )
+        obs, info, goal = goals.reset(env, cfg.seed if ep == 0 else None)
         planner.reset()
         noise = rng.normal(0.0, cfg.action_noise, size=(L, env.action_space.shape[0]))
         ob = np.empty((L + 1, obs["observation"].shape[-1]))
@@ -129,7 +116,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
             fallen_steps += int(not healthy_z[0] <= ob[t + 1, 2] <= healthy_z[1])
             if success[t + 1]:
                 reached += 1
-                goal = draw_goal(goal)
+                goal = goals.draw(goal)
                 move_goal(inner, layout, goal)
                 planner.reset()
         bar.update(L)

@@ -202,6 +202,37 @@ def truncated_episode(episode_id: int, observations: dict, actions, rewards, suc
     )
 
 
+class GoalCells:
+    """A data variant's goal cells and the generators' episode starts (PointMaze and AntMaze alike).
+
+    ``play``: the layout's fixed goal set; ``diverse``: every free cell. Each episode
+    starts in a uniform free cell with a goal cell other than it; :meth:`draw` gives the
+    next goal once one is reached.
+    """
+
+    def __init__(self, layout: MazeLayout, variant: str, rng: np.random.Generator):
+        self.layout, self.rng = layout, rng
+        self.cells = (
+            [layout.cell_index[c] for c in layout.play_goal_cells]
+            if variant == "play"
+            else list(range(layout.num_free_cells))
+        )
+
+    def draw(self, exclude: int) -> int:
+        choices = [g for g in self.cells if g != exclude] or self.cells
+        return int(choices[self.rng.integers(len(choices))])
+
+    def reset(self, env, seed: int | None):
+        """Reset ``env`` onto a random start cell and a goal cell; returns ``(obs, info, goal cell)``."""
+        start = int(self.rng.integers(self.layout.num_free_cells))
+        goal = self.draw(start)
+        cells = self.layout.free_cells
+        obs, info = env.reset(
+            seed=seed, options={"reset_cell": np.array(cells[start]), "goal_cell": np.array(cells[goal])}
+        )
+        return obs, info, goal
+
+
 def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
     """Roll out the noisy waypoint controller; returns ``(episodes, stats, env)``.
 
@@ -215,11 +246,7 @@ def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
     inner = env.unwrapped
     rng = np.random.default_rng(cfg.seed)
     controller = WaypointController(layout, cfg, rng)
-    goal_cells = (
-        [layout.cell_index[c] for c in layout.play_goal_cells]
-        if cfg.variant == "play"
-        else list(range(layout.num_free_cells))
-    )
+    goals = GoalCells(layout, cfg.variant, rng)
     L = cfg.episode_length
     episodes, successes_per_episode = [], []
     pbar = tqdm(
@@ -229,17 +256,8 @@ def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
         disable=not cfg.show_progress,
     )
 
-    def draw_goal(exclude: int) -> int:
-        choices = [g for g in goal_cells if g != exclude] or goal_cells
-        return int(choices[rng.integers(len(choices))])
-
     for ep in range(cfg.num_episodes):
-        start = int(rng.integers(layout.num_free_cells))
-        goal = draw_goal(start)
-        obs, info = env.reset(
-            seed=cfg.seed if ep == 0 else None,
-            options={"reset_cell": np.array(layout.free_cells[start]), "goal_cell": np.array(layout.free_cells[goal])},
-        )
+        obs, info, goal = goals.reset(env, cfg.seed if ep == 0 else None)
         controller.reset()
         noise = rng.normal(0.0, cfg.action_noise, size=(L, 2))
         ob = np.empty((L + 1, 4))
@@ -262,7 +280,7 @@ def generate_pointmaze_episodes(cfg: PointMazeDataConfig):
             )
             if info["success"]:
                 reached += 1
-                goal = draw_goal(goal)
+                goal = goals.draw(goal)
                 move_goal(inner, layout, goal)
                 controller.reset()
         pbar.update(L)
