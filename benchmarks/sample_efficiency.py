@@ -179,12 +179,19 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
     write_csv(summary, f"{stem}__summary.csv")
     budget = max(r["env_steps"] for r in summary)
     plot_comparison(curves, summary, f"{stem}.png", f"{args.benchmark}, {args.preset} preset, {budget} env steps")
+    with_progress = all(r.has("progress") for r in runs)
+    if with_progress:  # how far towards the goal: tells methods apart while none succeeds yet
+        progress = aggregate_curves(runs, reps=args.reps, metric="progress")
+        write_csv(progress, f"{stem}__progress_curves.csv")
+        title = f"{args.benchmark}, {args.preset} preset, {budget} env steps"
+        plot_comparison(progress, summary, f"{stem}__progress.png", title, metric="progress")
     key = f"median_steps_to_{args.threshold}"
     print(
         f"| algo | seeds | final success, mean [95% CI] | final IQM [95% CI] | success over training (AUC) [95% CI] "
         f"| seeds reaching {args.threshold} | median env steps to {args.threshold} | final train success |"
+        + (" final progress [95% CI] |" if with_progress else "")
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |")
+    print("| --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if with_progress else ""))
     for r in summary:
         steps = "never" if r[key] == float("inf") else f"{r[key]:,.0f}"
         print(
@@ -192,9 +199,17 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
             f"| {r['final_iqm']:.2f} [{r['final_iqm_ci_low']:.2f}, {r['final_iqm_ci_high']:.2f}] "
             f"| {r['auc_mean']:.2f} [{r['auc_ci_low']:.2f}, {r['auc_ci_high']:.2f}] "
             f"| {r[f'reached_{args.threshold}']}/{r['seeds']} | {steps} | {r['final_train_success']:.2f} |"
+            + (
+                f" {r['final_progress']:.2f} [{r['final_progress_ci_low']:.2f}, {r['final_progress_ci_high']:.2f}] |"
+                if with_progress
+                else ""
+            )
         )
     print_per_seed(runs)
-    print(f"wrote {stem}__curves.csv, {stem}__summary.csv, {stem}.png")
+    print(
+        f"wrote {stem}__curves.csv, {stem}__summary.csv, {stem}.png"
+        + (f", {stem}__progress.png" if with_progress else "")
+    )
     return curves, summary
 
 

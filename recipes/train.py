@@ -66,7 +66,7 @@ from torchrl_egrpo.envs.goal_env import (
     default_episode_steps,
 )
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
-from torchrl_egrpo.evaluation import evaluate_success
+from torchrl_egrpo.evaluation import euclidean, evaluate_success
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
@@ -543,16 +543,19 @@ def run(cfg: DictConfig) -> dict:
     eval_every, ckpt_every = int(cfg.online.eval_every), int(cfg.online.checkpoint_every)
     updates_per_batch = max(1, round(fpb * float(cfg.online.utd)))
     subgoal_tf = env.transform[0]
+    # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
+    distance = layout.geodesic_distance if layout is not None else euclidean
     means = _Means()
     train_episodes = {"n": 0, "success": 0}
 
     def evaluate() -> dict:
         t0 = time.perf_counter()
-        m, _ = evaluate_success(eval_env, learner.actor, max_steps)
+        m, _ = evaluate_success(eval_env, learner.actor, max_steps, distance=distance)
         row = {
             "env_steps": env_steps,
             "updates": learner.updates,
             "success_rate": m["success_rate"],
+            "progress": m["progress"],
             "eval_episode_steps": m["episode_steps"],
             "train_success_rate": train_episodes["success"] / max(train_episodes["n"], 1),
             "guide_coef": learner.guide_coef,
@@ -626,6 +629,7 @@ def run(cfg: DictConfig) -> dict:
         "seed": seed,
         "final_success_rate": float(final["success_rate"]),
         "best_success_rate": max(float(r["success_rate"]) for r in rows),
+        "final_progress": float(final.get("progress", float("nan"))),
         "env_steps": env_steps,
         "steps_to_0.9": next((int(float(r["env_steps"])) for r in rows if float(r["success_rate"]) >= 0.9), None),
         "updates": learner.updates,

@@ -79,7 +79,9 @@ def umaze_tiny(minari_root):
     return dataset_id, cfg, episodes
 
 
-def write_fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000), tag="", train=None):
+def write_fake_run(
+    root: Path, algo: str, seed: int, curve, complete=True, steps=(0, 5000, 10000), tag="", train=None, progress=None
+):
     """A run directory as egrpo-train writes it (config.yaml, metrics.csv, summary.json when complete)."""
     d = root / f"pointmaze_medium__{algo}{tag}__cpu__seed{seed}"
     d.mkdir(parents=True)
@@ -92,6 +94,8 @@ def write_fake_run(root: Path, algo: str, seed: int, curve, complete=True, steps
     else:  # as egrpo-train logs it: empty where no training episode finished
         rows = ["env_steps,updates,success_rate,train_success_rate"]
         rows += [f"{s},{s},{v},{'' if t is None else t}" for s, v, t in zip(steps, curve, train)]
+    if progress is not None:  # evaluate_success's progress column
+        rows = [f"{row},{p}" for row, p in zip(rows, ["progress", *progress])]
     (d / "metrics.csv").write_text("\n".join(rows) + "\n")
     if complete:
         (d / "summary.json").write_text(json.dumps({"env_steps": steps[len(curve) - 1]}))

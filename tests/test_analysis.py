@@ -174,3 +174,26 @@ def test_train_success_is_read_where_logged(tmp_path):
     runs = load_runs(tmp_path)
     assert math.isnan(runs[0].train_success[0]) and runs[0].train_success[1:] == [0.5, 0.9]
     assert summarize(runs, reps=100)[0]["final_train_success"] == pytest.approx(0.8)
+
+
+def test_progress_is_summarised_and_plotted_where_every_run_logs_it(tmp_path, capsys):
+    for seed, final in enumerate([0.2, 0.4, 0.6]):
+        write_fake_run(tmp_path, "egrpo", seed, [0.0, 0.0, 0.0], progress=[0.0, final / 2, final])
+        write_fake_run(tmp_path, "sac", seed, [0.0, 0.0, 0.0], progress=[0.0, 0.1, 0.1])
+    runs = load_runs(tmp_path)
+    assert runs[0].has("progress") and runs[0].value_at(5000, "progress") == pytest.approx(0.1)
+    summary = {r["algo"]: r for r in summarize(runs, reps=200)}
+    e = summary["egrpo"]
+    assert e["final_progress"] == pytest.approx(0.4) and e["final_progress_ci_low"] < 0.4 < e["final_progress_ci_high"]
+    assert summary["sac"]["final_progress"] == pytest.approx(0.1)
+    curves = aggregate_curves(runs, reps=100, metric="progress")
+    assert [r["iqm"] for r in curves if r["algo"] == "egrpo"] == pytest.approx([0.0, 0.2, 0.4])
+    out = tmp_path / "results"
+    none = ["--archive", str(tmp_path / "no_archive")]
+    sample_efficiency.main(["aggregate", "--root", str(tmp_path), "--out", str(out), "--reps", "100", *none])
+    table = capsys.readouterr().out
+    assert "final progress [95% CI]" in table and "| 0.40 [" in table
+    assert (out / "pointmaze_medium__cpu__progress.png").stat().st_size > 10_000
+    # a run without the column (from before it was logged): no progress anywhere
+    write_fake_run(tmp_path, "sac", 7, [0.0, 0.0, 0.0])
+    assert math.isnan(summarize(load_runs(tmp_path, algos=["sac"]), reps=50)[0]["final_progress"])

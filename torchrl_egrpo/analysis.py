@@ -100,15 +100,23 @@ class Run:
     # the stochastic policy's success on the training episodes finished since the last evaluation
     # (nan where none finished, or in runs that do not log it)
     train_success: list[float] = field(default_factory=list)
+    # evaluate_success's progress towards the goal (nan in runs from before it was logged)
+    progress: list[float] = field(default_factory=list)
     target_steps: int = 0
     complete: bool = False
 
-    def value_at(self, step: float) -> float:
-        """Success of the last evaluation at or before ``step`` (curves are step functions)."""
+    def value_at(self, step: float, metric: str = "success") -> float:
+        """``metric`` (``success`` or ``progress``) of the last evaluation at or before ``step``
+        (curves are step functions)."""
         i = int(np.searchsorted(np.asarray(self.env_steps), step, side="right")) - 1
         if i < 0:
             raise ValueError(f"{self.path} has no evaluation at or before {step} env steps")
-        return self.success[i]
+        return getattr(self, metric)[i]
+
+    def has(self, metric: str) -> bool:
+        """Whether every evaluation logged ``metric``."""
+        values = getattr(self, metric)
+        return bool(values) and bool(np.isfinite(values).all())
 
 
 def read_run(path: str | Path) -> Run:
@@ -127,6 +135,7 @@ def read_run(path: str | Path) -> Run:
                 run.env_steps.append(float(row["env_steps"]))
                 run.success.append(float(row["success_rate"]))
                 run.train_success.append(float(row.get("train_success_rate") or "nan"))
+                run.progress.append(float(row.get("progress") or "nan"))
     if (path / "summary.json").exists():
         summary = json.loads((path / "summary.json").read_text())
         run.complete = int(summary["env_steps"]) >= run.target_steps
@@ -170,8 +179,11 @@ def _by_algo(runs: Sequence[Run]) -> dict[str, list[Run]]:
     return out
 
 
-def aggregate_curves(runs: Sequence[Run], *, reps: int = 2000, confidence: float = 0.95) -> list[dict]:
-    """Per algo and evaluation step: seeds, mean, IQM and the IQM's stratified-bootstrap CI.
+def aggregate_curves(
+    runs: Sequence[Run], *, reps: int = 2000, confidence: float = 0.95, metric: str = "success"
+) -> list[dict]:
+    """Per algo and evaluation step: seeds, mean, IQM and the IQM's stratified-bootstrap CI of
+    ``metric`` (``success`` or ``progress``).
 
     Steps are the evaluation steps shared by all of an algo's runs (runs with
     the same schedule evaluate at the same steps); a run is read as a step
@@ -182,7 +194,7 @@ def aggregate_curves(runs: Sequence[Run], *, reps: int = 2000, confidence: float
         last = min(r.env_steps[-1] for r in group)
         steps = sorted({s for r in group for s in r.env_steps if s <= last})
         for step in steps:
-            scores = np.array([r.value_at(step) for r in group])
+            scores = np.array([r.value_at(step, metric) for r in group])
             low, high = stratified_bootstrap_ci(scores, iqm, reps=reps, confidence=confidence)
             rows.append(
                 {
@@ -219,6 +231,12 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
         final = np.array([r.success[-1] for r in group])
         area = np.array([normalised_auc(r.env_steps, r.success) for r in group])
         train = np.array([r.train_success[-1] if r.train_success else np.nan for r in group])
+        progress = np.array([r.progress[-1] if r.has("progress") else np.nan for r in group])
+        p_low, p_high = (
+            stratified_bootstrap_ci(progress, mean, reps=reps, confidence=confidence)
+            if np.isfinite(progress).all()
+            else (float("nan"), float("nan"))
+        )
         a_low, a_high = stratified_bootstrap_ci(area, mean, reps=reps, confidence=confidence)
         reach = np.array([steps_to_threshold(r.env_steps, r.success, threshold) for r in group])
         reached = np.isfinite(reach)
@@ -239,6 +257,10 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
                 "auc_mean": float(area.mean()),
                 "auc_ci_low": a_low,
                 "auc_ci_high": a_high,
+                # evaluate_success's progress at the final evaluation (nan unless every seed logs it)
+                "final_progress": float(progress.mean()),
+                "final_progress_ci_low": p_low,
+                "final_progress_ci_high": p_high,
                 # nan when no seed logs it; seeds that do not are left out
                 "final_train_success": float(np.nanmean(train)) if np.isfinite(train).any() else float("nan"),
                 f"reached_{threshold}": int(reached.sum()),
@@ -260,8 +282,13 @@ def write_csv(rows: Sequence[dict], path: str | Path) -> Path:
     return path
 
 
-def plot_comparison(curves: Sequence[dict], summary: Sequence[dict], path: str | Path, title: str) -> Path:
-    """Left: IQM success vs env steps with 95% CI bands; right: final success (mean) with its 95% CI."""
+def plot_comparison(
+    curves: Sequence[dict], summary: Sequence[dict], path: str | Path, title: str, metric: str = "success"
+) -> Path:
+    """Left: IQM ``metric`` (``success`` or ``progress``, as the curves were aggregated) vs env
+    steps with 95% CI bands; right: its final value (mean) with its 95% CI."""
+    final = "final_mean" if metric == "success" else f"final_{metric}"
+    label = "success rate" if metric == "success" else "progress towards the goal"
     import matplotlib
 
     matplotlib.use("Agg")
@@ -275,17 +302,17 @@ def plot_comparison(curves: Sequence[dict], summary: Sequence[dict], path: str |
         x = [r["env_steps"] for r in rows]
         ax.plot(x, [r["iqm"] for r in rows], marker="o", ms=3, color=colors[algo], label=f"{algo} ({rows[0]['seeds']})")
         ax.fill_between(x, [r["ci_low"] for r in rows], [r["ci_high"] for r in rows], color=colors[algo], alpha=0.15)
-    ax.set(xlabel="env steps", ylabel="success rate (IQM over seeds)", ylim=(-0.03, 1.03), title=title)
+    ax.set(xlabel="env steps", ylabel=f"{label} (IQM over seeds)", ylim=(-0.03, 1.03), title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, loc="upper left")
-    order = sorted(summary, key=lambda r: -r["final_mean"])
+    order = sorted(summary, key=lambda r: -r[final])
     y = np.arange(len(order))
-    means = np.array([r["final_mean"] for r in order])
-    err = np.array([[m - r["final_mean_ci_low"], r["final_mean_ci_high"] - m] for m, r in zip(means, order)]).T
+    means = np.array([r[final] for r in order])
+    err = np.array([[m - r[f"{final}_ci_low"], r[f"{final}_ci_high"] - m] for m, r in zip(means, order)]).T
     bx.barh(y, means, xerr=err, color=[colors.get(r["algo"], "gray") for r in order], alpha=0.8, capsize=3)
     bx.set_yticks(y, [f"{r['algo']} (n={r['seeds']})" for r in order], fontsize=8)
     bx.invert_yaxis()
-    bx.set(xlim=(0, 1.05), xlabel="final success (mean, 95% CI)")
+    bx.set(xlim=(0, 1.05), xlabel=f"final {label.split()[0]} (mean, 95% CI)")
     bx.grid(alpha=0.3, axis="x")
     fig.tight_layout()
     path = Path(path)

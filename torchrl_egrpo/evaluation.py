@@ -1,16 +1,61 @@
-"""Evaluation of a goal-reaching policy: success rate on the final goal (SPEC Stage 2)."""
+"""Evaluation of a goal-reaching policy: success rate on the final goal (SPEC Stage 2), and how far
+towards it the policy got (``progress``), which still tells methods apart on tasks none solves yet."""
 
 from __future__ import annotations
 
+import warnings
+from collections.abc import Callable
+
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torchrl.envs import EnvBase
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+Distance = Callable[[np.ndarray, np.ndarray], np.ndarray]
+
+
+def euclidean(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.asarray(a, float) - np.asarray(b, float), axis=-1)
+
+
+def goal_progress(
+    rollout: TensorDictBase,
+    first: torch.Tensor,
+    reached: torch.Tensor,
+    distance: Distance = euclidean,
+    achieved_key: str = "achieved_goal",
+    goal_key: str = "desired_goal",
+) -> torch.Tensor:
+    """Per episode: ``1 - min_t d(achieved_t, g) / d(achieved_0, g)``, clipped to [0, 1], 1 when reached.
+
+    ``rollout`` is ``[num_envs, T]``, ``first`` marks the steps of each copy's
+    first episode and ``reached`` its success. ``distance`` maps two ``[..., d]``
+    arrays of goal-space points to distances: Euclidean by default; the maze
+    recipes pass the maze's shortest-path distance
+    (:meth:`~torchrl_egrpo.envs.mazes.MazeLayout.geodesic_distance`), since in a
+    maze the Euclidean distance can grow on the way to the goal. An episode that
+    starts at its goal counts as 1.
+    """
+    start = rollout.get(achieved_key)[:, 0].numpy()
+    goal = rollout.get(goal_key)[:, 0].numpy()
+    path = rollout.get(("next", achieved_key)).numpy()
+    d0 = distance(start, goal)
+    d = distance(path, goal[:, None, :])
+    d = np.where(first.numpy(), d, np.inf).min(-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        progress = np.where(d0 > 1e-6, 1.0 - d / d0, 1.0)
+    progress = np.clip(progress, 0.0, 1.0)
+    return torch.as_tensor(np.where(reached.numpy(), 1.0, progress), dtype=torch.float32)
+
 
 @torch.no_grad()
 def evaluate_success(
-    env: EnvBase, policy, max_steps: int, exploration: ExplorationType = ExplorationType.DETERMINISTIC
+    env: EnvBase,
+    policy,
+    max_steps: int,
+    exploration: ExplorationType = ExplorationType.DETERMINISTIC,
+    distance: Distance | None = euclidean,
 ) -> tuple[dict, TensorDictBase]:
     """Run one episode in each of ``env``'s batched copies, with deterministic actions by default.
 
@@ -19,8 +64,10 @@ def evaluate_success(
 
     Success is the env's own ``success`` flag on the *final* goal at any step
     of the first episode (the maze envs terminate on success). Returns the
-    metrics (``success_rate``, ``episode_steps`` mean, ``episodes``, per-episode ``successes``) and the
-    rollout ``[num_envs, max_steps]`` (only the first episode of each copy is
+    metrics (``success_rate``, ``episode_steps`` mean, ``episodes``, per-episode ``successes``,
+    and ``progress``: the mean of :func:`goal_progress` under ``distance``, nan
+    when ``distance`` is None or the env has no goal keys) and the rollout
+    ``[num_envs, max_steps]`` (only the first episode of each copy is
     meaningful after its first ``done``).
     """
     with set_exploration_type(exploration):
@@ -33,13 +80,20 @@ def evaluate_success(
     first = (done.long().cumsum(-1) - done.long()) == 0
     reached = (success & first).any(-1)
     steps = first.sum(-1).float()
+    progress = float("nan")
+    if distance is not None and "achieved_goal" in rollout.keys() and "desired_goal" in rollout.keys():
+        try:
+            progress = goal_progress(rollout, first, reached, distance).mean().item()
+        except ValueError as err:  # e.g. a maze distance for a point it does not know
+            warnings.warn(f"evaluate_success: no progress metric ({err})", stacklevel=2)
     metrics = {
         "success_rate": int(reached.sum()) / reached.numel(),  # exact (0.9, not float32 0.89999)
         "episode_steps": steps.mean().item(),
         "episodes": int(reached.numel()),
         "successes": reached,  # [num_envs] bool, per episode (for CIs over episodes)
+        "progress": progress,
     }
     return metrics, rollout
 
 
-__all__ = ["evaluate_success"]
+__all__ = ["evaluate_success", "goal_progress", "euclidean"]
