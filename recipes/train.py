@@ -50,13 +50,12 @@ from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage
 from torchrl.envs import Compose, TransformedEnv
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, final_goal_policy
 from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
-from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
+from torchrl_egrpo.data.hindsight import EpisodeWriter, FilledRowsStorage, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
 from torchrl_egrpo.envs.goal_env import (
     BENCHMARK_FAMILIES,
@@ -303,7 +302,7 @@ def load_prior(cfg: DictConfig, generator: torch.Generator) -> PriorTransitions:
 def make_buffer(cfg: DictConfig, generator: torch.Generator) -> HindsightReplayBuffer:
     h = cfg.hindsight
     return HindsightReplayBuffer(
-        storage=LazyTensorStorage(int(cfg.online.buffer_size)),
+        storage=FilledRowsStorage(int(cfg.online.buffer_size)),  # checkpoints hold only the filled rows
         batch_size=int(cfg.online.batch_size) - _num_prior(cfg),  # the online part of each batch
         threshold=float(cfg.benchmark.goal_threshold),
         her_ratio=float(h.her_ratio),

@@ -5,7 +5,7 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage
 
-from torchrl_egrpo.data.hindsight import EpisodeWriter, HindsightReplayBuffer
+from torchrl_egrpo.data.hindsight import EpisodeWriter, FilledRowsStorage, HindsightReplayBuffer
 
 
 def _episodes(lengths, env_of=None):
@@ -117,3 +117,38 @@ def test_episode_writer_makes_interleaved_batches_contiguous():
     other.load_state_dict(state)
     assert other.flush() == 2 and len(rb) == 14
     assert rb.storage[13]["next", "truncated"].item() and rb.storage[13]["next", "done"].item()
+
+
+def test_checkpoint_holds_the_filled_rows_and_resumes_the_same_buffer(tmp_path):
+    def buffer(seed):
+        return HindsightReplayBuffer(
+            storage=FilledRowsStorage(10_000),
+            batch_size=16,
+            threshold=0.5,
+            generator=torch.Generator().manual_seed(seed),
+        )
+
+    rb = buffer(0)
+    for ep in _episodes([7, 5, 9]):
+        rb.extend(ep)
+    torch.save(rb.state_dict(), tmp_path / "rb.pt")
+    assert (tmp_path / "rb.pt").stat().st_size < 100_000  # 21 rows, not the 10k allocated
+    fresh = buffer(0)
+    fresh.load_state_dict(torch.load(tmp_path / "rb.pt", weights_only=False))
+    assert len(fresh) == 21 and fresh._storage._storage.shape[0] == 10_000
+    assert (fresh[:21] == rb[:21]).all()
+    torch.manual_seed(1)
+    a = rb.sample()
+    torch.manual_seed(1)
+    b = fresh.sample()
+    assert (a == b).all()  # the same episodes, offsets and relabelled rewards
+    for target in (rb, fresh):  # both grow the same way after the resume
+        target.extend(_episodes([4])[0])
+    assert len(fresh) == 25 and (fresh[:25] == rb[:25]).all()
+    with pytest.raises(ValueError, match="buffer_size"):
+        HindsightReplayBuffer(storage=FilledRowsStorage(50), batch_size=4, threshold=0.5).load_state_dict(
+            torch.load(tmp_path / "rb.pt", weights_only=False)
+        )
+    empty = buffer(0)
+    empty.load_state_dict(buffer(0).state_dict())  # nothing written yet
+    assert len(empty) == 0

@@ -39,7 +39,42 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.data import HERReplayBuffer
+from torchrl.data import HERReplayBuffer, LazyTensorStorage
+
+
+class FilledRowsStorage(LazyTensorStorage):
+    """A :class:`LazyTensorStorage` whose checkpoint holds only the rows written so far.
+
+    LazyTensorStorage allocates all ``max_size`` rows at the first write, and its
+    ``state_dict`` returns that whole tensor: a 1M-row online buffer made every
+    checkpoint of a 10k-step SawyerReach run 180 MB (and about 1 GB with
+    AntMaze's 29-d states). Here ``state_dict`` returns a copy of the filled rows
+    (all of them once the buffer has wrapped) and ``load_state_dict`` allocates
+    ``max_size`` rows again and writes them back, so a resumed buffer samples and
+    grows exactly as the saved one. torchrl has no such option (0.14.1); the
+    writer's cursor is the buffer's own ``state_dict``'s.
+    """
+
+    def state_dict(self) -> dict:
+        n = len(self)
+        rows = self._storage[:n].clone() if self.initialized and n else None  # a slice is a view: clone
+        return {"rows": rows, "_len": n, "max_size": self.max_size}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        if "rows" not in state_dict:  # a checkpoint of the whole storage (LazyTensorStorage's format)
+            return super().load_state_dict(state_dict)
+        if int(state_dict["max_size"]) != self.max_size:
+            raise ValueError(
+                f"checkpointed buffer has {state_dict['max_size']} rows, this one {self.max_size}: "
+                "resume with the same online.buffer_size"
+            )
+        rows = state_dict["rows"]
+        if rows is not None:
+            if not self.initialized:
+                self._init(rows[0])
+            self._storage[: rows.shape[0]] = rows
+        self._len = int(state_dict["_len"])
+        self._bump_mutation_revision()
 
 
 class HindsightReplayBuffer(HERReplayBuffer):
@@ -192,4 +227,4 @@ class EpisodeWriter:
         self.episodes_written = int(state["episodes_written"])
 
 
-__all__ = ["EpisodeWriter", "HindsightReplayBuffer"]
+__all__ = ["EpisodeWriter", "FilledRowsStorage", "HindsightReplayBuffer"]
