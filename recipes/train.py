@@ -360,6 +360,8 @@ def _check_config(cfg: DictConfig) -> None:
         )
     if not float(o.utd) > 0:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
+    if int(cfg.subgoal.interval) < 1:  # before the offline stage runs (SubgoalTransform checks it too)
+        raise ValueError(f"subgoal_interval must be >= 1, got {cfg.subgoal.interval}")
 
 
 def _algo(config: dict) -> dict:

@@ -3,6 +3,7 @@
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -97,10 +98,22 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["algo=ris", "algo.ris.num_subgoals=0"], "algo.ris.num_subgoals must be >= 1"),
     ],
 )
-def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
-    out = _run(tmp_path, minari_root, *args)
+def test_bad_config_gets_a_clear_error(tmp_path, minari_root, monkeypatch, args, message):
+    """In process (a subprocess per case spent most of its time importing torch); the CLI case is below."""
+    from omegaconf import OmegaConf
+
+    from egrpo_recipes.train import run
+
+    monkeypatch.setenv("MINARI_DATASETS_PATH", minari_root)
+    with pytest.raises(Exception, match=re.escape(message)):
+        run(OmegaConf.create(_config(*args, f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / 'train'}")))
+    assert not (tmp_path / "train" / "checkpoint.pt").exists()
+
+
+def test_bad_config_error_reaches_the_command_line(tmp_path, minari_root):
+    out = _run(tmp_path, minari_root, "algo=sac", "algo.goal=subgoal")
     assert out.returncode != 0
-    assert message in out.stderr + out.stdout
+    assert "need the offline stage: algo.prior=observations" in out.stderr + out.stdout
 
 
 def test_dataset_of_another_maze_is_refused(tmp_path, minari_root, umaze_tiny):
