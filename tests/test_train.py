@@ -100,9 +100,8 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, monkeypatch, args, message):
     """In process (a subprocess per case spent most of its time importing torch); the CLI case is below."""
-    from omegaconf import OmegaConf
-
     from egrpo_recipes.train import run
+    from omegaconf import OmegaConf
 
     monkeypatch.setenv("MINARI_DATASETS_PATH", minari_root)
     with pytest.raises(Exception, match=re.escape(message)):
