@@ -1,0 +1,97 @@
+"""How well the behaviour that made the AntMaze data does on the evaluation task itself.
+
+    python benchmarks/antmaze_ceiling.py --benchmark antmaze_umaze --episodes 10
+
+The data's behaviour is the BFS waypoint planner driving the committed ant
+controller (``torchrl_egrpo/data/antmaze.py``). Here it starts at the
+evaluation start cell, heads for the evaluation goal, and gets the evaluation
+horizon (700 steps on umaze, 1000 on medium and large). It runs once without
+action noise and once with the datasets' N(0, 0.2^2). Each setting reports
+success within 0.5 of the goal, ``progress`` (the evaluation's metric: 1 minus
+the closest approach over the start distance, in the maze's shortest-path
+distance) and the median speed along the way. The learners see only
+observations of this behaviour, so it tells how fast the ant must go for the
+task to be solvable at all.
+"""
+
+from __future__ import annotations
+
+import argparse
+from types import SimpleNamespace
+
+import numpy as np
+from tqdm import tqdm
+
+from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController
+from torchrl_egrpo.data.pointmaze import WaypointController
+from torchrl_egrpo.envs.ant import controller_input
+from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, make_antmaze_env
+from torchrl_egrpo.envs.goal_env import MazeTaskWrapper, benchmark_layout, default_episode_steps
+
+
+def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntController, seed: int = 0) -> dict:
+    layout = benchmark_layout(benchmark)
+    task = layout.eval_tasks[0]
+    steps = default_episode_steps(benchmark)
+    env = MazeTaskWrapper(make_antmaze_env(layout.maze_map, ANTMAZE_BENCHMARKS[benchmark][1], steps), [task])
+    rng = np.random.default_rng(seed)
+    planner = WaypointController(layout, SimpleNamespace(waypoint_jitter=0.0), rng)
+    goal_cell = layout.cell_index[tuple(task.goal)]
+    successes, progress, speeds = [], [], []
+    for ep in tqdm(range(episodes), desc=f"{benchmark} noise {noise}", unit="episode"):
+        obs, _ = env.reset(seed=seed + ep)
+        planner.reset()
+        goal = obs["desired_goal"].copy()
+        start = obs["achieved_goal"].copy()
+        d0, closest, reached, path = layout.geodesic_distance(start, goal), np.inf, False, [start]
+        for _ in range(steps):
+            waypoint = np.array(planner.waypoint(*obs["achieved_goal"].tolist(), goal_cell, goal))
+            a = controller.act(*controller_input(obs["observation"], waypoint))
+            a = np.clip(a + rng.normal(0.0, noise, size=a.shape), -1.0, 1.0) if noise > 0 else a
+            obs, _, terminated, truncated, info = env.step(a)
+            path.append(obs["achieved_goal"].copy())
+            closest = min(closest, float(layout.geodesic_distance(obs["achieved_goal"], goal)))
+            if info["success"][0]:
+                reached = True
+            if terminated or truncated:
+                break
+        successes.append(reached)
+        progress.append(1.0 if reached else max(0.0, 1.0 - closest / d0))
+        speeds.append(np.median(np.linalg.norm(np.diff(np.array(path), axis=0), axis=-1)) / env.unwrapped.ant_env.dt)
+    env.close()
+    return {
+        "benchmark": benchmark,
+        "noise": noise,
+        "episodes": episodes,
+        "horizon": steps,
+        "start_goal_distance": float(d0),
+        "success_rate": float(np.mean(successes)),
+        "progress": float(np.mean(progress)),
+        "median_speed": float(np.median(speeds)),
+    }
+
+
+def main(argv=None) -> list[dict]:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--benchmark", action="append", choices=sorted(ANTMAZE_BENCHMARKS), help="repeatable")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--controller", default=str(DEFAULT_CONTROLLER))
+    args = p.parse_args(argv)
+    controller = AntController.load(args.controller)
+    rows = [
+        run_episodes(b, args.episodes, noise, controller)
+        for b in (args.benchmark or ["antmaze_umaze"])
+        for noise in (0.0, 0.2)
+    ]
+    print("| benchmark | action noise | horizon | start-goal distance (m) | success | progress | median speed (m/s) |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
+    for r in rows:
+        print(
+            f"| {r['benchmark']} | {r['noise']} | {r['horizon']} | {r['start_goal_distance']:.1f} "
+            f"| {r['success_rate']:.2f} | {r['progress']:.2f} | {r['median_speed']:.2f} |"
+        )
+    return rows
+
+
+if __name__ == "__main__":
+    main()
