@@ -24,7 +24,7 @@ demo: $(STAMP)
 ## The test suite (slow tests excluded; ~minutes on 2 cores).
 test: $(STAMP)
 	$(BIN)/ruff check torchrl_egrpo recipes tests benchmarks
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow" -q --durations=15
 
 test-slow: $(STAMP)
 	$(BIN)/python -m pytest -m slow -q

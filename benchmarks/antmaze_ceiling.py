@@ -37,7 +37,7 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
     rng = np.random.default_rng(seed)
     planner = WaypointController(layout, SimpleNamespace(waypoint_jitter=0.0), rng)
     goal_cell = layout.cell_index[tuple(task.goal)]
-    successes, progress, speeds = [], [], []
+    successes, progress, speeds, starts = [], [], [], []
     for ep in tqdm(range(episodes), desc=f"{benchmark} noise {noise}", unit="episode"):
         obs, _ = env.reset(seed=seed + ep)
         planner.reset()
@@ -56,6 +56,7 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
             if terminated or truncated:
                 break
         successes.append(reached)
+        starts.append(float(d0))
         progress.append(1.0 if reached else max(0.0, 1.0 - closest / d0))
         speeds.append(np.median(np.linalg.norm(np.diff(np.array(path), axis=0), axis=-1)) / env.unwrapped.ant_env.dt)
     env.close()
@@ -64,7 +65,7 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
         "noise": noise,
         "episodes": episodes,
         "horizon": steps,
-        "start_goal_distance": float(d0),
+        "start_goal_distance": float(np.mean(starts)),  # the start is jittered by the reset
         "success_rate": float(np.mean(successes)),
         "progress": float(np.mean(progress)),
         "median_speed": float(np.median(speeds)),

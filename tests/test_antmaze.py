@@ -124,3 +124,16 @@ def test_tiny_end_to_end_run(tmp_path, minari_root, untrained_controller, algo):
         assert summary["config"]["dataset"]["id"] == "egrpo/antmaze/umaze-diverse-tiny-v0"
         diag = json.loads((tmp_path / "pretrain" / "diagnostics.json").read_text())
         assert -1.0 <= diag["value_spearman"] <= 1.0 and 0.0 <= diag["subgoal_closer"] <= 1.0
+
+
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
+def test_the_data_behaviour_on_the_evaluation_task():
+    """benchmarks/antmaze_ceiling.py: the planner + controller from D4RL's umaze start gets part of the way."""
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    import antmaze_ceiling
+
+    row = antmaze_ceiling.run_episodes("antmaze_umaze", 1, 0.0, AntController.load())
+    assert row["horizon"] == 700 and row["start_goal_distance"] == pytest.approx(24.0, abs=2.0)
+    assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0
+    # the committed controller got 0.48 of the way over 10 episodes (BENCHMARKS.md): it walks the corridor
+    assert row["progress"] > 0.1 and row["median_speed"] > 0.05, row
