@@ -113,7 +113,8 @@ def _run(tmp_path, minari_root, controller, algo):
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
 
 
-@pytest.mark.parametrize("algo", ["egrpo", "sac_her"])
+# SAC+HER's AntMaze run is in `make test-slow`: the same online loop runs for SAC+HER on Sawyer
+@pytest.mark.parametrize("algo", ["egrpo", pytest.param("sac_her", marks=pytest.mark.slow)])
 def test_tiny_end_to_end_run(tmp_path, minari_root, untrained_controller, algo):
     """Dataset generated with the controller, offline stage (EGR-PO), online run: metrics and summary written."""
     out = _run(tmp_path, minari_root, untrained_controller[1], algo)

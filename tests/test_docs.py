@@ -17,6 +17,7 @@ def _readme_block(title: str) -> str:
     return re.search(r"```python\n(.*?)```", section, re.S).group(1)
 
 
+@pytest.mark.slow  # ~90 s: trains the README's composed recipe
 def test_readme_compose_example_runs(tmp_path, minari_root, umaze_tiny):
     script = tmp_path / "compose.py"
     script.write_text(_readme_block("Compose your own recipe"))

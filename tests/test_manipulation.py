@@ -18,6 +18,10 @@ from torchrl_egrpo.data.manipulation import (
 from torchrl_egrpo.envs import EVAL_TASK_SEEDS, achieved_goal_dims, default_episode_steps, make_goal_env
 
 
+def _slow(value):
+    return pytest.param(value, marks=pytest.mark.slow)
+
+
 @pytest.fixture(scope="module")
 def reach_data():
     return generate_manipulation_episodes(
@@ -163,7 +167,8 @@ def _run(tmp_path, minari_root, benchmark, algo):
     return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
 
 
-@pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place", "sawyer_reach"])
+# Fetch's runs are in `make test-slow` (about 50 s each); the default suite runs Sawyer's
+@pytest.mark.parametrize("benchmark", [_slow("fetch_reach"), _slow("fetch_pick_and_place"), "sawyer_reach"])
 def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark):
     """Dataset generated, offline stage trained, EGR-PO online: metrics and summary written."""
     out = _run(tmp_path, minari_root, benchmark, "egrpo")
@@ -177,7 +182,7 @@ def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark):
     )
 
 
-@pytest.mark.parametrize("benchmark", ["fetch_reach", "sawyer_reach"])
+@pytest.mark.parametrize("benchmark", [_slow("fetch_reach"), "sawyer_reach"])
 def test_sac_her_runs_without_prior_data(tmp_path, minari_root, benchmark):
     out = _run(tmp_path, minari_root, benchmark, "sac_her")
     assert out.returncode == 0, out.stderr[-3000:]

@@ -97,6 +97,7 @@ def _steps(csv_path: Path) -> list[int]:
     return [int(float(line.split(",")[0])) for line in csv_path.read_text().splitlines() if line]
 
 
+@pytest.mark.slow  # ~90 s; test_resume_refuses_a_different_run loads a checkpoint in the default suite
 def test_pretrain_app_resumes_after_a_kill(tmp_path, minari_root):
     run_dir = tmp_path / "run"
     args = [

@@ -135,7 +135,14 @@ _ALGO_METRICS = {
 }
 
 
-@pytest.mark.parametrize("algo", sorted(_ALGO_METRICS))
+# The default suite runs one algorithm per learner and prior (sac with the resume checks, explore:
+# prior transitions and RND, egrpo_no_subgoal: the offline stage); the others are in `make test-slow`.
+_FAST_ALGOS = ("sac", "explore", "egrpo_no_subgoal")
+
+
+@pytest.mark.parametrize(
+    "algo", [a if a in _FAST_ALGOS else pytest.param(a, marks=pytest.mark.slow) for a in sorted(_ALGO_METRICS)]
+)
 def test_every_algorithm_runs_at_the_tiny_preset(tmp_path, minari_root, algo):
     has, lacks, offline = _ALGO_METRICS[algo]
     out = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
@@ -228,6 +235,7 @@ def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     assert log.count("training it first") == 1, log[-3000:]
 
 
+@pytest.mark.slow  # ~40 s
 def test_eval_modes_reevaluates_a_finished_run_both_ways(tmp_path, minari_root):
     out = _run(tmp_path, minari_root, "online.env_steps=320")
     assert out.returncode == 0, out.stderr[-3000:]
