@@ -27,6 +27,7 @@ from torchrl_egrpo.data.pointmaze import WaypointController
 from torchrl_egrpo.envs.ant import controller_input
 from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, make_antmaze_env
 from torchrl_egrpo.envs.goal_env import MazeTaskWrapper, benchmark_layout, default_episode_steps
+from torchrl_egrpo.evaluation import progress_from_distances
 
 
 def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntController, seed: int = 0) -> dict:
@@ -43,21 +44,21 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
         planner.reset()
         goal = obs["desired_goal"].copy()
         start = obs["achieved_goal"].copy()
-        d0, closest, reached, path = layout.geodesic_distance(start, goal), np.inf, False, [start]
+        d0, reached, path = layout.geodesic_distance(start, goal), False, [start]
         for _ in range(steps):
             waypoint = np.array(planner.waypoint(*obs["achieved_goal"].tolist(), goal_cell, goal))
             a = controller.act(*controller_input(obs["observation"], waypoint))
             a = np.clip(a + rng.normal(0.0, noise, size=a.shape), -1.0, 1.0) if noise > 0 else a
             obs, _, terminated, truncated, info = env.step(a)
             path.append(obs["achieved_goal"].copy())
-            closest = min(closest, float(layout.geodesic_distance(obs["achieved_goal"], goal)))
             if info["success"][0]:
                 reached = True
             if terminated or truncated:
                 break
         successes.append(reached)
         starts.append(float(d0))
-        progress.append(1.0 if reached else max(0.0, 1.0 - closest / d0))
+        # the evaluation's own formula, on the maze distances of the whole path at once
+        progress.append(float(progress_from_distances(d0, layout.geodesic_distance(np.array(path[1:]), goal), reached)))
         speeds.append(np.median(np.linalg.norm(np.diff(np.array(path), axis=0), axis=-1)) / env.unwrapped.ant_env.dt)
     env.close()
     return {

@@ -19,6 +19,14 @@ def euclidean(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.asarray(a, float) - np.asarray(b, float), axis=-1)
 
 
+def progress_from_distances(d0: np.ndarray, d: np.ndarray, reached: np.ndarray) -> np.ndarray:
+    """``1 - min_t d_t / d0`` over the last axis of ``d``, clipped to [0, 1]; 1 where ``reached``
+    or where the start is the goal."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        progress = np.where(d0 > 1e-6, 1.0 - d.min(-1) / d0, 1.0)
+    return np.where(reached, 1.0, np.clip(progress, 0.0, 1.0))
+
+
 def goal_progress(
     rollout: TensorDictBase,
     first: torch.Tensor,
@@ -42,11 +50,8 @@ def goal_progress(
     path = rollout.get(("next", achieved_key)).numpy()
     d0 = distance(start, goal)
     d = distance(path, goal[:, None, :])
-    d = np.where(first.numpy(), d, np.inf).min(-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        progress = np.where(d0 > 1e-6, 1.0 - d / d0, 1.0)
-    progress = np.clip(progress, 0.0, 1.0)
-    return torch.as_tensor(np.where(reached.numpy(), 1.0, progress), dtype=torch.float32)
+    d = np.where(first.numpy(), d, np.inf)
+    return torch.as_tensor(progress_from_distances(d0, d, reached.numpy()), dtype=torch.float32)
 
 
 @torch.no_grad()
@@ -96,4 +101,4 @@ def evaluate_success(
     return metrics, rollout
 
 
-__all__ = ["evaluate_success", "goal_progress", "euclidean"]
+__all__ = ["evaluate_success", "goal_progress", "progress_from_distances", "euclidean"]
