@@ -13,7 +13,9 @@ goal input. Every ``eval_every`` env steps: :func:`~torchrl_egrpo.ant_controller
 checkpoint (learner, replay buffer, RNG), so a killed run resumes where its last
 checkpoint was and loses no row already written. ``learner.pt`` is the same without
 the replay buffer (a few MB): ``init_from`` continues a run from it on another machine,
-refilling the buffer with ``warmup_frames`` of the loaded policy's data first.
+refilling the buffer with ``warmup_frames`` of the loaded policy's data first. A run resumed
+with another ``env.healthy_reward`` relabels the rewards it stored (the committed controller
+went from 0.5 to Ant-v5's 1.0 at 200k steps to fall less; BENCHMARKS.md "Ant controller").
 """
 
 from __future__ import annotations
@@ -66,6 +68,24 @@ def _check(cfg: DictConfig) -> None:
         raise ValueError(f"warmup_frames must be >= 0 and utd > 0, got {cfg.warmup_frames}, {cfg.utd}")
 
 
+def _relabel_healthy_reward(transitions, stored_config: dict | None, cfg: DictConfig):
+    """The checkpoint's transitions with their reward for ``cfg.env.healthy_reward``.
+
+    The reward is linear in the healthy reward (``AntTargetEnv.step``: ``+ healthy_reward``
+    on every step that does not end in a fall), so a run resumed with another value can
+    relabel what it stored instead of mixing two rewards in one buffer.
+    """
+    old = (stored_config or {}).get("env", {}).get("healthy_reward")
+    new = float(cfg.env.healthy_reward)
+    if old is None or float(old) == new:
+        return transitions
+    alive = (~transitions.get(("next", "terminated"))).to(torch.float32)
+    reward = transitions.get(("next", "reward"))
+    transitions.set(("next", "reward"), reward + (new - float(old)) * alive)
+    print(f"env.healthy_reward {old} -> {new}: the {len(transitions)} stored rewards relabelled")
+    return transitions
+
+
 def run(cfg: DictConfig) -> dict:
     _check(cfg)
     torch.set_num_threads(int(cfg.threads))
@@ -87,7 +107,7 @@ def run(cfg: DictConfig) -> dict:
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         learner.load_state_dict(state["learner"])
         if "transitions" in state:
-            buffer.extend(state["transitions"])
+            buffer.extend(_relabel_healthy_reward(state["transitions"], state.get("config"), cfg))
         else:  # a checkpoint of the first version: the whole preallocated storage
             buffer.load_state_dict(state["buffer"])
         torch.set_rng_state(state["rng"])

@@ -4,7 +4,7 @@
     egrpo-data benchmark=pointmaze_large dataset.variant=play preset=paper seed=1
     egrpo-data benchmark=fetch_reach preset=paper              # egrpo/fetch/reach-v0
     egrpo-data benchmark=sawyer_reach preset=cpu               # egrpo/sawyer/reach-cpu-v0
-    egrpo-data benchmark=antmaze_medium preset=cpu             # egrpo/antmaze/medium-diverse-cpu-v0
+    egrpo-data benchmark=antmaze_medium preset=cpu             # egrpo/antmaze/medium-diverse-cpu-v1
 
 If the dataset id already exists it is loaded, checked against the env and
 summarised instead (``dataset.overwrite=true`` regenerates it). The summary

@@ -52,9 +52,9 @@ def _truncate_logs(log_dir: Path, step: int) -> None:
 _RUN_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 
 
-# Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name -> dataset.id),
-# which count there.
-_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name")
+# Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
+# dataset_version -> dataset.id), which count there.
+_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
 
 
 def _identity(config: dict, key: str):

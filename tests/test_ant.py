@@ -63,10 +63,11 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
         rows = list(csv.DictReader(f))
     assert [int(r["env_steps"]) for r in rows] == [0, 100, 200]
     assert int(rows[-1]["updates"]) == 100  # updates start after the 100-frame warm-up, one per env step
-    # extending the run resumes from its checkpoint: the rows already written stay, new ones follow
-    out = _train(run_dir, 300, f"export={export}")
+    # extending the run resumes from its checkpoint: the rows already written stay, new ones follow;
+    # a new healthy reward relabels the stored rewards
+    out = _train(run_dir, 300, f"export={export}", "env.healthy_reward=1.0")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "Resuming" in out.stdout
+    assert "Resuming" in out.stdout and "env.healthy_reward 0.5 -> 1.0: the 200 stored rewards relabelled" in out.stdout
     with open(run_dir / "metrics.csv") as f:
         again = list(csv.DictReader(f))
     assert again[:3] == rows and [int(r["env_steps"]) for r in again] == [0, 100, 200, 300]
@@ -83,6 +84,24 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
     obs = torch.randn(5, ANT_OBS_DIM)
     tgt = torch.randn(5, 2)
     torch.testing.assert_close(controller(obs, tgt), same(obs, tgt))
+
+
+def test_a_new_healthy_reward_relabels_the_stored_rewards():
+    from tensordict import TensorDict
+    from omegaconf import OmegaConf
+
+    from egrpo_recipes.ant_controller import _relabel_healthy_reward
+
+    def stored():
+        terminated = torch.tensor([[False], [True], [False]])
+        return TensorDict({"next": {"reward": torch.tensor([[0.7], [-0.2], [0.1]]), "terminated": terminated}}, [3])
+
+    cfg = OmegaConf.create({"env": {"healthy_reward": 1.0}})
+    out = _relabel_healthy_reward(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
+    # +0.5 on the steps the ant stayed up; the step that ended in a fall had no healthy reward
+    torch.testing.assert_close(out["next", "reward"], torch.tensor([[1.2], [-0.2], [0.6]]))
+    for same in ({"env": {"healthy_reward": 1.0}}, None):
+        torch.testing.assert_close(_relabel_healthy_reward(stored(), same, cfg)["next", "reward"], stored()["next", "reward"])
 
 
 def test_a_run_continues_from_its_learner_file_elsewhere(tmp_path):

@@ -1,5 +1,6 @@
 """AntMaze: the goal env, the waypoint + controller dataset generator, and tiny end-to-end runs."""
 
+import hashlib
 import json
 import os
 import subprocess
@@ -65,9 +66,13 @@ def test_generator_shapes_metadata_and_coverage(untrained_controller):
     assert ep.observations["observation"].shape == (201, ANT_STATE_DIM) and ep.actions.shape == (200, 8)
     np.testing.assert_allclose(ep.observations["observation"][:, :2], ep.observations["achieved_goal"])
     assert np.abs(ep.actions).max() <= 1.0 and ep.truncations[-1] and not ep.terminations.any()
-    # the same config and controller give the same data
-    again, _, _ = generate_antmaze_episodes(cfg, AntController.load(path))
+    assert "controller_sha256" not in stats  # a controller passed in has no file to name
+    # the same config and controller give the same data; a loaded controller's file is named in the stats
+    loaded = AntController.load(path)
+    again, again_stats, _ = generate_antmaze_episodes(cfg, loaded)
     np.testing.assert_allclose(again[0].observations["observation"], ep.observations["observation"], atol=1e-5)
+    assert again_stats["controller_sha256"] == hashlib.sha256(path.read_bytes()).hexdigest()[:16]
+    assert again_stats["controller_env_steps"] == -1  # saved without its training steps
     assert cfg.to_dict()["maze_map"] == MAZE_MAPS["umaze"] and cfg.layout().scaling == 4.0
     with pytest.raises(ValueError, match="variant"):
         AntMazeDataConfig(variant="expert")
@@ -122,7 +127,7 @@ def test_tiny_end_to_end_run(tmp_path, minari_root, untrained_controller, algo):
     summary = json.loads((tmp_path / algo / "summary.json").read_text())
     assert summary["benchmark"] == "antmaze_umaze" and summary["env_steps"] == 120 and summary["updates"] > 0
     if algo == "egrpo":
-        assert summary["config"]["dataset"]["id"] == "egrpo/antmaze/umaze-diverse-tiny-v0"
+        assert summary["config"]["dataset"]["id"] == "egrpo/antmaze/umaze-diverse-tiny-v1"
         diag = json.loads((tmp_path / "pretrain" / "diagnostics.json").read_text())
         assert -1.0 <= diag["value_spearman"] <= 1.0 and 0.0 <= diag["subgoal_closer"] <= 1.0
 
@@ -135,6 +140,6 @@ def test_the_data_behaviour_on_the_evaluation_task():
 
     row = antmaze_ceiling.run_episodes("antmaze_umaze", 1, 0.0, AntController.load())
     assert row["horizon"] == 700 and row["start_goal_distance"] == pytest.approx(24.0, abs=2.0)
-    assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0
+    assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0 and 0.0 <= row["fell"] <= 1.0
     # the committed controller got 0.48 of the way over 10 episodes (BENCHMARKS.md): it walks the corridor
     assert row["progress"] > 0.1 and row["median_speed"] > 0.05, row

@@ -11,6 +11,7 @@ limit, how long it takes, and its mean speed towards the target.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import asdict
 from pathlib import Path
 
@@ -37,6 +38,7 @@ class AntController(nn.Module):
     def __init__(self, net: nn.Module, config: dict):
         super().__init__()
         self.net, self.config = net, dict(config)
+        self.identity: dict = {}  # set by load(): the file's sha256 prefix and training env steps
 
     @torch.no_grad()
     def forward(self, observation: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -82,7 +84,13 @@ class AntController(nn.Module):
         actor, _, _ = make_low_level_networks(ANT_OBS_DIM, 2, spec, cfg, goal_key="target")
         net = actor.module[0].module
         net.load_state_dict(blob["state_dict"])
-        return cls(net.eval(), blob["config"])
+        controller = cls(net.eval(), blob["config"])
+        # which weights these are, for the datasets made with them (their metadata records it)
+        controller.identity = {
+            "controller_sha256": hashlib.sha256(path.read_bytes()).hexdigest()[:16],
+            "controller_env_steps": int(blob.get("env_steps", -1)),
+        }
+        return controller
 
 
 def evaluate_controller(

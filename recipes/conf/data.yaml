@@ -10,7 +10,7 @@ dataset:
   variant: diverse            # PointMaze: play (goals from a fixed cell set) | diverse (any free cell)
   num_steps: ${preset.dataset_steps}
   # Presets other than `paper` tag the id so a small dataset never stands in for a paper-size one.
-  id: egrpo/${benchmark.family}/${benchmark.dataset_name}${preset.dataset_suffix}-v0
+  id: egrpo/${benchmark.family}/${benchmark.dataset_name}${preset.dataset_suffix}-v${oc.select:benchmark.dataset_version,0}
   overwrite: false            # regenerate even if the id exists
   # Robustness study (paper Sec. 5.4): applied when the data is loaded, never written back.
   corruption:

@@ -67,7 +67,8 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
 
     ``controller``: an :class:`~torchrl_egrpo.ant_controller.AntController`
     (default: loaded from ``cfg.controller``). ``stats``: goals reached, episodes,
-    steps and the share of steps with the ant fallen over.
+    steps, the share of steps with the ant fallen over and, for a loaded
+    controller, its identity (``controller_sha256``, ``controller_env_steps``).
     """
     from torchrl_egrpo.ant_controller import AntController
 
@@ -132,6 +133,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
         "episodes": len(episodes),
         "steps": steps,
         "fallen_share": fallen_steps / steps,
+        **getattr(policy, "identity", {}),  # the controller's sha256 prefix and training steps, when loaded
     }
     return episodes, stats, env
 
