@@ -8,7 +8,7 @@ evaluation start cell, heads for the evaluation goal, and gets the evaluation
 horizon (700 steps on umaze, 1000 on medium and large). It runs once without
 action noise and once with the datasets' N(0, 0.2^2). Each setting reports
 success within 0.5 of the goal, the share of episodes failed with the ant
-fallen over (torso height outside Ant-v5's healthy range), ``progress`` (the evaluation's metric: 1 minus
+on its back, ``progress`` (the evaluation's metric: 1 minus
 the closest approach over the start distance, in the maze's shortest-path
 distance) and the median speed along the way. The learners see only
 observations of this behaviour, so it tells how fast the ant must go for the
@@ -25,7 +25,7 @@ from tqdm import tqdm
 
 from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController
 from torchrl_egrpo.data.pointmaze import WaypointController
-from torchrl_egrpo.envs.ant import controller_input
+from torchrl_egrpo.envs.ant import controller_input, torso_upside_down
 from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, make_antmaze_env
 from torchrl_egrpo.envs.goal_env import MazeTaskWrapper, benchmark_layout, default_episode_steps
 from torchrl_egrpo.evaluation import progress_from_distances
@@ -39,27 +39,26 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
     rng = np.random.default_rng(seed)
     planner = WaypointController(layout, SimpleNamespace(waypoint_jitter=0.0), rng)
     goal_cell = layout.cell_index[tuple(task.goal)]
-    healthy_z = env.unwrapped.ant_env._healthy_z_range  # Ant-v5's torso height range
-    successes, progress, speeds, starts, falls = [], [], [], [], []
+    successes, progress, speeds, starts, flips = [], [], [], [], []
     for ep in tqdm(range(episodes), desc=f"{benchmark} noise {noise}", unit="episode"):
         obs, _ = env.reset(seed=seed + ep)
         planner.reset()
         goal = obs["desired_goal"].copy()
         start = obs["achieved_goal"].copy()
-        d0, reached, fell, path = layout.geodesic_distance(start, goal), False, False, [start]
+        d0, reached, flipped, path = layout.geodesic_distance(start, goal), False, False, [start]
         for _ in range(steps):
             waypoint = np.array(planner.waypoint(*obs["achieved_goal"].tolist(), goal_cell, goal))
             a = controller.act(*controller_input(obs["observation"], waypoint))
             a = np.clip(a + rng.normal(0.0, noise, size=a.shape), -1.0, 1.0) if noise > 0 else a
             obs, _, terminated, truncated, info = env.step(a)
             path.append(obs["achieved_goal"].copy())
-            fell |= not healthy_z[0] <= obs["observation"][2] <= healthy_z[1]
+            flipped |= bool(torso_upside_down(obs["observation"]))
             if info["success"][0]:
                 reached = True
             if terminated or truncated:
                 break
         successes.append(reached)
-        falls.append(fell and not reached)
+        flips.append(flipped and not reached)
         starts.append(float(d0))
         # the evaluation's own formula, on the maze distances of the whole path at once
         progress.append(float(progress_from_distances(d0, layout.geodesic_distance(np.array(path[1:]), goal), reached)))
@@ -74,7 +73,7 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
         "success_rate": float(np.mean(successes)),
         "progress": float(np.mean(progress)),
         "median_speed": float(np.median(speeds)),
-        "fell": float(np.mean(falls)),  # episodes failed with the ant fallen over at some point
+        "flipped": float(np.mean(flips)),  # episodes failed with the ant on its back at some point
     }
 
 
@@ -92,13 +91,13 @@ def main(argv=None) -> list[dict]:
     ]
     print(
         "| benchmark | action noise | horizon | start-goal distance (m) | success | progress "
-        "| median speed (m/s) | failed, fallen over |"
+        "| median speed (m/s) | failed, on its back |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         print(
             f"| {r['benchmark']} | {r['noise']} | {r['horizon']} | {r['start_goal_distance']:.1f} "
-            f"| {r['success_rate']:.2f} | {r['progress']:.2f} | {r['median_speed']:.2f} | {r['fell']:.2f} |"
+            f"| {r['success_rate']:.2f} | {r['progress']:.2f} | {r['median_speed']:.2f} | {r['flipped']:.2f} |"
         )
     return rows
 

@@ -14,8 +14,8 @@ checkpoint (learner, replay buffer, RNG), so a killed run resumes where its last
 checkpoint was and loses no row already written. ``learner.pt`` is the same without
 the replay buffer (a few MB): ``init_from`` continues a run from it on another machine,
 refilling the buffer with ``warmup_frames`` of the loaded policy's data first. A run resumed
-with another ``env.healthy_reward`` relabels the rewards it stored (the committed controller
-went from 0.5 to Ant-v5's 1.0 at 200k steps to fall less; BENCHMARKS.md "Ant controller").
+with another ``env.healthy_reward`` or ``env.terminate_when_flipped`` relabels the transitions
+it stored (the committed controller's run changed both on the way; BENCHMARKS.md "Ant controller").
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import time
 from pathlib import Path
 
 import hydra
+import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 from torchrl.collectors import Collector
@@ -34,7 +35,7 @@ from torchrl.envs import Compose, DoubleToFloat, GymWrapper, RewardSum, StepCoun
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.ant_controller import AntController, evaluate_controller
-from torchrl_egrpo.envs.ant import ANT_OBS_DIM, AntTargetEnv
+from torchrl_egrpo.envs.ant import ANT_OBS_DIM, AntTargetEnv, torso_upside_down
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 from torchrl_egrpo.pretrain import CHECKPOINT, atomic_save
 
@@ -55,6 +56,7 @@ def make_env(cfg: DictConfig) -> TransformedEnv:
         target_radius=float(e.target_radius),
         healthy_reward=float(e.healthy_reward),
         reset_noise_scale=float(e.reset_noise_scale),
+        terminate_when_flipped=bool(e.terminate_when_flipped),
     )
     env = GymWrapper(gym.wrappers.TimeLimit(ant, int(e.max_episode_steps)))
     return TransformedEnv(env, Compose(DoubleToFloat(), StepCounter(), RewardSum()))
@@ -68,21 +70,43 @@ def _check(cfg: DictConfig) -> None:
         raise ValueError(f"warmup_frames must be >= 0 and utd > 0, got {cfg.warmup_frames}, {cfg.utd}")
 
 
-def _relabel_healthy_reward(transitions, stored_config: dict | None, cfg: DictConfig):
-    """The checkpoint's transitions with their reward for ``cfg.env.healthy_reward``.
+def _relabel(transitions, stored_config: dict | None, cfg: DictConfig):
+    """The checkpoint's transitions relabelled for this run's ``env.healthy_reward`` and
+    ``env.terminate_when_flipped``, when the stored run had others.
 
     The reward is linear in the healthy reward (``AntTargetEnv.step``: ``+ healthy_reward``
-    on every step that does not end in a fall), so a run resumed with another value can
-    relabel what it stored instead of mixing two rewards in one buffer.
+    on every step that does not end the episode), and whether a step ends it on the ant's
+    back is a function of the stored next observation, so a run resumed with other values
+    relabels what it stored instead of mixing two tasks in one buffer. Runs from before
+    ``terminate_when_flipped`` existed did not end on a flip.
     """
-    old = (stored_config or {}).get("env", {}).get("healthy_reward")
-    new = float(cfg.env.healthy_reward)
-    if old is None or float(old) == new:
+    env = (stored_config or {}).get("env", {})
+    if not env:
         return transitions
-    alive = (~transitions.get(("next", "terminated"))).to(torch.float32)
+    old_h, new_h = float(env.get("healthy_reward", cfg.env.healthy_reward)), float(cfg.env.healthy_reward)
+    old_flip, new_flip = bool(env.get("terminate_when_flipped", False)), bool(cfg.env.terminate_when_flipped)
+    if old_h == new_h and old_flip == new_flip:
+        return transitions
+    if old_flip and not new_flip:
+        raise ValueError(
+            "the checkpoint's run ended episodes on a flip; its stored transitions cannot be relabelled "
+            "for env.terminate_when_flipped=false (start a new run_dir)"
+        )
+    terminated = transitions.get(("next", "terminated"))
+    new_terminated = terminated.clone()
+    if new_flip and not old_flip:
+        obs = transitions.get(("next", "observation")).numpy()  # AntMaze's observation: the state without x, y
+        state = np.concatenate([np.zeros((*obs.shape[:-1], 2), obs.dtype), obs], -1)
+        new_terminated |= torch.as_tensor(torso_upside_down(state)).reshape(terminated.shape)
     reward = transitions.get(("next", "reward"))
-    transitions.set(("next", "reward"), reward + (new - float(old)) * alive)
-    print(f"env.healthy_reward {old} -> {new}: the {len(transitions)} stored rewards relabelled")
+    reward = reward - old_h * (~terminated).to(reward.dtype) + new_h * (~new_terminated).to(reward.dtype)
+    transitions.set(("next", "reward"), reward)
+    transitions.set(("next", "terminated"), new_terminated)
+    transitions.set(("next", "done"), transitions.get(("next", "done")) | new_terminated)
+    print(
+        f"{len(transitions)} stored transitions relabelled: env.healthy_reward {old_h} -> {new_h}, "
+        f"terminate_when_flipped {old_flip} -> {new_flip} ({int((new_terminated & ~terminated).sum())} new ends)"
+    )
     return transitions
 
 
@@ -107,7 +131,7 @@ def run(cfg: DictConfig) -> dict:
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         learner.load_state_dict(state["learner"])
         if "transitions" in state:
-            buffer.extend(_relabel_healthy_reward(state["transitions"], state.get("config"), cfg))
+            buffer.extend(_relabel(state["transitions"], state.get("config"), cfg))
         else:  # a checkpoint of the first version: the whole preallocated storage
             buffer.load_state_dict(state["buffer"])
         torch.set_rng_state(state["rng"])

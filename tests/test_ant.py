@@ -11,7 +11,14 @@ import pytest
 import torch
 
 from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController, evaluate_controller
-from torchrl_egrpo.envs.ant import ANT_OBS_DIM, ANT_STATE_DIM, AntTargetEnv, controller_input, torso_yaw
+from torchrl_egrpo.envs.ant import (
+    ANT_OBS_DIM,
+    ANT_STATE_DIM,
+    AntTargetEnv,
+    controller_input,
+    torso_upside_down,
+    torso_yaw,
+)
 
 
 def test_env_is_antmaze_s_ant_with_a_target():
@@ -28,6 +35,27 @@ def test_env_is_antmaze_s_ant_with_a_target():
     assert not terminated and not truncated and np.isfinite(reward)
     with pytest.raises(ValueError, match="target_distance"):
         AntTargetEnv(target_distance=(5.0, 1.0))
+
+
+@pytest.mark.parametrize("flip_ends", [True, False])
+def test_an_ant_on_its_back_ends_the_episode(flip_ends):
+    env = AntTargetEnv(terminate_when_flipped=flip_ends)
+    env.reset(seed=0)
+    qpos = env.ant.init_qpos.copy()
+    qpos[2], qpos[3:7] = 0.5, [0.0, 1.0, 0.0, 0.0]  # on its back, at a healthy height for Ant-v5
+    env.ant.set_state(qpos, np.zeros_like(env.ant.init_qvel))
+    _, reward, terminated, _, _ = env.step(np.zeros(8))
+    assert terminated == flip_ends
+    assert (reward < 0.5) == flip_ends  # no alive reward for the step that ends it
+
+
+def test_upside_down_is_the_torso_s_up_axis_not_its_height():
+    qpos = np.zeros((3, 15))
+    qpos[:, 2] = 0.55
+    qpos[0, 3:7] = [1.0, 0.0, 0.0, 0.0]  # upright
+    qpos[1, 3:7] = [0.0, 1.0, 0.0, 0.0]  # turned 180 degrees about x: on its back
+    qpos[2, 3:7] = [np.cos(np.pi / 8), 0.0, np.sin(np.pi / 8), 0.0]  # tilted 45 degrees about y
+    np.testing.assert_array_equal(torso_upside_down(qpos), [False, True, False])
 
 
 @pytest.mark.parametrize("yaw", [0.0, 0.7, -2.5, np.pi])
@@ -57,17 +85,20 @@ def _train(run_dir, steps, *extra):
 
 def test_recipe_trains_resumes_and_exports(tmp_path):
     run_dir, export = tmp_path / "run", tmp_path / "assets" / "ant.pt"
-    out = _train(run_dir, 200)
+    out = _train(run_dir, 200, "env.healthy_reward=0.5", "env.terminate_when_flipped=false")
     assert out.returncode == 0, out.stderr[-3000:]
     with open(run_dir / "metrics.csv") as f:
         rows = list(csv.DictReader(f))
     assert [int(r["env_steps"]) for r in rows] == [0, 100, 200]
     assert int(rows[-1]["updates"]) == 100  # updates start after the 100-frame warm-up, one per env step
     # extending the run resumes from its checkpoint: the rows already written stay, new ones follow;
-    # a new healthy reward relabels the stored rewards
-    out = _train(run_dir, 300, f"export={export}", "env.healthy_reward=1.0")
+    # another healthy reward and the flip rule relabel the stored transitions
+    out = _train(run_dir, 300, f"export={export}")
     assert out.returncode == 0, out.stderr[-3000:]
-    assert "Resuming" in out.stdout and "env.healthy_reward 0.5 -> 1.0: the 200 stored rewards relabelled" in out.stdout
+    assert "Resuming" in out.stdout
+    assert "200 stored transitions relabelled: env.healthy_reward 0.5 -> 1.0, terminate_when_flipped False -> True" in (
+        out.stdout
+    )
     with open(run_dir / "metrics.csv") as f:
         again = list(csv.DictReader(f))
     assert again[:3] == rows and [int(r["env_steps"]) for r in again] == [0, 100, 200, 300]
@@ -86,22 +117,35 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
     torch.testing.assert_close(controller(obs, tgt), same(obs, tgt))
 
 
-def test_a_new_healthy_reward_relabels_the_stored_rewards():
-    from tensordict import TensorDict
+def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
     from omegaconf import OmegaConf
+    from tensordict import TensorDict
 
-    from egrpo_recipes.ant_controller import _relabel_healthy_reward
+    from egrpo_recipes.ant_controller import _relabel
 
     def stored():
+        obs = torch.zeros(3, ANT_OBS_DIM)
+        obs[:, 1] = 1.0  # upright: quaternion (1, 0, 0, 0) at observation[1:5] (qpos[3:7])
+        obs[2, 1:3] = torch.tensor([0.0, 1.0])  # the third next state is on its back
         terminated = torch.tensor([[False], [True], [False]])
-        return TensorDict({"next": {"reward": torch.tensor([[0.7], [-0.2], [0.1]]), "terminated": terminated}}, [3])
+        nxt = {"reward": torch.tensor([[0.7], [-0.2], [0.1]]), "terminated": terminated, "done": terminated.clone()}
+        return TensorDict({"next": {**nxt, "observation": obs}}, [3])
 
-    cfg = OmegaConf.create({"env": {"healthy_reward": 1.0}})
-    out = _relabel_healthy_reward(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
+    cfg = OmegaConf.create({"env": {"healthy_reward": 1.0, "terminate_when_flipped": False}})
+    out = _relabel(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
     # +0.5 on the steps the ant stayed up; the step that ended in a fall had no healthy reward
     torch.testing.assert_close(out["next", "reward"], torch.tensor([[1.2], [-0.2], [0.6]]))
-    for same in ({"env": {"healthy_reward": 1.0}}, None):
-        torch.testing.assert_close(_relabel_healthy_reward(stored(), same, cfg)["next", "reward"], stored()["next", "reward"])
+    # ending on a flip: the third step now ends its episode, without the healthy reward
+    cfg.env.terminate_when_flipped = True
+    out = _relabel(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
+    torch.testing.assert_close(out["next", "reward"], torch.tensor([[1.2], [-0.2], [-0.4]]))
+    assert out["next", "terminated"].squeeze(-1).tolist() == [False, True, True] == out["next", "done"].squeeze(-1).tolist()
+    same = {"env": {"healthy_reward": 1.0, "terminate_when_flipped": True}}
+    for unchanged in (same, None):
+        torch.testing.assert_close(_relabel(stored(), unchanged, cfg)["next", "reward"], stored()["next", "reward"])
+    cfg.env.terminate_when_flipped = False
+    with pytest.raises(ValueError, match="terminate_when_flipped"):
+        _relabel(stored(), same, cfg)
 
 
 def test_a_run_continues_from_its_learner_file_elsewhere(tmp_path):

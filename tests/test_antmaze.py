@@ -61,7 +61,7 @@ def test_generator_shapes_metadata_and_coverage(untrained_controller):
     controller, path = untrained_controller
     cfg = AntMazeDataConfig(maze="umaze", num_steps=400, episode_length=200, seed=0, show_progress=False)
     episodes, stats, env = generate_antmaze_episodes(cfg, controller)
-    assert len(episodes) == 2 and stats["steps"] == 400 and 0.0 <= stats["fallen_share"] <= 1.0
+    assert len(episodes) == 2 and stats["steps"] == 400 and 0.0 <= stats["flipped_share"] <= 1.0
     ep = episodes[0]
     assert ep.observations["observation"].shape == (201, ANT_STATE_DIM) and ep.actions.shape == (200, 8)
     np.testing.assert_allclose(ep.observations["observation"][:, :2], ep.observations["achieved_goal"])
@@ -140,6 +140,6 @@ def test_the_data_behaviour_on_the_evaluation_task():
 
     row = antmaze_ceiling.run_episodes("antmaze_umaze", 1, 0.0, AntController.load())
     assert row["horizon"] == 700 and row["start_goal_distance"] == pytest.approx(24.0, abs=2.0)
-    assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0 and 0.0 <= row["fell"] <= 1.0
+    assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0 and 0.0 <= row["flipped"] <= 1.0
     # the committed controller got 0.48 of the way over 10 episodes (BENCHMARKS.md): it walks the corridor
     assert row["progress"] > 0.1 and row["median_speed"] > 0.05, row

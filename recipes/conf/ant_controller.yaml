@@ -22,7 +22,8 @@ threads: 1                    # torch threads (2 cores: leave one to the env / a
 env:
   target_distance: [2.0, 8.0] # m, new targets around the ant
   target_radius: 0.5          # reached within (D4RL's AntMaze success radius)
-  healthy_reward: 0.5
+  healthy_reward: 1.0          # Ant-v5's (the committed controller had 0.5 for its first 200k steps)
+  terminate_when_flipped: true # end on the ant's back too (Ant-v5 ends on the torso height only)
   reset_noise_scale: 0.1
   max_episode_steps: 500      # 25 s
 low_level:                    # torchrl_egrpo.online.LowLevelConfig: SAC with a tuned temperature

@@ -12,8 +12,8 @@ length (paper scale: 1000 steps) and are truncated, not terminated.
 
 Recorded per step: ``observation`` (the 29-d ant state, torso x, y first),
 ``achieved_goal`` (x, y), ``desired_goal``, the action, the sparse reward and
-``infos["success"]``. An ant that falls over (torso outside Ant-v5's healthy
-height) stays in the data, as D4RL's did, until the episode's end.
+``infos["success"]``. An ant that flips onto its back stays in the data, as
+D4RL's did, until the episode's end (``flipped_share`` counts those steps).
 """
 
 from __future__ import annotations
@@ -24,7 +24,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.data.pointmaze import GoalCells, MazeDataMixin, WaypointController, move_goal, truncated_episode
-from torchrl_egrpo.envs.ant import controller_input
+from torchrl_egrpo.envs.ant import controller_input, torso_upside_down
 from torchrl_egrpo.envs.antmaze import ANTMAZE_SCALING, make_antmaze_env
 
 
@@ -67,7 +67,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
 
     ``controller``: an :class:`~torchrl_egrpo.ant_controller.AntController`
     (default: loaded from ``cfg.controller``). ``stats``: goals reached, episodes,
-    steps, the share of steps with the ant fallen over and, for a loaded
+    steps, the share of steps with the ant on its back and, for a loaded
     controller, its identity (``controller_sha256``, ``controller_env_steps``).
     """
     from torchrl_egrpo.ant_controller import AntController
@@ -79,9 +79,8 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
     rng = np.random.default_rng(cfg.seed)
     planner = WaypointController(layout, cfg, rng)
     goals = GoalCells(layout, cfg.variant, rng)
-    healthy_z = inner.ant_env._healthy_z_range
     L = cfg.episode_length
-    episodes, reached_per_episode, fallen_steps = [], [], 0
+    episodes, reached_per_episode, flipped_steps = [], [], 0
 
     bar = tqdm(
         total=cfg.num_episodes * L,
@@ -114,7 +113,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
             act[t], rew[t] = a, r
             ob[t + 1], ag[t + 1], dg[t + 1] = obs["observation"], obs["achieved_goal"], obs["desired_goal"]
             success[t + 1] = info["success"][0]
-            fallen_steps += int(not healthy_z[0] <= ob[t + 1, 2] <= healthy_z[1])
+            flipped_steps += int(torso_upside_down(ob[t + 1]))
             if success[t + 1]:
                 reached += 1
                 goal = goals.draw(goal)
@@ -132,7 +131,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
         "goals_reached": int(sum(reached_per_episode)),
         "episodes": len(episodes),
         "steps": steps,
-        "fallen_share": fallen_steps / steps,
+        "flipped_share": flipped_steps / steps,
         **getattr(policy, "identity", {}),  # the controller's sha256 prefix and training steps, when loaded
     }
     return episodes, stats, env

@@ -9,7 +9,11 @@ The ant is gymnasium's ``Ant-v5`` with AntMaze's settings: the same
 the state and no contact forces in the observation, so the state is the 29-d
 ``qpos`` / ``qvel`` of AntMaze (D4RL's ant state) and the controller sees
 AntMaze's own 27-d ``observation`` (the state without x, y). The ant ends an
-episode when it is unhealthy (torso height outside [0.2, 1.0], Ant-v5's rule).
+episode when it is unhealthy (torso height outside [0.2, 1.0], Ant-v5's rule)
+or, with ``terminate_when_flipped``, when it lies on its back
+(:func:`torso_upside_down`): Ant-v5's height rule lets an ant on its back
+collect the alive reward forever, and in a maze an ant on its back is stuck
+for the rest of its episode.
 
 The controller's input is :func:`controller_input`: AntMaze's observation and
 the target's offset **in the ant's heading frame** (the offset rotated by
@@ -44,6 +48,18 @@ def torso_yaw(qpos: np.ndarray) -> np.ndarray:
     return np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
+def torso_upside_down(qpos: np.ndarray) -> np.ndarray:
+    """Whether the torso's up axis points below the horizon (the ant lies on its back).
+
+    Ant-v5's health check is the torso height only: an ant that jumps above 1.0
+    counts as unhealthy, one on its back (height ~0.3) does not. The up axis's
+    world z component of the quaternion ``qpos[..., 3:7]`` (w, x, y, z) is
+    ``1 - 2 (x^2 + y^2)``.
+    """
+    x, y = qpos[..., 4], qpos[..., 5]
+    return 1.0 - 2.0 * (x * x + y * y) < 0.0
+
+
 def controller_input(state: np.ndarray, target_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``(observation, target)`` of the controller from the 29-d ant state and a target position.
 
@@ -71,6 +87,7 @@ class AntTargetEnv(gym.Env):
         target_radius: a target closer than this is reached and replaced.
         healthy_reward: reward per step alive.
         reset_noise_scale: Ant-v5's reset noise on qpos / qvel.
+        terminate_when_flipped: also end the episode when the ant is on its back.
     """
 
     metadata = {"render_modes": []}
@@ -79,8 +96,9 @@ class AntTargetEnv(gym.Env):
         self,
         target_distance: tuple[float, float] = (2.0, 8.0),
         target_radius: float = 0.5,
-        healthy_reward: float = 0.5,
+        healthy_reward: float = 1.0,
         reset_noise_scale: float = 0.1,
+        terminate_when_flipped: bool = True,
     ):
         lo, hi = map(float, target_distance)
         if not 0 < lo <= hi:
@@ -98,6 +116,7 @@ class AntTargetEnv(gym.Env):
             }
         )
         self.target = np.zeros(2)
+        self.terminate_when_flipped = bool(terminate_when_flipped)
 
     @property
     def state(self) -> np.ndarray:
@@ -129,6 +148,7 @@ class AntTargetEnv(gym.Env):
         _, _, terminated, _, info = self.ant.step(action)
         state = self.state
         after = np.linalg.norm(self.target - state[:2])
+        terminated = terminated or (self.terminate_when_flipped and bool(torso_upside_down(state)))
         speed = (before - after) / self.ant.dt
         reward = speed + info["reward_ctrl"] + self.healthy_reward * (not terminated)  # reward_ctrl = -0.5 |a|^2
         reached = after < self.target_radius
@@ -138,4 +158,12 @@ class AntTargetEnv(gym.Env):
         return self._obs(state), float(reward), bool(terminated), False, out
 
 
-__all__ = ["ANT_KWARGS", "ANT_OBS_DIM", "ANT_STATE_DIM", "AntTargetEnv", "controller_input", "torso_yaw"]
+__all__ = [
+    "ANT_KWARGS",
+    "ANT_OBS_DIM",
+    "ANT_STATE_DIM",
+    "AntTargetEnv",
+    "controller_input",
+    "torso_upside_down",
+    "torso_yaw",
+]
