@@ -118,10 +118,9 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
 
 
 def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
+    from egrpo_recipes.ant_controller import _relabel
     from omegaconf import OmegaConf
     from tensordict import TensorDict
-
-    from egrpo_recipes.ant_controller import _relabel
 
     def stored():
         obs = torch.zeros(3, ANT_OBS_DIM)
@@ -139,7 +138,11 @@ def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
     cfg.env.terminate_when_flipped = True
     out = _relabel(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
     torch.testing.assert_close(out["next", "reward"], torch.tensor([[1.2], [-0.2], [-0.4]]))
-    assert out["next", "terminated"].squeeze(-1).tolist() == [False, True, True] == out["next", "done"].squeeze(-1).tolist()
+    assert (
+        out["next", "terminated"].squeeze(-1).tolist()
+        == [False, True, True]
+        == out["next", "done"].squeeze(-1).tolist()
+    )
     same = {"env": {"healthy_reward": 1.0, "terminate_when_flipped": True}}
     for unchanged in (same, None):
         torch.testing.assert_close(_relabel(stored(), unchanged, cfg)["next", "reward"], stored()["next", "reward"])
