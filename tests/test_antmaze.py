@@ -78,6 +78,32 @@ def test_generator_shapes_metadata_and_coverage(untrained_controller):
         AntMazeDataConfig(variant="expert")
 
 
+@pytest.mark.parametrize("end_on_flip", [True, False])
+def test_an_ant_on_its_back_ends_its_episode(monkeypatch, untrained_controller, end_on_flip):
+    """end_on_flip: the episode is cut (truncated) at the flip and the next one starts; the steps add up."""
+    import torchrl_egrpo.data.antmaze as antmaze_data
+
+    calls = {"n": 0}
+
+    def every_150th(state):  # stands in for the ant landing on its back every 150 steps
+        calls["n"] += 1
+        return calls["n"] % 150 == 0
+
+    monkeypatch.setattr(antmaze_data, "torso_upside_down", every_150th)
+    cfg = AntMazeDataConfig(maze="umaze", num_steps=400, episode_length=200, end_on_flip=end_on_flip, seed=0)
+    cfg.show_progress = False
+    episodes, stats, _ = generate_antmaze_episodes(cfg, untrained_controller[0])
+    lengths = [len(e.actions) for e in episodes]
+    assert sum(lengths) == stats["steps"] == 400
+    if end_on_flip:
+        assert lengths == [150, 150, 100] and stats["episodes_ended_on_flip"] == 2
+        assert all(e.truncations[-1] and not e.terminations.any() for e in episodes)
+        assert all(len(e.observations["observation"]) == n + 1 for e, n in zip(episodes, lengths))
+    else:
+        assert lengths == [200, 200] and stats["episodes_ended_on_flip"] == 0
+    assert stats["flipped_share"] == pytest.approx(2 / 400)
+
+
 @pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
 def test_committed_controller_covers_the_umaze():
     """With the trained controller, the data visits every cell of the U-maze and reaches goals."""
@@ -92,11 +118,14 @@ def test_committed_controller_covers_the_umaze():
     def cat(key):
         return torch.as_tensor(np.concatenate([e.observations[key] for e in episodes]), dtype=torch.float32)
 
-    first = torch.cat([torch.arange(1000) + 1001 * e for e in range(3)])  # rows 0..999 of each 1001-state episode
+    lengths = [len(e.actions) for e in episodes]  # 1000 unless the ant flipped (end_on_flip)
+    starts = np.cumsum([0] + [n + 1 for n in lengths[:-1]])
+    first = torch.cat([torch.arange(n) + int(s) for n, s in zip(lengths, starts)])  # each episode's rows 0..n-1
     ag, dg = cat("achieved_goal"), cat("desired_goal")
+    assert sum(lengths) == 3000
     td = TensorDict(
         {
-            "episode": torch.arange(3).repeat_interleave(1000),
+            "episode": torch.arange(len(lengths)).repeat_interleave(torch.tensor(lengths)),
             "achieved_goal": ag[first],
             "next": {"achieved_goal": ag[first + 1], "desired_goal": dg[first + 1]},
         },

@@ -7,13 +7,15 @@ trained by ``egrpo-ant-controller``) walks to that waypoint, with Gaussian
 action noise of std ``action_noise`` (D4RL: 0.2). Each episode starts in a
 random free cell; its goal cell is drawn from the ``play`` goal set (fixed
 cells) or from every free cell (``diverse``), and a new one is drawn each time
-the ant gets within 0.5 of the goal (D4RL's procedure). Episodes have a fixed
-length (paper scale: 1000 steps) and are truncated, not terminated.
+the ant gets within 0.5 of the goal (D4RL's procedure). Episodes last
+``episode_length`` steps (paper scale: 1000) unless the ant flips (below), and
+are truncated, not terminated.
 
 Recorded per step: ``observation`` (the 29-d ant state, torso x, y first),
 ``achieved_goal`` (x, y), ``desired_goal``, the action, the sparse reward and
-``infos["success"]``. An ant that flips onto its back stays in the data, as
-D4RL's did, until the episode's end (``flipped_share`` counts those steps).
+``infos["success"]``. An ant that flips onto its back ends its episode there
+(``end_on_flip``, our choice: an ant on its back never gets up, and D4RL kept
+such ants to their episode's end, which ``end_on_flip=False`` does too).
 """
 
 from __future__ import annotations
@@ -41,6 +43,9 @@ class AntMazeDataConfig(MazeDataMixin):
         action_noise: std of the Gaussian noise on the controller's actions (D4RL 0.2).
         waypoint_jitter: waypoints within +-jitter (cell units) of the next cell's centre.
         controller: path of the ant controller (``None``: the committed one).
+        end_on_flip: end an episode (truncated) the step the ant lands on its back and
+            start the next in a new cell, so the data holds ``num_steps`` steps of a
+            walking ant; ``False`` keeps the ant on its back to the episode's end (D4RL).
         seed: seeds the env and the generator's random stream.
     """
 
@@ -52,6 +57,7 @@ class AntMazeDataConfig(MazeDataMixin):
     action_noise: float = 0.2
     waypoint_jitter: float = 0.2
     controller: str | None = None
+    end_on_flip: bool = True
     seed: int = 0
     show_progress: bool = True
     env_id: str = field(default="AntMaze_UMaze-v5")
@@ -88,10 +94,12 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
         unit="step",
         disable=not cfg.show_progress,
     )
-    for ep in range(cfg.num_episodes):
+    total, ep, flip_ends = cfg.num_episodes * L, 0, 0
+    while sum(len(e.actions) for e in episodes) < total:
         obs, info, goal = goals.reset(env, cfg.seed if ep == 0 else None)
         planner.reset()
         noise = rng.normal(0.0, cfg.action_noise, size=(L, env.action_space.shape[0]))
+        length = min(L, total - sum(len(e.actions) for e in episodes))
         ob = np.empty((L + 1, obs["observation"].shape[-1]))
         ag, dg = np.empty((L + 1, 2)), np.empty((L + 1, 2))
         act = np.empty((L, env.action_space.shape[0]), dtype=np.float32)
@@ -104,7 +112,7 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
             info["success"][0],
         )
         reached = 0
-        for t in range(L):
+        for t in range(length):
             x, y = ob[t, 0], ob[t, 1]
             waypoint = np.array(planner.waypoint(x, y, goal, inner.goal))
             ant_obs, target = controller_input(ob[t], waypoint)
@@ -113,25 +121,31 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
             act[t], rew[t] = a, r
             ob[t + 1], ag[t + 1], dg[t + 1] = obs["observation"], obs["achieved_goal"], obs["desired_goal"]
             success[t + 1] = info["success"][0]
-            flipped_steps += int(torso_upside_down(ob[t + 1]))
+            flipped = bool(torso_upside_down(ob[t + 1]))
+            flipped_steps += int(flipped)
             if success[t + 1]:
                 reached += 1
                 goal = goals.draw(goal)
                 move_goal(inner, layout, goal)
                 planner.reset()
-        bar.update(L)
+            if flipped and cfg.end_on_flip:
+                length, flip_ends = t + 1, flip_ends + 1
+                break
+        bar.update(length)
         reached_per_episode.append(reached)
-        bar.set_postfix(goals_reached=sum(reached_per_episode))
-        episodes.append(
-            truncated_episode(ep, {"observation": ob, "achieved_goal": ag, "desired_goal": dg}, act, rew, success)
-        )
+        bar.set_postfix(goals_reached=sum(reached_per_episode), flips=flip_ends)
+        observations = {"observation": ob, "achieved_goal": ag, "desired_goal": dg}
+        observations = {k: v[: length + 1] for k, v in observations.items()}
+        episodes.append(truncated_episode(ep, observations, act[:length], rew[:length], success[: length + 1]))
+        ep += 1
     bar.close()
-    steps = len(episodes) * L
+    steps = sum(len(e.actions) for e in episodes)
     stats = {
         "goals_reached": int(sum(reached_per_episode)),
         "episodes": len(episodes),
         "steps": steps,
         "flipped_share": flipped_steps / steps,
+        "episodes_ended_on_flip": flip_ends,
         **getattr(policy, "identity", {}),  # the controller's sha256 prefix and training steps, when loaded
     }
     return episodes, stats, env

@@ -17,5 +17,6 @@ generator:                  # torchrl_egrpo.data.antmaze (D4RL's procedure)
   action_noise: 0.2
   waypoint_jitter: 0.2
   controller: null          # null: the committed controller (torchrl_egrpo/assets/ant_controller.pt)
+  end_on_flip: true         # an ant on its back ends its episode (false: kept to the end, as D4RL)
 cpu_pretrain_updates: 60000
 cpu_online_env_steps: 200000
