@@ -136,7 +136,7 @@ def run(cfg: DictConfig) -> dict:
             buffer.load_state_dict(state["buffer"])
         torch.set_rng_state(state["rng"])
         env_steps, wall = int(state["env_steps"]), float(state["wall_time"])
-        rows = _read_metrics(run_dir / METRICS, env_steps)
+        rows = _read_metrics(run_dir / METRICS, env_steps)  # strings: rewritten as read
         print(f"Resuming {run_dir} at {env_steps} env steps ({learner.updates} updates, {len(buffer)} transitions)")
     total, fpb, warmup = int(cfg.env_steps), int(cfg.frames_per_batch), int(cfg.warmup_frames)
     random_frames, updates_from = max(0, warmup - env_steps), warmup
@@ -225,7 +225,8 @@ def run(cfg: DictConfig) -> dict:
         collector.shutdown()
     else:
         save()
-    summary = {"seed": int(cfg.seed), "env_steps": env_steps, "updates": learner.updates, **rows[-1]}
+    last = {k: float(v) for k, v in rows[-1].items()}  # a resumed run's rows are the csv's strings
+    summary = {**last, "seed": int(cfg.seed), "env_steps": env_steps, "updates": learner.updates}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     for src, dst in ((CONTROLLER, cfg.export), (LEARNER, cfg.export_learner)):
         if dst:
@@ -233,8 +234,8 @@ def run(cfg: DictConfig) -> dict:
             shutil.copyfile(run_dir / src, dst)
             print(f"{src} exported to {dst}")
     print(
-        f"ant controller: reaches {rows[-1]['reach_rate']:.0%} of targets 5-10 m away at "
-        f"{rows[-1]['speed_mps']:.2f} m/s after {env_steps} env steps; {run_dir / CONTROLLER}"
+        f"ant controller: reaches {last['reach_rate']:.0%} of targets 5-10 m away at "
+        f"{last['speed_mps']:.2f} m/s after {env_steps} env steps; {run_dir / CONTROLLER}"
     )
     env.close(raise_if_closed=False)
     return summary

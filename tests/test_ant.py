@@ -107,6 +107,10 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
     assert (run_dir / "checkpoint.pt").stat().st_size < 5_000_000
     summary = json.loads((run_dir / "summary.json").read_text())
     assert summary["env_steps"] == 300 and 0.0 <= summary["reach_rate"] <= 1.0
+    # a finished run asked for no more steps: it only saves and exports (the committed one's way)
+    out = _train(run_dir, 300, f"export={export}")
+    assert out.returncode == 0 and "after 300 env steps" in out.stdout, out.stderr[-3000:]
+    assert json.loads((run_dir / "summary.json").read_text()) == summary
     controller = AntController.load(export)
     action = controller.act(np.zeros(ANT_OBS_DIM), np.array([1.0, 0.0]))
     assert action.shape == (8,) and np.abs(action).max() <= 1.0
