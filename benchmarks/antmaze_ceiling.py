@@ -10,7 +10,7 @@ action noise and once with the datasets' N(0, 0.2^2). Each setting reports
 success within 0.5 of the goal, the share of episodes failed with the ant
 on its back, ``progress`` (the evaluation's metric: 1 minus
 the closest approach over the start distance, in the maze's shortest-path
-distance) and the median speed along the way. The learners see only
+distance) and the median speed while the ant is on its feet. The learners see only
 observations of this behaviour, so it tells how fast the ant must go for the
 task to be solvable at all.
 """
@@ -46,13 +46,15 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
         goal = obs["desired_goal"].copy()
         start = obs["achieved_goal"].copy()
         d0, reached, flipped, path = layout.geodesic_distance(start, goal), False, False, [start]
+        walked = None
         for _ in range(steps):
             waypoint = np.array(planner.waypoint(*obs["achieved_goal"].tolist(), goal_cell, goal))
             a = controller.act(*controller_input(obs["observation"], waypoint))
             a = np.clip(a + rng.normal(0.0, noise, size=a.shape), -1.0, 1.0) if noise > 0 else a
             obs, _, terminated, truncated, info = env.step(a)
             path.append(obs["achieved_goal"].copy())
-            flipped |= bool(torso_upside_down(obs["observation"]))
+            if not flipped and torso_upside_down(obs["observation"]):
+                flipped, walked = True, len(path)  # the steps before it landed on its back
             if info["success"][0]:
                 reached = True
             if terminated or truncated:
@@ -62,7 +64,8 @@ def run_episodes(benchmark: str, episodes: int, noise: float, controller: AntCon
         starts.append(float(d0))
         # the evaluation's own formula, on the maze distances of the whole path at once
         progress.append(float(progress_from_distances(d0, layout.geodesic_distance(np.array(path[1:]), goal), reached)))
-        speeds.append(np.median(np.linalg.norm(np.diff(np.array(path), axis=0), axis=-1)) / env.unwrapped.ant_env.dt)
+        steps_walked = np.diff(np.array(path[:walked]), axis=0)  # while the ant was on its feet
+        speeds.append(np.median(np.linalg.norm(steps_walked, axis=-1)) / env.unwrapped.ant_env.dt)
     env.close()
     return {
         "benchmark": benchmark,
@@ -91,7 +94,7 @@ def main(argv=None) -> list[dict]:
     ]
     print(
         "| benchmark | action noise | horizon | start-goal distance (m) | success | progress "
-        "| median speed (m/s) | failed, on its back |"
+        "| median walking speed (m/s) | failed, on its back |"
     )
     print("| --- | --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:

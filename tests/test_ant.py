@@ -186,5 +186,5 @@ def test_committed_controller_walks_to_targets():
     m = evaluate_controller(controller.act, episodes=5, max_steps=200)
     rng = np.random.default_rng(0)
     random = evaluate_controller(lambda o, t: rng.uniform(-1, 1, 8), episodes=5, max_steps=200)
-    # the committed controller (140k env steps) closes 0.36 m/s over 30 targets, random actions 0.04
-    assert m["speed_mps"] > 0.15 and m["speed_mps"] > random["speed_mps"] + 0.1, (m, random)
+    # the committed controller (260k env steps) closes 0.89 m/s over 30 targets, random actions 0.11
+    assert m["speed_mps"] > 0.5 and m["speed_mps"] > random["speed_mps"] + 0.3, (m, random)

@@ -170,5 +170,5 @@ def test_the_data_behaviour_on_the_evaluation_task():
     row = antmaze_ceiling.run_episodes("antmaze_umaze", 1, 0.0, AntController.load())
     assert row["horizon"] == 700 and row["start_goal_distance"] == pytest.approx(24.0, abs=2.0)
     assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0 and 0.0 <= row["flipped"] <= 1.0
-    # the committed controller got 0.48 of the way over 10 episodes (BENCHMARKS.md): it walks the corridor
-    assert row["progress"] > 0.1 and row["median_speed"] > 0.05, row
+    # the committed controller got 0.74 of the way over 10 episodes (BENCHMARKS.md): it walks the corridor
+    assert row["progress"] > 0.3 and row["median_speed"] > 0.3, row
