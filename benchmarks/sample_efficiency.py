@@ -94,6 +94,8 @@ def sweep_command(args) -> list[str]:
         cmd.append(f"pretrain_seed={args.pretrain_seed}")
     if args.tag:
         cmd.append(f"tag={args.tag}")
+    # the runs go under --root, where status and aggregate look (train.yaml's train_dir, rooted there)
+    cmd.append(f"train_dir={args.root}/${{benchmark.name}}__${{algo.name}}${{tag}}__${{preset.name}}__seed${{seed}}")
     launcher = "joblib" if args.jobs > 1 and args.launcher == "basic" else args.launcher
     if launcher != "basic":
         cmd.append(f"hydra/launcher={launcher}")
@@ -112,16 +114,33 @@ def sweep_env(args) -> dict[str, str]:
     return env
 
 
+def dataset_id(args) -> str:
+    """The prior dataset id these runs use: the train config's, with the sweep's overrides.
+
+    Runs on another id (an older dataset version, e.g. AntMaze v0) are not this sweep's: they are
+    not restored, counted or aggregated.
+    """
+    from hydra import compose, initialize_config_dir
+
+    conf = Path(__file__).resolve().parents[1] / "recipes" / "conf"
+    keep = [o for o in args.overrides if o.split("=")[0].lstrip("+~").startswith(("dataset.", "benchmark."))]
+    with initialize_config_dir(str(conf), version_base="1.3"):
+        cfg = compose("train", overrides=[f"benchmark={args.benchmark}", f"preset={args.preset}", *keep])
+    return str(cfg.dataset.id)
+
+
+def _runs(args, root: Path, **kw):
+    """``load_runs`` of this sweep: benchmark, preset and dataset (and ``kw``: algos, seeds, ...)."""
+    return load_runs(root, benchmark=args.benchmark, preset=args.preset, dataset=args.dataset, **kw)
+
+
 def labels(args) -> list[str]:
     """The run labels: algo names, with ``--tag`` appended (``egrpo_k25``)."""
     return [a + (args.tag or "") for a in args.algos]
 
 
 def status(args) -> dict[str, list[tuple[str, int]]]:
-    runs = {
-        (r.algo, r.seed): r
-        for r in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, complete_only=False)
-    }
+    runs = {(r.algo, r.seed): r for r in _runs(args, args.root, complete_only=False)}
     out: dict[str, list[tuple[str, int]]] = {"complete": [], "partial": [], "missing": []}
     for seed in args.seeds:
         for algo in labels(args):
@@ -143,7 +162,7 @@ def _copy_run(src: Path, dest: Path) -> Path:
 def archive(args) -> list[Path]:
     """Copy the finished runs' light files from ``--root`` to ``--archive`` (overwriting older copies)."""
     copied = []
-    for run in load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds):
+    for run in _runs(args, args.root, algos=labels(args), seeds=args.seeds):
         copied.append(_copy_run(run.path, args.archive / run.path.name))
     print(f"archived {len(copied)} finished runs to {args.archive}")
     return copied
@@ -154,9 +173,7 @@ def restore(args) -> list[Path]:
     if not args.archive.is_dir():
         return []
     restored = []
-    for run in load_runs(
-        args.archive, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds
-    ):
+    for run in _runs(args, args.archive, algos=labels(args), seeds=args.seeds):
         dest = args.root / run.path.name
         if dest.exists():
             continue
@@ -167,9 +184,11 @@ def restore(args) -> list[Path]:
 
 
 def aggregate(args) -> tuple[list[dict], list[dict]]:
-    runs = load_runs(args.root, benchmark=args.benchmark, preset=args.preset, algos=labels(args), seeds=args.seeds)
+    runs = _runs(args, args.root, algos=labels(args), seeds=args.seeds)
     if not runs:
-        raise SystemExit(f"no finished runs of {args.benchmark} ({args.preset}) under {args.root}")
+        raise SystemExit(
+            f"no finished runs of {args.benchmark} ({args.preset}) on dataset {args.dataset} under {args.root}"
+        )
     order = {a: i for i, a in enumerate(labels(args))}
     runs.sort(key=lambda r: (order.get(r.algo, len(order)), r.seed))
     curves = aggregate_curves(runs, reps=args.reps)
@@ -251,6 +270,7 @@ def main(argv=None):
     overrides = argv[argv.index("--") + 1 :] if "--" in argv else []
     args = p.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
     args.overrides = overrides
+    args.dataset = dataset_id(args)
     if args.command == "archive":
         archive(args)
         return

@@ -101,10 +101,12 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
 def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     args = sample_efficiency.main.__globals__["argparse"].Namespace(
         benchmark="pointmaze_medium", preset="cpu", seeds=[0, 1], algos=["egrpo", "sac"],
-        pretrain_seed=0, launcher="basic", jobs=1, tag="_k25", overrides=["subgoal.interval=25"],
+        pretrain_seed=0, launcher="basic", jobs=1, tag="_k25", overrides=["subgoal.interval=25"], root=Path("runs/x"),
     )  # fmt: skip
     cmd = sample_efficiency.sweep_command(args)
     assert cmd[1] == "-m" and cmd.index("seed=0,1") < cmd.index("algo=egrpo,sac")
+    # the runs go under --root, where status and aggregate look
+    assert "train_dir=runs/x/${benchmark.name}__${algo.name}${tag}__${preset.name}__seed${seed}" in cmd
     assert "pretrain_seed=0" in cmd and "tag=_k25" in cmd and cmd[-1] == "subgoal.interval=25"
     assert sample_efficiency.labels(args) == ["egrpo_k25", "sac_k25"]
     assert sample_efficiency.parse_seeds("0-2,5") == [0, 1, 2, 5]
@@ -140,6 +142,34 @@ def test_archive_keeps_finished_runs_and_restores_them_on_a_fresh_machine(sweep,
     assert not any((fresh / "pointmaze_medium__egrpo__cpu__seed0").iterdir())
 
 
+def test_runs_on_another_dataset_version_are_not_this_sweep_s(tmp_path, capsys):
+    """A run on an older dataset (AntMaze v0 after v1 came) is neither restored, counted nor aggregated."""
+    root, archive = tmp_path / "root", tmp_path / "archive"
+    write_fake_run(root, "egrpo", 0, [0.0, 0.5, 1.0])
+    write_fake_run(root, "egrpo", 1, [0.0, 0.5, 1.0], dataset="egrpo/pointmaze/medium-diverse-cpu-v9")
+    write_fake_run(archive, "egrpo", 2, [0.0, 0.5, 1.0], dataset="egrpo/pointmaze/medium-diverse-cpu-v9")
+    assert (
+        sample_efficiency.dataset_id(
+            sample_efficiency.main.__globals__["argparse"].Namespace(
+                benchmark="antmaze_umaze", preset="cpu", overrides=["benchmark.dataset_version=7"]
+            )
+        )
+        == "egrpo/antmaze/umaze-diverse-cpu-v7"
+    )
+    flags = ["--root", str(root), "--archive", str(archive), "--seeds", "0-2", "--algos", "egrpo"]
+    sample_efficiency.main(["status", *flags])
+    printed = capsys.readouterr().out
+    assert (
+        "restored" not in printed
+        and "complete    1  egrpo/0" in printed
+        and "missing     2  egrpo/1 egrpo/2" in printed
+    )
+    assert [r.dataset for r in load_runs(root)] == [
+        "egrpo/pointmaze/medium-diverse-cpu-v0",
+        "egrpo/pointmaze/medium-diverse-cpu-v9",
+    ]
+
+
 def test_the_archive_is_committed_not_ignored():
     """The archive only helps if git keeps it (a ``runs/`` ignore rule once swallowed it)."""
     repo = Path(sample_efficiency.__file__).resolve().parents[1]
@@ -155,7 +185,7 @@ def test_the_archive_is_committed_not_ignored():
 def test_jobs_use_the_joblib_launcher_with_the_cores_split(monkeypatch):
     args = sample_efficiency.main.__globals__["argparse"].Namespace(
         benchmark="pointmaze_medium", preset="cpu", seeds=[0], algos=["sac"], pretrain_seed=None,
-        launcher="basic", jobs=2, tag="", overrides=[],
+        launcher="basic", jobs=2, tag="", overrides=[], root=Path("runs/train"),
     )  # fmt: skip
     cmd = sample_efficiency.sweep_command(args)
     assert "hydra/launcher=joblib" in cmd and "hydra.launcher.n_jobs=2" in cmd

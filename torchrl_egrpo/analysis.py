@@ -104,6 +104,7 @@ class Run:
     progress: list[float] = field(default_factory=list)
     target_steps: int = 0
     complete: bool = False
+    dataset: str | None = None  # the prior dataset's id (a new dataset version makes older runs stale)
 
     def value_at(self, step: float, metric: str = "success") -> float:
         """``metric`` (``success`` or ``progress``) of the last evaluation at or before ``step``
@@ -129,6 +130,7 @@ def read_run(path: str | Path) -> Run:
     cfg = OmegaConf.load(path / "config.yaml")
     label = str(cfg.algo.name) + str(cfg.get("tag", "") or "")  # e.g. egrpo_k25 for a tagged variant
     run = Run(path, str(cfg.benchmark.name), label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
+    run.dataset = str(cfg.dataset.id) if OmegaConf.select(cfg, "dataset.id") is not None else None
     if (path / "metrics.csv").exists():
         with open(path / "metrics.csv") as f:
             for row in csv.DictReader(f):
@@ -150,8 +152,10 @@ def load_runs(
     algos: Iterable[str] | None = None,
     seeds: Iterable[int] | None = None,
     complete_only: bool = True,
+    dataset: str | None = None,
 ) -> list[Run]:
-    """Runs under ``root`` (``<benchmark>__<algo>__<preset>__seed<s>`` directories), filtered."""
+    """Runs under ``root`` (``<benchmark>__<algo>__<preset>__seed<s>`` directories), filtered
+    (``dataset``: only runs on that prior dataset id)."""
     runs = []
     algos = set(algos) if algos is not None else None
     seeds = set(int(s) for s in seeds) if seeds is not None else None
@@ -167,6 +171,8 @@ def load_runs(
         if (algos is not None and run.algo not in algos) or (seeds is not None and run.seed not in seeds):
             continue
         if complete_only and not run.complete:
+            continue
+        if dataset is not None and run.dataset != dataset:
             continue
         runs.append(run)
     return runs
