@@ -130,7 +130,7 @@ def read_run(path: str | Path) -> Run:
     cfg = OmegaConf.load(path / "config.yaml")
     label = str(cfg.algo.name) + str(cfg.get("tag", "") or "")  # e.g. egrpo_k25 for a tagged variant
     run = Run(path, str(cfg.benchmark.name), label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
-    run.dataset = str(cfg.dataset.id) if OmegaConf.select(cfg, "dataset.id") is not None else None
+    run.dataset = OmegaConf.select(cfg, "dataset.id")
     if (path / "metrics.csv").exists():
         with open(path / "metrics.csv") as f:
             for row in csv.DictReader(f):

@@ -94,12 +94,12 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
         unit="step",
         disable=not cfg.show_progress,
     )
-    total, ep, flip_ends = cfg.num_episodes * L, 0, 0
-    while sum(len(e.actions) for e in episodes) < total:
+    total, steps, ep, flip_ends = cfg.num_episodes * L, 0, 0, 0
+    while steps < total:
         obs, info, goal = goals.reset(env, cfg.seed if ep == 0 else None)
         planner.reset()
         noise = rng.normal(0.0, cfg.action_noise, size=(L, env.action_space.shape[0]))
-        length = min(L, total - sum(len(e.actions) for e in episodes))
+        length = min(L, total - steps)
         ob = np.empty((L + 1, obs["observation"].shape[-1]))
         ag, dg = np.empty((L + 1, 2)), np.empty((L + 1, 2))
         act = np.empty((L, env.action_space.shape[0]), dtype=np.float32)
@@ -137,9 +137,8 @@ def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
         observations = {"observation": ob, "achieved_goal": ag, "desired_goal": dg}
         observations = {k: v[: length + 1] for k, v in observations.items()}
         episodes.append(truncated_episode(ep, observations, act[:length], rew[:length], success[: length + 1]))
-        ep += 1
+        ep, steps = ep + 1, steps + length
     bar.close()
-    steps = sum(len(e.actions) for e in episodes)
     stats = {
         "goals_reached": int(sum(reached_per_episode)),
         "episodes": len(episodes),
