@@ -389,6 +389,8 @@ def run_identity(config: dict) -> dict:
     }
     if algo.get("prior") != "none":
         ident["dataset"] = config.get("dataset")
+    elif isinstance(ident["benchmark"], dict):  # how the benchmark's dataset is generated (e.g. AntMaze's end_on_flip)
+        ident["benchmark"] = {k: v for k, v in ident["benchmark"].items() if k != "generator"}
     if algo.get("prior") == "observations":
         pretrain = config.get("pretrain") or {}
         ident["offline"] = {

@@ -90,13 +90,15 @@ def write_fake_run(
     train=None,
     progress=None,
     dataset="egrpo/pointmaze/medium-diverse-cpu-v0",
+    prior=None,
 ):
     """A run directory as egrpo-train writes it (config.yaml, metrics.csv, summary.json when complete)."""
     d = root / f"pointmaze_medium__{algo}{tag}__cpu__seed{seed}"
     d.mkdir(parents=True)
     (d / "config.yaml").write_text(
         f"seed: {seed}\ntag: '{tag}'\nbenchmark:\n  name: pointmaze_medium\nalgo:\n  name: {algo}\n"
-        f"online:\n  env_steps: {steps[-1]}\ndataset:\n  id: {dataset}\n"
+        + (f"  prior: {prior}\n" if prior is not None else "")
+        + f"online:\n  env_steps: {steps[-1]}\ndataset:\n  id: {dataset}\n"
     )
     if train is None:
         rows = ["env_steps,updates,success_rate"] + [f"{s},{s},{v}" for s, v in zip(steps, curve)]

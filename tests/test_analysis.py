@@ -170,6 +170,22 @@ def test_runs_on_another_dataset_version_are_not_this_sweep_s(tmp_path, capsys):
     ]
 
 
+def test_runs_without_prior_data_hold_for_every_dataset_version(tmp_path, capsys):
+    """SAC+HER reads no dataset (algo.prior: none): its runs from before a new dataset version are
+    restored and counted, while the prior-data algo's stale runs are not."""
+    root, archive = tmp_path / "root", tmp_path / "archive"
+    old = "egrpo/pointmaze/medium-diverse-cpu-v9"
+    write_fake_run(archive, "sac_her", 0, [0.0, 0.1, 0.2], dataset=old, prior="none")
+    write_fake_run(archive, "egrpo", 0, [0.0, 0.5, 1.0], dataset=old, prior="observations")
+    flags = ["--root", str(root), "--archive", str(archive), "--seeds", "0", "--algos", "egrpo,sac_her"]
+    sample_efficiency.main(["status", *flags])
+    printed = capsys.readouterr().out
+    assert "restored 1 finished runs" in printed and "complete    1  sac_her/0" in printed
+    assert "missing     1  egrpo/0" in printed
+    assert [(r.algo, r.dataset) for r in load_runs(root)] == [("sac_her", None)]
+    assert load_runs(archive, dataset="egrpo/pointmaze/medium-diverse-cpu-v0")[0].algo == "sac_her"
+
+
 def test_the_archive_is_committed_not_ignored():
     """The archive only helps if git keeps it (a ``runs/`` ignore rule once swallowed it)."""
     repo = Path(sample_efficiency.__file__).resolve().parents[1]

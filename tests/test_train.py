@@ -189,6 +189,12 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
         _changed(sac, _config("algo=sac", "dataset.variant=play", "pretrain.updates=7", "subgoal.num_samples=2")) == []
     )
     assert _changed(sac, _config("algo=sac_her")) == ["algo", "hindsight"]
+    # nor on how the benchmark's dataset is generated (AntMaze's end_on_flip came with its v1 data)
+    ant_sac_her, ant_egrpo = (_config("benchmark=antmaze_umaze", f"algo={a}") for a in ("sac_her", "egrpo"))
+    for stored in (ant_sac_her, ant_egrpo):
+        stored["benchmark"]["generator"].pop("end_on_flip")
+    assert _changed(ant_sac_her, _config("benchmark=antmaze_umaze", "algo=sac_her")) == []
+    assert _changed(ant_egrpo, _config("benchmark=antmaze_umaze", "algo=egrpo")) == ["benchmark"]
     # runs written before the baselines stored algo = {name: egrpo}: the same run as algo=egrpo
     legacy = {**egrpo, "algo": {"name": "egrpo"}}
     legacy.pop("pretrain_seed")

@@ -104,7 +104,9 @@ class Run:
     progress: list[float] = field(default_factory=list)
     target_steps: int = 0
     complete: bool = False
-    dataset: str | None = None  # the prior dataset's id (a new dataset version makes older runs stale)
+    # the prior dataset's id (a new dataset version makes older runs stale); None for an algo
+    # without prior data (algo.prior: none, e.g. SAC+HER), whose runs hold for every version
+    dataset: str | None = None
 
     def value_at(self, step: float, metric: str = "success") -> float:
         """``metric`` (``success`` or ``progress``) of the last evaluation at or before ``step``
@@ -130,7 +132,8 @@ def read_run(path: str | Path) -> Run:
     cfg = OmegaConf.load(path / "config.yaml")
     label = str(cfg.algo.name) + str(cfg.get("tag", "") or "")  # e.g. egrpo_k25 for a tagged variant
     run = Run(path, str(cfg.benchmark.name), label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
-    run.dataset = OmegaConf.select(cfg, "dataset.id")
+    if OmegaConf.select(cfg, "algo.prior") != "none":  # as train.run_identity: only a prior's runs depend on it
+        run.dataset = OmegaConf.select(cfg, "dataset.id")
     if (path / "metrics.csv").exists():
         with open(path / "metrics.csv") as f:
             for row in csv.DictReader(f):
@@ -155,7 +158,7 @@ def load_runs(
     dataset: str | None = None,
 ) -> list[Run]:
     """Runs under ``root`` (``<benchmark>__<algo>__<preset>__seed<s>`` directories), filtered
-    (``dataset``: only runs on that prior dataset id)."""
+    (``dataset``: only runs on that prior dataset id, and runs that use no prior data)."""
     runs = []
     algos = set(algos) if algos is not None else None
     seeds = set(int(s) for s in seeds) if seeds is not None else None
@@ -172,7 +175,7 @@ def load_runs(
             continue
         if complete_only and not run.complete:
             continue
-        if dataset is not None and run.dataset != dataset:
+        if dataset is not None and run.dataset not in (None, dataset):
             continue
         runs.append(run)
     return runs
