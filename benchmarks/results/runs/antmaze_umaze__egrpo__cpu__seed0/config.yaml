@@ -3,6 +3,7 @@ benchmark:
   family: antmaze
   maze: umaze
   dataset_name: umaze-diverse
+  dataset_version: 1
   maze_map: null
   env_id: AntMaze_UMaze-v5
   episode_length: 1000
@@ -15,6 +16,7 @@ benchmark:
     action_noise: 0.2
     waypoint_jitter: 0.2
     controller: null
+    end_on_flip: true
   cpu_pretrain_updates: 5000
   cpu_online_env_steps: 100000
 preset:
@@ -48,7 +50,7 @@ seed: 0
 dataset:
   variant: diverse
   num_steps: 200000
-  id: egrpo/antmaze/umaze-diverse-cpu-v0
+  id: egrpo/antmaze/umaze-diverse-cpu-v1
   overwrite: false
   corruption:
     fraction: null
@@ -110,7 +112,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /work/main/runs/train/antmaze_umaze__egrpo__cpu__seed0
+train_dir: /work/main/runs/train_v1/antmaze_umaze__egrpo__cpu__seed0
 tag: ''
 pretrain_seed: 0
 online:
