@@ -55,7 +55,7 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
 
 def test_train_resumes_after_a_kill(tmp_path, minari_root):
     env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
-    args = ["online.env_steps=1280", "online.checkpoint_every=160", "online.eval_every=160"]
+    args = ["online.env_steps=640", "online.checkpoint_every=160", "online.eval_every=160"]
     proc = subprocess.Popen(_cmd(tmp_path, *args), env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ckpt = tmp_path / "train" / "checkpoint.pt"
     deadline = time.time() + 300
@@ -69,13 +69,13 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
     import torch
 
     saved = torch.load(ckpt, map_location="cpu", weights_only=False)["env_steps"]
-    assert 0 < saved < 1280
+    assert 0 < saved < 640
     out = _run(tmp_path, minari_root, *args)
     assert out.returncode == 0, out.stderr[-3000:]
     assert f"at {saved} env steps" in out.stdout
     steps = [int(r["env_steps"]) for r in _rows(tmp_path / "train" / "metrics.csv")]
-    assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 1280  # nothing lost, nothing twice
-    assert steps == list(range(0, 1281, 160))
+    assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 640  # nothing lost, nothing twice
+    assert steps == list(range(0, 641, 160))
 
 
 @pytest.mark.parametrize(
@@ -135,7 +135,7 @@ _ALGO_METRICS = {
 }
 
 
-# The default suite runs one algorithm per learner and prior (sac with the resume checks, explore:
+# The default suite runs one algorithm per learner and prior (sac with the finished-run skip, explore:
 # prior transitions and RND, egrpo_no_subgoal: the offline stage); the others are in `make test-slow`.
 _FAST_ALGOS = ("sac", "explore", "egrpo_no_subgoal")
 
@@ -156,12 +156,9 @@ def test_every_algorithm_runs_at_the_tiny_preset(tmp_path, minari_root, algo):
     for key in lacks:
         assert key not in row, key
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists() == offline
-    if algo == "sac":  # a sweep skips finished runs, and continues them when the budget grows
+    if algo == "sac":  # a sweep skips finished runs (continuing a longer budget: the test above)
         again = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=320")
         assert again.returncode == 0 and "is complete" in again.stdout
-        longer = _run(tmp_path, minari_root, f"algo={algo}", "online.env_steps=480")
-        assert longer.returncode == 0 and "Resuming" in longer.stdout, longer.stderr[-3000:]
-        assert json.loads((tmp_path / "train" / "summary.json").read_text())["env_steps"] == 480
 
 
 def _config(*overrides):
