@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import io
 import json
+import logging
 import os
+import subprocess
+import sys
 import tempfile
 from pathlib import Path
 
@@ -132,3 +138,30 @@ def low_level_batch(n: int = 64, seed: int = 0) -> TensorDict:
         },
         batch_size=[n],
     )
+
+
+def run_app(module: str, *args: str) -> subprocess.CompletedProcess:
+    """``python -m <module> <args>`` for one of our Hydra entry points, run in this process.
+
+    The same path as the command line (Hydra parses ``args``, reports an error on stderr and
+    exits 1), without a new interpreter: a subprocess spends about 8 s of CPU importing torch,
+    TorchRL and MuJoCo before it starts, and the suite runs dozens. Tests that need a real
+    process (a kill, the README's commands, a multirun) still start one.
+    """
+    main = importlib.import_module(module).main
+    out, err = io.StringIO(), io.StringIO()
+    argv, threads = sys.argv, torch.get_num_threads()
+    root = logging.getLogger()
+    handlers, level = list(root.handlers), root.level
+    sys.argv, code = [module, *args], 0
+    try:
+        with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+            main()
+    except SystemExit as exit_:
+        code = exit_.code if isinstance(exit_.code, int) else int(exit_.code is not None)
+    finally:  # what a run sets for its process: argv, torch's threads, Hydra's logging
+        sys.argv = argv
+        torch.set_num_threads(threads)
+        root.handlers[:] = handlers
+        root.setLevel(level)
+    return subprocess.CompletedProcess([module, *args], code, out.getvalue(), err.getvalue())

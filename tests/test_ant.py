@@ -2,13 +2,11 @@
 
 import csv
 import json
-import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import torch
+from conftest import run_app
 
 from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController, evaluate_controller
 from torchrl_egrpo.envs.ant import (
@@ -75,12 +73,11 @@ def test_target_is_given_in_the_heading_frame(yaw):
 
 
 def _train(run_dir, steps, *extra):
-    cmd = [
-        sys.executable, "-m", "egrpo_recipes.ant_controller", f"run_dir={run_dir}", f"env_steps={steps}",
+    return run_app(
+        "egrpo_recipes.ant_controller", f"run_dir={run_dir}", f"env_steps={steps}",
         "warmup_frames=100", "frames_per_batch=50", "eval_every=100", "eval_episodes=1", "eval_max_steps=20",
         "batch_size=32", "low_level.hidden=32", "progress=false", *extra,
-    ]  # fmt: skip
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=dict(os.environ))
+    )  # fmt: skip
 
 
 def test_recipe_trains_resumes_and_exports(tmp_path):

@@ -3,12 +3,12 @@
 import hashlib
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
 import pytest
 import torch
+from conftest import run_app
 from torchrl.data import Bounded
 from torchrl.envs.utils import check_env_specs
 
@@ -137,14 +137,13 @@ def test_committed_controller_covers_the_umaze():
 
 
 def _run(tmp_path, minari_root, controller, algo):
-    cmd = [
-        sys.executable, "-m", "egrpo_recipes.train", "benchmark=antmaze_umaze", f"algo={algo}", "preset=tiny",
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
+    return run_app(
+        "egrpo_recipes.train", "benchmark=antmaze_umaze", f"algo={algo}", "preset=tiny",
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
         "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=40",
         f"benchmark.generator.controller={controller}", "benchmark.episode_length=300",
-    ]  # fmt: skip
-    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    )  # fmt: skip
 
 
 # SAC+HER's AntMaze run is in `make test-slow`: the same online loop runs for SAC+HER on Sawyer

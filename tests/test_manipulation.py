@@ -2,12 +2,11 @@
 
 import json
 import os
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 import torch
+from conftest import run_app
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_egrpo.data.manipulation import (
@@ -158,13 +157,12 @@ def test_an_evaluation_covers_the_same_tasks_every_time(copies):
 
 
 def _run(tmp_path, minari_root, benchmark, algo):
-    cmd = [
-        sys.executable, "-m", "egrpo_recipes.train", f"benchmark={benchmark}", f"algo={algo}", "preset=tiny",
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
+    return run_app(
+        "egrpo_recipes.train", f"benchmark={benchmark}", f"algo={algo}", "preset=tiny",
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
         "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=null",
-    ]  # fmt: skip
-    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    )  # fmt: skip
 
 
 # Fetch's runs are in `make test-slow` (about 50 s each); the default suite runs Sawyer's

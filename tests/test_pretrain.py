@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from conftest import run_app
 
 from torchrl_egrpo.data.datasets import load_observations
 from torchrl_egrpo.diagnostics import subgoal_quality, value_spearman
@@ -126,6 +127,11 @@ def test_pretrain_app_resumes_after_a_kill(tmp_path, minari_root):
     )
 
 
+def _pretrain_here(*args):
+    """The same command line in this process (conftest.run_app); the kill test above needs a real one."""
+    return run_app("egrpo_recipes.pretrain", "preset=tiny", "progress=false", *args)
+
+
 @pytest.mark.parametrize(
     "args, message",
     [
@@ -138,18 +144,16 @@ def test_pretrain_app_resumes_after_a_kill(tmp_path, minari_root):
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
-    out, err = _pretrain([f"run_dir={tmp_path}", *args], minari_root).communicate(timeout=120)
-    assert message in err + out
+    out = _pretrain_here(f"run_dir={tmp_path}", *args)
+    assert out.returncode == 1 and message in out.stderr + out.stdout
 
 
 def test_resume_refuses_a_different_run(tmp_path, minari_root):
     args = [f"run_dir={tmp_path}", "pretrain.updates=20", "pretrain.diagnose=false"]
-    out, err = _pretrain(args, minari_root).communicate(timeout=120)
-    assert (tmp_path / "checkpoint.pt").exists(), err
-    out, err = _pretrain([*args, "value.expectile=0.9"], minari_root).communicate(timeout=120)
-    assert "holds a run with a different value" in err
+    out = _pretrain_here(*args)
+    assert out.returncode == 0 and (tmp_path / "checkpoint.pt").exists(), out.stderr
+    out = _pretrain_here(*args, "value.expectile=0.9")
+    assert out.returncode == 1 and "holds a run with a different value" in out.stderr
     # growing the number of updates continues the same run
-    out, err = _pretrain([*args[:1], "pretrain.updates=30", "pretrain.diagnose=false"], minari_root).communicate(
-        timeout=120
-    )
-    assert "Resuming" in out and torch.load(tmp_path / "checkpoint.pt", weights_only=False)["step"] == 30
+    out = _pretrain_here(*args[:1], "pretrain.updates=30", "pretrain.diagnose=false")
+    assert "Resuming" in out.stdout and torch.load(tmp_path / "checkpoint.pt", weights_only=False)["step"] == 30

@@ -1,18 +1,16 @@
-"""egrpo-data end to end, in a subprocess, as a user runs it."""
+"""egrpo-data end to end, through its command line (in this process: conftest.run_app)."""
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+from conftest import run_app
 
 
 def _run(args, tmp_path, minari_root):
-    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
-    cmd = [sys.executable, "-m", "egrpo_recipes.data", *args, f"hydra.run.dir={tmp_path}", "progress=false"]
-    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
+    return run_app("egrpo_recipes.data", *args, f"hydra.run.dir={tmp_path}", "progress=false")
 
 
 def test_generate_then_reuse(tmp_path, minari_root):

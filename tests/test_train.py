@@ -1,4 +1,5 @@
-"""egrpo-train end to end at the tiny preset, in a subprocess, as a user runs it."""
+"""egrpo-train end to end at the tiny preset, through its command line (in this process: conftest.run_app,
+except where a real process is the point: a kill, the exit status, a multirun)."""
 
 import csv
 import json
@@ -10,6 +11,7 @@ import sys
 import time
 
 import pytest
+from conftest import run_app
 
 
 def _cmd(tmp_path, *args):
@@ -20,8 +22,8 @@ def _cmd(tmp_path, *args):
 
 
 def _run(tmp_path, minari_root, *args):
-    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
-    return subprocess.run(_cmd(tmp_path, *args), capture_output=True, text=True, env=env, timeout=600)
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
+    return run_app("egrpo_recipes.train", *_cmd(tmp_path, *args)[3:])
 
 
 def _rows(path):
@@ -110,7 +112,8 @@ def test_bad_config_gets_a_clear_error(tmp_path, minari_root, monkeypatch, args,
 
 
 def test_bad_config_error_reaches_the_command_line(tmp_path, minari_root):
-    out = _run(tmp_path, minari_root, "algo=sac", "algo.goal=subgoal")
+    env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
+    out = subprocess.run(_cmd(tmp_path, "algo=sac", "algo.goal=subgoal"), capture_output=True, text=True, env=env)
     assert out.returncode != 0
     assert "need the offline stage: algo.prior=observations" in out.stderr + out.stdout
 
