@@ -14,16 +14,21 @@ import pytest
 from conftest import run_app
 
 
-def _cmd(tmp_path, *args):
+def _args(tmp_path, *args):
     return [
-        sys.executable, "-m", "egrpo_recipes.train", "benchmark=pointmaze_umaze", "preset=tiny",
+        "benchmark=pointmaze_umaze", "preset=tiny",
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / 'train'}", "progress=false", *args,
     ]  # fmt: skip
 
 
+def _cmd(tmp_path, *args):
+    """The command line, for the tests that need a real process."""
+    return [sys.executable, "-m", "egrpo_recipes.train", *_args(tmp_path, *args)]
+
+
 def _run(tmp_path, minari_root, *args):
     assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
-    return run_app("egrpo_recipes.train", *_cmd(tmp_path, *args)[3:])
+    return run_app("egrpo_recipes.train", *_args(tmp_path, *args))
 
 
 def _rows(path):
