@@ -28,6 +28,7 @@ from torchrl_egrpo.data.corruptions import apply_corruptions
 from torchrl_egrpo.data.datasets import dataset_exists, dataset_lock, load_transitions
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig
 from torchrl_egrpo.diagnostics import (
+    format_by_distance,
     goal_space_diagnostics,
     maze_observation_fn,
     plot_offline_diagnostics,
@@ -186,6 +187,8 @@ def run(cfg: DictConfig) -> dict:
             f"Diagnostics ({run_dir}): value Spearman {result['value_spearman']:.3f}, "
             f"subgoals closer to the goal {result['subgoal_closer']:.1%}{free}"
         )
+        if result.get("subgoal_closer_by_distance"):
+            print(f"Subgoals closer, by maze distance (m): {format_by_distance(result['subgoal_closer_by_distance'])}")
     return result
 
 

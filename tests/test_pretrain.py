@@ -13,7 +13,7 @@ import torch
 from conftest import run_app
 
 from torchrl_egrpo.data.datasets import load_observations
-from torchrl_egrpo.diagnostics import subgoal_quality, value_spearman
+from torchrl_egrpo.diagnostics import format_by_distance, subgoal_quality, value_image, value_spearman
 from torchrl_egrpo.envs.mazes import MazeLayout
 from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
 
@@ -79,6 +79,22 @@ def test_diagnostics_on_oracles():
 
     q = subgoal_quality(NextCell(), layout, n_pairs=500)
     assert q["subgoal_free"] == 1.0 and q["subgoal_closer"] > 0.9
+    bins = q["subgoal_closer_by_distance"]
+    assert sum(b["n"] for b in bins) == 500 and all(b["closer"] > 0.85 for b in bins)
+    assert bins[0]["from"] == 0 and [b["from"] for b in bins[1:]] == [b["to"] for b in bins[:-1]]
+    assert format_by_distance(bins).startswith(f"0-{bins[0]['to']:g}: ")
+
+    class AwayWhenFar(NextCell):
+        """The next cell for goals within 4 cells, the goal's opposite direction beyond."""
+
+        def sample(self, obs, goal, ag=None, **kw):
+            near = super().sample(obs, goal).squeeze(-2)
+            far = torch.as_tensor(layout.geodesic_distance(obs[:, :2].numpy(), goal.numpy())) >= 4 * layout.scaling
+            away = obs[:, :2] - 0.3 * (goal - obs[:, :2])
+            return torch.where(far[:, None], away, near).unsqueeze(-2)
+
+    bins = subgoal_quality(AwayWhenFar(), layout, n_pairs=500)["subgoal_closer_by_distance"]
+    assert [b["closer"] > 0.85 for b in bins] == [b["to"] is not None and b["to"] <= 4 * layout.scaling for b in bins]
 
     class IntoWalls(NextCell):
         def sample(self, obs, goal, ag=None, **kw):
@@ -86,6 +102,29 @@ def test_diagnostics_on_oracles():
 
     q = subgoal_quality(IntoWalls(), layout, n_pairs=100)
     assert q["subgoal_free"] == 0.0 and q["subgoal_closer"] == 0.0
+
+
+def test_value_image_tiles_the_maze_with_walls_masked():
+    layout = MazeLayout.from_name("large")
+    goal = layout.cell_center(layout.free_cells[-1])
+
+    def oracle_value(td):
+        return -torch.as_tensor(layout.geodesic_distance(td["observation"][:, :2].numpy(), td["goal"].numpy())).float()
+
+    res = 4
+    image, extent = value_image(oracle_value, layout, goal, res=res)
+    assert image.shape == (layout.n_rows * res, layout.n_cols * res)
+    walls = np.repeat(np.repeat(layout.walls, res, 0), res, 1)
+    assert np.isnan(image[walls]).all() and np.isfinite(image[~walls]).all()
+    # each cell's block holds V at points inside that cell, row 0 at the maze's top
+    r, c = layout.free_cells[0]
+    block = image[r * res : (r + 1) * res, c * res : (c + 1) * res]
+    centre = layout.cell_center((r, c))
+    expected = oracle_value({"observation": torch.tensor([centre]), "goal": torch.tensor([goal])})
+    assert block.mean() == pytest.approx(float(expected), abs=0.5 * layout.scaling)
+    x0, x1, y0, y1 = extent
+    assert (x1 - x0, y1 - y0) == (layout.n_cols * layout.scaling, layout.n_rows * layout.scaling)
+    assert np.nanmax(image) == pytest.approx(0.0, abs=0.5 * layout.scaling)  # the goal's own cell
 
 
 def _pretrain(args, minari_root, **popen):

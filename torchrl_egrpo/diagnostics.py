@@ -25,6 +25,8 @@ __all__ = [
     "random_free_positions",
     "value_spearman",
     "subgoal_quality",
+    "format_by_distance",
+    "value_image",
     "subgoal_chain",
     "plot_offline_diagnostics",
 ]
@@ -56,6 +58,9 @@ def random_free_positions(layout: MazeLayout, n: int, rng: np.random.Generator, 
     """Uniform free cells, uniform offsets within +-jitter (cell units) of their centres."""
     cells = rng.integers(layout.num_free_cells, size=n)
     return layout.centers[cells] + rng.uniform(-jitter, jitter, size=(n, 2)) * layout.scaling
+
+
+DISTANCE_BINS_CELLS = (0, 2, 4, 6, 8, 12)  # edges of subgoal_quality's distance bins, in maze cells
 
 
 def _pairs(layout: MazeLayout, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -105,7 +110,35 @@ def subgoal_quality(
     d_s = layout.geodesic_distance(s_xy, g_xy)
     if free.any():
         closer[free] = layout.geodesic_distance(sub[free], g_xy[free]) < d_s[free]
-    return {"subgoal_closer": float(closer.mean()), "subgoal_free": float(free.mean()), "n_pairs": n_pairs}
+    # by the pair's maze distance (in cells): a value flat beyond its horizon shows as far bins near 50%
+    by_distance = []
+    edges = [*DISTANCE_BINS_CELLS, np.inf]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        m = (d_s >= lo * layout.scaling) & (d_s < hi * layout.scaling)
+        if m.any():
+            by_distance.append(
+                {
+                    "from": lo * layout.scaling,
+                    "to": None if np.isinf(hi) else hi * layout.scaling,  # None: no upper edge (JSON has no inf)
+                    "n": int(m.sum()),
+                    "closer": float(closer[m].mean()),
+                }
+            )
+    return {
+        "subgoal_closer": float(closer.mean()),
+        "subgoal_free": float(free.mean()),
+        "n_pairs": n_pairs,
+        "subgoal_closer_by_distance": by_distance,
+    }
+
+
+def format_by_distance(by_distance: list[dict]) -> str:
+    """``subgoal_closer_by_distance`` as one line: ``0-8: 99%, 8-16: 97%, ..., 48+: 62%``."""
+    parts = []
+    for b in by_distance:
+        span = f"{b['from']:g}+" if b["to"] is None else f"{b['from']:g}-{b['to']:g}"
+        parts.append(f"{span}: {b['closer']:.0%}")
+    return ", ".join(parts)
 
 
 @torch.no_grad()
@@ -130,6 +163,34 @@ def subgoal_chain(
         if torch.linalg.vector_norm(xy - g) < reach:
             break
     return np.stack(chain)
+
+
+@torch.no_grad()
+def value_image(
+    value_fn,
+    layout: MazeLayout,
+    goal_xy: np.ndarray,
+    *,
+    res: int = 8,
+    observation_fn: Callable[[torch.Tensor], torch.Tensor] = pointmaze_observation,
+) -> tuple[np.ndarray, tuple[float, float, float, float]]:
+    """V(., goal) on ``res x res`` points per maze cell: an image (row 0 at the maze's top, NaN in walls)
+    and its ``imshow`` extent.
+
+    One image tiles the maze exactly; square scatter markers (sized in points) leave gaps or
+    overlap depending on the maze's size on the page.
+    """
+    rows, cols = layout.n_rows * res, layout.n_cols * res
+    half_w, half_h = layout.n_cols * layout.scaling / 2, layout.n_rows * layout.scaling / 2
+    xs = (np.arange(cols) + 0.5) / cols * 2 * half_w - half_w
+    ys = half_h - (np.arange(rows) + 0.5) / rows * 2 * half_h
+    points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    free = np.repeat(np.repeat(~layout.walls, res, 0), res, 1).reshape(-1)
+    p = torch.as_tensor(points[free], dtype=torch.float32)
+    g = torch.as_tensor(goal_xy, dtype=torch.float32).reshape(1, 2).expand(len(p), 2)
+    image = np.full(rows * cols, np.nan)
+    image[free] = value_fn(TensorDict({"observation": observation_fn(p), "goal": g}, [len(p)])).reshape(-1).numpy()
+    return image.reshape(rows, cols), (-half_w, half_w, -half_h, half_h)
 
 
 @torch.no_grad()
@@ -160,22 +221,8 @@ def plot_offline_diagnostics(
     ax.set_title(f"Spearman rho = {spearman['value_spearman']:.3f}")
     ax = axes[1]
     draw_maze(ax, layout)
-    res = 6
-    pts = np.array(
-        [
-            layout.cell_center(c) + np.array([dx, dy]) * layout.scaling
-            for c in layout.free_cells
-            for dx in (np.arange(res) + 0.5) / res - 0.5
-            for dy in (np.arange(res) + 0.5) / res - 0.5
-        ]
-    )
-    p = torch.as_tensor(pts, dtype=torch.float32)
-    v = value_fn(
-        TensorDict(
-            {"observation": observation_fn(p), "goal": torch.as_tensor(goal).float().expand(len(p), 2)}, [len(p)]
-        )
-    )
-    sc = ax.scatter(pts[:, 0], pts[:, 1], c=v.reshape(-1).numpy(), s=18 / res * 4, marker="s", cmap="viridis", lw=0)
+    image, extent = value_image(value_fn, layout, goal, observation_fn=observation_fn)
+    sc = ax.imshow(np.ma.masked_invalid(image), extent=extent, origin="upper", cmap="viridis", interpolation="nearest")
     fig.colorbar(sc, ax=ax, label="V(s, g_eval)")
     chain = subgoal_chain(policy, start, goal, observation_fn=observation_fn, reach=0.5 * layout.scaling)
     ax.plot(chain[:, 0], chain[:, 1], "-o", c="tab:red", ms=3, lw=1, label="subgoal chain")
