@@ -4,7 +4,8 @@
   (geodesic) distance over random free-space state/goal pairs. A good
   goal-conditioned value is monotone in the true distance-to-goal.
 * :func:`subgoal_quality` — how often pi_h's subgoal is geodesically closer to
-  g than s is, and how often it lies in free space (not inside a wall).
+  g than s is (overall and by the pair's maze distance), and how often it lies
+  in free space (not inside a wall).
 * :func:`subgoal_chain` and :func:`plot_offline_diagnostics` — the chain of
   subgoals from the evaluation start, over a heatmap of V(., g).
 """
@@ -110,7 +111,8 @@ def subgoal_quality(
     d_s = layout.geodesic_distance(s_xy, g_xy)
     if free.any():
         closer[free] = layout.geodesic_distance(sub[free], g_xy[free]) < d_s[free]
-    # by the pair's maze distance (in cells): a value flat beyond its horizon shows as far bins near 50%
+    # by the pair's maze distance (in cells): where V is flat (past its horizon) the AWR term has no
+    # direction to give, and the far bins fall to chance or below (subgoals into walls)
     by_distance = []
     edges = [*DISTANCE_BINS_CELLS, np.inf]
     for lo, hi in zip(edges[:-1], edges[1:]):
