@@ -83,6 +83,8 @@ _PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = (
 METRICS = "metrics.csv"
 # online settings that may change between sittings of one run (the budget grows; evaluation / checkpoint cadence)
 _ONLINE_FREE = ("env_steps", "eval_every", "checkpoint_every")
+# online keys added later whose null is the behaviour of runs written before them (not part of their identity)
+_ONLINE_NULL_IS_OLD = ("eval_max_episode_steps",)
 # Runs written before the baselines existed stored algo = {name: egrpo}: EGR-PO with these settings.
 _LEGACY_EGRPO = {"prior": "observations", "goal": "subgoal", "guidance": True, "learner": "sac", "rnd_coef": 0.0,
                  "rnd_input": "next_state", "prior_ratio": 0.0}  # fmt: skip
@@ -191,6 +193,13 @@ def _maze_map(cfg: DictConfig):
     return OmegaConf.to_container(maze_map) if maze_map is not None else None
 
 
+def episode_steps(cfg: DictConfig, evaluation: bool = False) -> int:
+    """Episode length: ``online.max_episode_steps`` for training, ``online.eval_max_episode_steps``
+    for evaluation (null: the training one); null for both: the benchmark env's own limit."""
+    steps = cfg.online.get("eval_max_episode_steps") if evaluation else None
+    return int(steps or cfg.online.max_episode_steps or default_episode_steps(cfg.benchmark.name))
+
+
 def make_env(
     cfg: DictConfig, stage: OfflineStage | None, num_envs: int, seed: int, guide: bool, evaluation: bool = False
 ) -> TransformedEnv:
@@ -211,7 +220,7 @@ def make_env(
         num_envs=num_envs,
         seed=seed,
         maze_map=_maze_map(cfg),
-        max_episode_steps=cfg.online.max_episode_steps,
+        max_episode_steps=episode_steps(cfg, evaluation),
         evaluation=evaluation,
     )
     return TransformedEnv(env, Compose(*transforms))
@@ -354,6 +363,9 @@ def _check_config(cfg: DictConfig) -> None:
     for key in ("num_envs", "frames_per_batch", "batch_size", "eval_every", "eval_episodes", "checkpoint_every"):
         if int(o[key]) < 1:
             raise ValueError(f"online.{key} must be >= 1, got {o[key]}")
+    for key in ("max_episode_steps", "eval_max_episode_steps"):
+        if o.get(key) is not None and int(o[key]) < 1:
+            raise ValueError(f"online.{key} must be >= 1 or null (the env's own limit), got {o[key]}")
     if int(o.frames_per_batch) % int(o.num_envs):
         raise ValueError(
             f"online.frames_per_batch ({o.frames_per_batch}) must be a multiple of num_envs ({o.num_envs})"
@@ -385,7 +397,11 @@ def run_identity(config: dict) -> dict:
         "benchmark": pretrain_recipe._identity(config, "benchmark"),
         "hindsight": config.get("hindsight"),
         "low_level": config.get("low_level"),
-        "online": {k: v for k, v in (config.get("online") or {}).items() if k not in _ONLINE_FREE},
+        "online": {
+            k: v
+            for k, v in (config.get("online") or {}).items()
+            if k not in _ONLINE_FREE and not (k in _ONLINE_NULL_IS_OLD and v is None)
+        },
     }
     if algo.get("prior") != "none":
         ident["dataset"] = config.get("dataset")
@@ -498,7 +514,7 @@ def run(cfg: DictConfig) -> dict:
     torch.manual_seed(seed)
     env = make_env(cfg, stage, int(cfg.online.num_envs), seed, guide=True)
     eval_env = make_env(cfg, stage, int(cfg.online.eval_episodes), seed + 10_000, guide=False, evaluation=True)
-    max_steps = int(cfg.online.max_episode_steps or default_episode_steps(cfg.benchmark.name))
+    max_steps = episode_steps(cfg, evaluation=True)
     prior_gen = torch.Generator().manual_seed(seed + 5)
     prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
     learner = make_learner(cfg, stage, env, layout, prior)
@@ -679,7 +695,7 @@ def load_run(train_dir: str | Path) -> SimpleNamespace:
         metrics=_read_metrics(train_dir / METRICS, int(state["env_steps"])),
         summary=json.loads(summary_path.read_text()) if summary_path.exists() else None,
         make_env=lambda num_envs=1, seed=0: make_env(cfg, stage, num_envs, seed, guide=False, evaluation=True),
-        max_episode_steps=int(cfg.online.max_episode_steps or default_episode_steps(cfg.benchmark.name)),
+        max_episode_steps=episode_steps(cfg, evaluation=True),
     )
 
 

@@ -92,6 +92,7 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["benchmark=pointmaze_spiral"], "pointmaze_spiral"),
         (["online.frames_per_batch=41"], "multiple of num_envs"),
         (["online.batch_size=0"], "online.batch_size must be >= 1"),
+        (["online.eval_max_episode_steps=0"], "online.eval_max_episode_steps must be >= 1 or null"),
         (["subgoal.interval=0"], "subgoal_interval must be >= 1"),
         (["algo=sac", "algo.goal=subgoal"], "need the offline stage: algo.prior=observations"),
         (["algo=explore", "algo.prior_ratio=0"], "algo.prior_ratio must be in (0, 1) with prior=transitions"),
@@ -204,6 +205,24 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
     legacy = {**egrpo, "algo": {"name": "egrpo"}}
     legacy.pop("pretrain_seed")
     assert _changed(legacy, egrpo) == []
+    # runs written before online.eval_max_episode_steps evaluated on the training length: its null
+    older = {**egrpo, "online": {k: v for k, v in egrpo["online"].items() if k != "eval_max_episode_steps"}}
+    assert _changed(older, egrpo) == []
+    assert _changed(older, _config("algo=egrpo", "online.eval_max_episode_steps=150")) == ["online"]
+
+
+def test_evaluation_episodes_may_be_longer_than_training_episodes():
+    from egrpo_recipes.train import episode_steps
+    from omegaconf import OmegaConf
+
+    tiny = OmegaConf.create(_config())  # the tiny preset trains on 100-step episodes
+    assert episode_steps(tiny) == episode_steps(tiny, evaluation=True) == 100
+    longer = OmegaConf.create(_config("online.eval_max_episode_steps=150"))
+    assert (episode_steps(longer), episode_steps(longer, evaluation=True)) == (100, 150)
+    own = OmegaConf.create(_config("benchmark=antmaze_ultra", "preset=cpu"))  # null: the env's own limit
+    assert episode_steps(own) == episode_steps(own, evaluation=True) == 2000
+    short = OmegaConf.create(_config("benchmark=antmaze_ultra", "preset=cpu", "online.max_episode_steps=1000"))
+    assert (episode_steps(short), episode_steps(short, evaluation=True)) == (1000, 1000)
 
 
 def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not_see_it():

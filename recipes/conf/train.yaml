@@ -21,6 +21,7 @@ online:
   batch_size: ${preset.online.batch_size}
   buffer_size: 1000000
   max_episode_steps: ${oc.select:preset.online.max_episode_steps,null}   # null: the env's own limit (umaze 300, medium 600, large 800)
+  eval_max_episode_steps: null  # evaluation episodes' length (null: max_episode_steps'); e.g. shorter training episodes on ultra
   eval_every: ${preset.online.eval_every}         # env steps
   eval_episodes: ${preset.online.eval_episodes}
   checkpoint_every: ${preset.online.checkpoint_every}
