@@ -120,7 +120,7 @@ def test_value_image_tiles_the_maze_with_walls_masked():
     r, c = layout.free_cells[0]
     block = image[r * res : (r + 1) * res, c * res : (c + 1) * res]
     centre = layout.cell_center((r, c))
-    expected = oracle_value({"observation": torch.tensor([centre]), "goal": torch.tensor([goal])})
+    expected = oracle_value({"observation": torch.tensor(centre)[None], "goal": torch.tensor(goal)[None]})
     assert block.mean() == pytest.approx(float(expected), abs=0.5 * layout.scaling)
     x0, x1, y0, y1 = extent
     assert (x1 - x0, y1 - y0) == (layout.n_cols * layout.scaling, layout.n_rows * layout.scaling)
