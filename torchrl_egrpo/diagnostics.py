@@ -187,7 +187,7 @@ def value_image(
     xs = (np.arange(cols) + 0.5) / cols * 2 * half_w - half_w
     ys = half_h - (np.arange(rows) + 0.5) / rows * 2 * half_h
     points = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    free = np.repeat(np.repeat(~layout.walls, res, 0), res, 1).reshape(-1)
+    free = layout.is_free(points)
     p = torch.as_tensor(points[free], dtype=torch.float32)
     g = torch.as_tensor(goal_xy, dtype=torch.float32).reshape(1, 2).expand(len(p), 2)
     image = np.full(rows * cols, np.nan)
@@ -224,7 +224,7 @@ def plot_offline_diagnostics(
     ax = axes[1]
     draw_maze(ax, layout)
     image, extent = value_image(value_fn, layout, goal, observation_fn=observation_fn)
-    sc = ax.imshow(np.ma.masked_invalid(image), extent=extent, origin="upper", cmap="viridis", interpolation="nearest")
+    sc = ax.imshow(image, extent=extent, origin="upper", cmap="viridis", interpolation="nearest")
     fig.colorbar(sc, ax=ax, label="V(s, g_eval)")
     chain = subgoal_chain(policy, start, goal, observation_fn=observation_fn, reach=0.5 * layout.scaling)
     ax.plot(chain[:, 0], chain[:, 1], "-o", c="tab:red", ms=3, lw=1, label="subgoal chain")
