@@ -80,6 +80,8 @@ _PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = (
     ("sac", "gcsl", "ris"),
     ("next_state", "state_action"),
 )
+# the goal Q_g is fitted and evaluated on: the behaviour subgoal (paper Eq. 8), or the relabelled goal (ablation)
+_GUIDE_GOALS = ("behavior", "relabelled")
 METRICS = "metrics.csv"
 # online settings that may change between sittings of one run (the budget grows; evaluation / checkpoint cadence)
 _ONLINE_FREE = ("env_steps", "eval_every", "checkpoint_every")
@@ -149,23 +151,34 @@ def _num_prior(cfg: DictConfig) -> int:
     return round(int(cfg.online.batch_size) * float(cfg.algo.prior_ratio))
 
 
-def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generator):
+def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generator, guide_goal: str = "behavior"):
     """``sample()``: a replay batch, or (ExPLORe) online rows plus ``n_prior`` prior rows.
 
     The prior rows get goals drawn from the online rows' task goals (``desired_goal``).
+    ``guide_goal="relabelled"`` (an ablation of the guiding critic's wiring) hands Q_g
+    the relabelled goal in place of the behaviour subgoal.
     """
     if prior is None:
-        return buffer.sample
+        sample = buffer.sample
+    else:
 
-    def sample() -> TensorDictBase:
-        online = buffer.sample()
-        tasks = online.get("desired_goal")
-        mixed = prior.sample(tasks[torch.randint(tasks.shape[0], (n_prior,), generator=generator)])
-        online = online.select(*mixed.keys(True, True), strict=False)
-        online.set("optimistic", torch.zeros((*online.shape, 1), dtype=torch.bool))
-        return torch.cat([online, mixed])
+        def sample() -> TensorDictBase:
+            online = buffer.sample()
+            tasks = online.get("desired_goal")
+            mixed = prior.sample(tasks[torch.randint(tasks.shape[0], (n_prior,), generator=generator)])
+            online = online.select(*mixed.keys(True, True), strict=False)
+            online.set("optimistic", torch.zeros((*online.shape, 1), dtype=torch.bool))
+            return torch.cat([online, mixed])
 
-    return sample
+    if guide_goal == "behavior":
+        return sample
+
+    def relabelled() -> TensorDictBase:
+        batch = sample()
+        batch.set(buffer.behavior_goal_key, batch.get(buffer.goal_key))
+        return batch
+
+    return relabelled
 
 
 def check_dataset_benchmark(cfg: DictConfig) -> None:
@@ -210,6 +223,8 @@ def make_env(
     if cfg.algo.goal == "subgoal":
         policy = stage.policy
         policy.num_samples = int(cfg.subgoal.num_samples)
+        if evaluation:  # its own random stream: training subgoals must not depend on online.eval_every
+            policy = policy.with_generator(torch.Generator().manual_seed(seed))
         transforms = [SubgoalTransform(policy, subgoal_interval=int(cfg.subgoal.interval))]
     else:
         transforms = [SubgoalTransform(final_goal_policy())]
@@ -340,6 +355,8 @@ def _check_config(cfg: DictConfig) -> None:
         raise ValueError(f"algo.rnd_coef must be >= 0 (and 0 for the gcsl learner), got {a.rnd_coef}")
     if a.learner == "gcsl" and (a.prior == "transitions" or a.guidance):
         raise ValueError("the gcsl learner fits its own actions: it takes no prior transitions and no guidance")
+    if a.guidance and a.get("guide_goal") not in _GUIDE_GOALS:
+        raise ValueError(f"algo.guide_goal must be one of {_GUIDE_GOALS} with guidance, got {a.get('guide_goal')!r}")
     if a.learner == "ris" and (a.guidance or float(a.rnd_coef) > 0 or "ris" not in a):
         raise ValueError("the ris learner needs algo.ris (its settings) and takes no guidance and no RND bonus")
     n_prior = _num_prior(cfg)
@@ -380,6 +397,8 @@ def _algo(config: dict) -> dict:
     algo = dict(config.get("algo") or {})
     if set(algo) == {"name"} and algo["name"] == "egrpo":
         algo.update(_LEGACY_EGRPO)
+    if algo.get("guidance") and "guide_goal" not in algo:
+        algo["guide_goal"] = "relabelled"  # runs from before 2026-12-17 fitted Q_g on the relabelled goal
     return algo
 
 
@@ -524,7 +543,11 @@ def run(cfg: DictConfig) -> dict:
     rngs = {"buffer": buffer_gen, "prior": prior_gen}
     if stage is not None:
         rngs["policy"] = stage.policy.generator
-    sample = _batch_sampler(buffer, prior, _num_prior(cfg), prior_gen)
+    if stage is not None and cfg.algo.goal == "subgoal":
+        rngs["eval_policy"] = eval_env.transform[0].policy.generator
+    sample = _batch_sampler(
+        buffer, prior, _num_prior(cfg), prior_gen, cfg.algo.guide_goal if cfg.algo.guidance else "behavior"
+    )
 
     env_steps, t_spent, rows = 0, 0.0, []
     ckpt_path = train_dir / CHECKPOINT

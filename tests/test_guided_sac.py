@@ -3,9 +3,10 @@
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.data import Bounded
+from torchrl.data import Bounded, LazyTensorStorage
 from torchrl.modules import TanhNormal
 
+from torchrl_egrpo.data.hindsight import HindsightReplayBuffer
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss, guide_coefficient, tanh_normal_rsample
 from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 
@@ -19,6 +20,7 @@ def _batch(n=16, reward_key="guide_reward"):
         {
             "observation": r(n, 4),
             "subgoal": r(n, 2),
+            "behavior_subgoal": r(n, 2),  # the goal as collected: here unrelated to the relabelled one
             "action": torch.rand(n, 2, generator=g) * 2 - 1,
             "next": {
                 "observation": r(n, 4),
@@ -118,6 +120,119 @@ def test_set_keys_remaps_the_guide_reward():
     assert torch.isfinite(out["loss_guide"])
     with pytest.raises(KeyError, match="r_g"):
         loss(_batch(reward_key="guide_reward"))
+
+
+def _recording_guide(loss):
+    """Record the goal Q_g's inner network is called with (its third input)."""
+    seen = []
+    loss._guide_functional = False  # the module's own call (same inputs), which a wrapper can see
+    net = loss.guide_network.module
+    forward = net.forward
+    net.forward = lambda *inputs: (seen.append([x.detach().clone() for x in inputs]), forward(*inputs))[1]
+    return seen
+
+
+def test_the_guiding_critic_reads_the_behaviour_subgoal_after_hindsight():
+    """In every row of a hindsight batch, relabelled or not, Q_g's goal is the subgoal stored at collection."""
+    n, T = 6, 20
+    g = torch.Generator().manual_seed(0)
+    steps = []
+    for e in range(n):
+        done = torch.zeros(T, 1, dtype=torch.bool)
+        done[-1] = True
+        ag = torch.randn(T, 2, generator=g)
+        steps.append(
+            TensorDict(
+                {
+                    "observation": torch.randn(T, 4, generator=g),
+                    "subgoal": torch.randn(T, 2, generator=g) + 10.0 * e,  # the behaviour subgoals
+                    "action": torch.rand(T, 2, generator=g) * 2 - 1,
+                    "next": {
+                        "observation": torch.randn(T, 4, generator=g),
+                        "achieved_goal": ag,
+                        "subgoal": torch.randn(T, 2, generator=g),
+                        "reward": -torch.ones(T, 1),
+                        "guide_reward": torch.rand(T, 1, generator=g),
+                        "done": done,
+                        "terminated": done.clone(),
+                        "truncated": torch.zeros(T, 1, dtype=torch.bool),
+                    },
+                },
+                [T],
+            )
+        )
+    rb = HindsightReplayBuffer(storage=LazyTensorStorage(1000), batch_size=64, threshold=0.5)
+    for ep in steps:
+        rb.extend(ep)
+    stored = torch.cat(steps)["subgoal"]
+    loss = _loss(guide_coef=1.0)
+    seen = _recording_guide(loss)
+    batch = rb.sample()
+    assert (batch["subgoal"] != stored[batch["index"]]).any(-1).float().mean() > 0.6  # relabelled rows
+    loss(batch)
+    assert len(seen) == 2  # the guide loss and the actor's guide term
+    for inputs in seen:
+        assert torch.equal(inputs[2], stored[batch["index"]])
+
+
+def test_the_guiding_critic_recovers_r_g_as_a_function_of_the_behaviour_subgoal():
+    """r_g = f(s, g_b) with g_b hidden behind relabelled goals: Q_g fitted by the guide loss recovers f."""
+    g = torch.Generator().manual_seed(0)
+    n = 512
+    batch = _batch(n)
+    s, gb = batch["observation"], torch.randn(n, 2, generator=g)
+    batch["behavior_subgoal"] = gb
+    batch["subgoal"] = torch.randn(n, 2, generator=g)  # relabelled goals carry no information on r_g
+    f = lambda s, gb: torch.tanh(s[:, 0] - 2 * gb[:, 1] + gb[:, 0] * s[:, 1]).unsqueeze(-1)  # noqa: E731
+    batch["next", "guide_reward"] = f(s, gb)
+    torch.manual_seed(0)
+    cfg = LowLevelConfig(hidden=64, depth=2)
+    loss = GuidedSACLoss(*make_low_level_networks(4, 2, SPEC, cfg), action_spec=SPEC)
+    opt = torch.optim.Adam(loss.guide_network_params.values(True, True), lr=3e-3)
+    for _ in range(400):
+        opt.zero_grad()
+        loss.guide_loss(batch)[0].backward()
+        opt.step()
+    test = _batch(256)
+    test["behavior_subgoal"] = torch.randn(256, 2, generator=g)
+    test["subgoal"] = torch.randn(256, 2, generator=g)
+    target = f(test["observation"], test["behavior_subgoal"]).squeeze(-1)
+    with torch.no_grad():
+        pred = loss._guide_value(test, loss.guide_network_params)
+    mse, var = (pred - target).pow(2).mean().item(), target.var().item()
+    assert mse < 0.15 * var, (mse, var)  # on the relabelled goal it cannot beat the variance much
+
+
+def test_the_guide_term_scores_the_mean_action_for_the_behaviour_subgoal():
+    loss = _loss(guide_coef=1.0)
+    batch = _batch()
+    seen = _recording_guide(loss)
+    loss.actor_loss(batch)
+    loc, _ = loss.actor_network.module[0].module(batch["observation"], batch["behavior_subgoal"])
+    torch.testing.assert_close(seen[0][1], torch.tanh(loc).detach())  # a_b
+    torch.testing.assert_close(seen[0][2], batch["behavior_subgoal"])  # g_b
+    # the term depends on g_b, and only through the actor when c > 0
+    other = batch.clone()
+    other["behavior_subgoal"] = other["behavior_subgoal"] + 1.0
+    torch.manual_seed(0)
+    a = loss.actor_loss(batch)[0]
+    torch.manual_seed(0)
+    assert not torch.allclose(a, loss.actor_loss(other)[0])
+    loss.guide_coef_constant = 0.0
+    torch.manual_seed(0)
+    a = loss.actor_loss(batch)[0]
+    torch.manual_seed(0)
+    assert torch.allclose(a, loss.actor_loss(other)[0])
+
+
+def test_a_guiding_critic_on_the_relabelled_goal_is_refused():
+    actor, qnet, _ = make_low_level_networks(4, 2, SPEC, LowLevelConfig(hidden=16, depth=2))
+    _, _, wrong = make_low_level_networks(4, 2, SPEC, LowLevelConfig(hidden=16, depth=2), behavior_goal_key="subgoal")
+    with pytest.raises(ValueError, match="behaviour subgoal"):
+        GuidedSACLoss(actor, qnet, wrong, action_spec=SPEC)
+    loss = _loss()
+    with pytest.raises(ValueError, match="behaviour subgoal"):
+        loss.set_keys(behavior_goal="subgoal")
 
 
 def test_learner_update_and_bad_config():

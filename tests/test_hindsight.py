@@ -91,6 +91,49 @@ def test_exponential_offsets_follow_their_distribution():
     assert (rb._sample_goal_indices(idx, idx, torch.full((n,), 3), 10) <= 3).all()
 
 
+@pytest.mark.parametrize("offsets", ["exponential", "future"])
+def test_relabelled_goals_never_leave_an_episode_that_wraps_the_storage(offsets):
+    # 20 rows, three 8-step episodes: the third is written over rows 16-19 then 0-3
+    torch.manual_seed(0)
+    rb = HindsightReplayBuffer(
+        storage=LazyTensorStorage(20),
+        batch_size=20_000,
+        threshold=0.5,
+        her_ratio=1.0,
+        offsets=offsets,
+        offset_scale=4.0,
+        zero_offset_prob=0.0,
+        generator=torch.Generator().manual_seed(0),
+    )
+    for ep in _episodes([8, 8, 8]):
+        rb.extend(ep)
+    b = rb.sample()
+    episode, step = b["observation"][:, 2], b["observation"][:, 3]
+    goal_episode = torch.div(b["subgoal"][:, 0] - 1, 10, rounding_mode="floor")
+    goal_step = b["subgoal"][:, 0] - 1 - 10 * goal_episode
+    assert (goal_episode == episode).all()  # 20.5% came from another episode before the fix
+    assert (goal_step >= step).all()
+    wrapped = episode == 2
+    assert wrapped.any() and (goal_step[wrapped & (step < 4)] >= 4).any()  # goals past the wrap are reached
+
+
+def test_the_behaviour_goal_survives_relabelling():
+    rb = HindsightReplayBuffer(storage=LazyTensorStorage(100), batch_size=500, threshold=0.5)
+    episodes = _episodes([8, 9])
+    for e, ep in enumerate(episodes):
+        ep.set("subgoal", torch.full((ep.shape[0], 2), 1000.0 + e))  # each episode its own behaviour goal
+        rb.extend(ep)
+    assert "behavior_subgoal" not in episodes[0].keys()  # the caller's data keeps its keys
+    b = rb.sample()
+    relabelled = b["subgoal"][:, 0] < 1000
+    assert 0.7 < relabelled.float().mean() < 0.9
+    expected = 1000.0 + b["observation"][:, 2]
+    assert torch.equal(b["behavior_subgoal"][:, 0], expected) and torch.equal(b["behavior_subgoal"][:, 1], expected)
+    off = HindsightReplayBuffer(storage=LazyTensorStorage(100), batch_size=8, threshold=0.5, behavior_goal_key=None)
+    off.extend(episodes[0])
+    assert "behavior_subgoal" not in off.sample().keys()
+
+
 def test_bad_hindsight_arguments():
     with pytest.raises(ValueError, match="offsets must be"):
         HindsightReplayBuffer(storage=LazyTensorStorage(10), threshold=0.5, offsets="final-ish")

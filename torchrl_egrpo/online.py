@@ -74,9 +74,14 @@ def make_low_level_networks(
     goal_normalizer: Normalizer | None = None,
     observation_key: str = "observation",
     goal_key: str = "subgoal",
+    behavior_goal_key: str = "behavior_subgoal",
 ) -> tuple[ProbabilisticActor, TensorDictModule, TensorDictModule]:
-    """pi_l(a | s, g_sub) (tanh-Gaussian), Q(s, a, g_sub) and Q_g(s, a, g_sub).
+    """pi_l(a | s, g) (tanh-Gaussian), Q(s, a, g) and Q_g(s, a, g_b).
 
+    pi_l and Q read ``goal_key``, the goal hindsight relabels; Q_g reads
+    ``behavior_goal_key``, the subgoal in force when the step was collected,
+    which :class:`~torchrl_egrpo.data.hindsight.HindsightReplayBuffer` keeps
+    (r_g was computed against it; see :class:`GuidedSACLoss`).
     The normalisers (fitted on the prior dataset, e.g. the offline stage's)
     are copied into each network, so each is self-contained in its state dict.
     """
@@ -104,7 +109,7 @@ def make_low_level_networks(
     )
     guide = TensorDictModule(
         ConcatMLP([obs_dim, action_dim, goal_dim], 1, normalizers=norms(True), **kw),
-        in_keys=[observation_key, "action", goal_key],
+        in_keys=[observation_key, "action", behavior_goal_key],
         out_keys=["guide_value"],
     )
     return actor, qnet, guide

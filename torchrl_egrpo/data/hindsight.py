@@ -18,7 +18,14 @@ HERReplayBuffer cannot do:
 - reward *and* termination recomputed on the whole batch, with the goal of
   ``next`` set to the same goal (a TD target must bootstrap on the goal it
   is scored against; HERReplayBuffer only rewrites the reward of the
-  relabelled part).
+  relabelled part);
+- the *behaviour* subgoal, the one in force when the step was collected,
+  kept under its own key (``behavior_goal_key``), which relabelling never
+  touches: the guiding critic's target r_g was computed against it, so
+  Q_g must be fitted on it, not on the relabelled goal (paper Sec. 4.3);
+- goal offsets that stay inside an episode that wraps past the end of a
+  full storage (HERReplayBuffer's episode lookup returns an end *before*
+  the sampled index for such an episode).
 
 HERReplayBuffer finds episodes as contiguous storage runs ending in ``done``;
 a collector over batched envs interleaves envs and cuts episodes at batch
@@ -88,11 +95,13 @@ class HindsightReplayBuffer(HERReplayBuffer):
             over the rest of the episode).
         offset_scale: the scale k of exponential offsets (the subgoal steps).
         zero_offset_prob: fraction of exponential offsets set to 0.
-        goal_key: the stored goal (``"subgoal"``).
+        goal_key: the stored goal (``"subgoal"``), relabelled at sample time.
+        behavior_goal_key: where :meth:`extend` keeps a copy of the goal as collected
+            (``"behavior_subgoal"``); sampling returns it untouched. ``None``: no copy.
         achieved_goal_key: where relabelled goals come from
             (``("next", "achieved_goal")``: offset 0 is the goal reached by this step).
-        generator: ``torch.Generator`` for the offsets (HERReplayBuffer's own
-            split uses the global RNG).
+        generator: ``torch.Generator`` for the exponential offsets (``"future"``
+            offsets draw from torch's global RNG, as HERReplayBuffer's do).
         Other keyword arguments go to :class:`HERReplayBuffer` (``storage``,
         ``batch_size``, ``sampler``, ``transform``...).
     """
@@ -106,6 +115,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
         offset_scale: float = 25.0,
         zero_offset_prob: float = 0.3,
         goal_key: NestedKey = "subgoal",
+        behavior_goal_key: NestedKey | None = "behavior_subgoal",
         achieved_goal_key: NestedKey = ("next", "achieved_goal"),
         generator: torch.Generator | None = None,
         **kwargs,
@@ -127,6 +137,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
         self.threshold, self.offsets = float(threshold), offsets
         self.offset_scale, self.zero_offset_prob = float(offset_scale), float(zero_offset_prob)
         self.generator = generator
+        self.behavior_goal_key = behavior_goal_key
         self._next_goal_key = ("next", *((goal_key,) if isinstance(goal_key, str) else goal_key))
 
     # ----------------------------------------------------------- the rules
@@ -137,15 +148,49 @@ class HindsightReplayBuffer(HERReplayBuffer):
     def _goal_reward(self, td: TensorDictBase) -> torch.Tensor:
         return self._success(td).float() - 1.0
 
+    def _keep_behavior_goal(self, data: TensorDictBase) -> TensorDictBase:
+        if self.behavior_goal_key is None or self.behavior_goal_key in data.keys(True):
+            return data
+        data = data.copy()  # a shallow copy: the caller's tensordict keeps its keys
+        data.set(self.behavior_goal_key, data.get(self.goal_key).clone())
+        return data
+
+    def extend(self, tensordict: TensorDictBase, *args, **kwargs):
+        """Write transitions, with their goal also kept as the behaviour goal (``behavior_goal_key``)."""
+        return super().extend(self._keep_behavior_goal(tensordict), *args, **kwargs)
+
+    def add(self, data: TensorDictBase):
+        return super().add(self._keep_behavior_goal(data))
+
+    def _get_episode_range(self, idx, episode_ends):
+        """(start, end) of each index's episode, the end *unwrapped*: it may be ``>= len(storage)``.
+
+        Once the storage is full, an episode written across its end has its
+        last steps at the start of the storage, so its end index is smaller
+        than the sampled one and HERReplayBuffer's lookup (the first boundary
+        at or after the index) finds the next episode's end, or none. Such an
+        index lies after the last boundary; its episode ends at the first
+        boundary, one storage length later.
+        """
+        ep_start, ep_end = super()._get_episode_range(idx, episode_ends)
+        if len(episode_ends):
+            wrapped = idx.to(episode_ends.device) > episode_ends[-1]
+            ep_end = torch.where(wrapped, episode_ends[0] + len(self._storage), ep_end)
+        return ep_start, ep_end
+
     def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
-        if self.offsets != "exponential":
-            return super()._sample_goal_indices(her_idx, ep_starts, ep_ends, storage_len)
         n = her_idx.shape[0]
-        u = torch.rand(n, generator=self.generator)
-        offsets = torch.floor(-self.offset_scale * torch.log1p(-u)).long()  # Exponential(scale) by inverse CDF
-        zero = torch.rand(n, generator=self.generator) < self.zero_offset_prob
-        offsets = torch.where(zero, torch.zeros_like(offsets), offsets)
-        return torch.minimum(her_idx + offsets, ep_ends)
+        span = (ep_ends - her_idx).clamp_min(0)  # steps left in the episode (ends unwrapped)
+        if self.offsets == "exponential":
+            u = torch.rand(n, generator=self.generator)
+            offsets = torch.floor(-self.offset_scale * torch.log1p(-u)).long()  # Exponential(scale) by inverse CDF
+            zero = torch.rand(n, generator=self.generator) < self.zero_offset_prob
+            offsets = torch.where(zero, torch.zeros_like(offsets), offsets).minimum(span)
+        else:  # HER "future": uniform over this step and the rest of the episode
+            # torch's global RNG, the draws HERReplayBuffer makes, so earlier runs keep their numbers
+            u = torch.rand(n)
+            offsets = (u * (span + 1)).long().minimum(span)
+        return (her_idx + offsets) % storage_len
 
     def _sample(self, batch_size: int):
         data, info = super()._sample(batch_size)

@@ -255,6 +255,24 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         self.out_keys = list(out_keys) if out_keys is not None else ["subgoal"]
         self.subgoal_dim = target_normalizer.loc.numel()
 
+    def with_generator(self, generator: torch.Generator) -> DiffusionSubgoalPolicy:
+        """The same pi_h (shared networks, settings and keys) drawing from ``generator``.
+
+        E.g. an evaluation env's own copy, so that its draws leave the training
+        env's random stream as it is.
+        """
+        return DiffusionSubgoalPolicy(
+            self.denoiser,
+            self.schedule,
+            self.target_normalizer,
+            mode=self.mode,
+            num_samples=self.num_samples,
+            generator=generator,
+            clip_denoised=self.clip_denoised,
+            in_keys=self.in_keys,
+            out_keys=self.out_keys,
+        )
+
     def to_goal_space(self, x0: torch.Tensor, achieved_goal: torch.Tensor | None) -> torch.Tensor:
         g = self.target_normalizer.inverse(x0)
         if self.mode == "diff":

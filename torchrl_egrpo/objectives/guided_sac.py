@@ -1,14 +1,23 @@
-"""SAC with EGR-PO's guiding critic (SPEC Stage 2).
+"""SAC with EGR-PO's guiding critic (paper Sec. 4.3, Eq. 8).
 
-The low-level policy pi_l(a | s, g_sub) is SAC on the hindsight-relabelled
-subgoal task, plus a guiding critic Q_g(s, a, g_sub) that regresses the
-exploration reward r_g (one-step, no TD: r_g already looks ahead through V):
+The low-level policy pi_l(a | s, g) is SAC on the hindsight-relabelled
+subgoal task, plus a guiding critic Q_g that regresses the exploration
+reward r_g (one-step, no TD: r_g already looks ahead through V):
 
-    L_Q   = SAC's twin-critic TD loss on the hindsight reward
-    L_Qg  = || Q_g(s, a, g_sub) - r_g ||^2
-    L_pi  = alpha * log pi(a|s, g_sub) - [min_i Q_i(s, a, g_sub) + c * Q_g(s, a, g_sub)],  a ~ pi
+    L_Q   = SAC's twin-critic TD loss on the hindsight reward, goal g
+    L_Qg  = || Q_g(s, a, g_b) - r_g ||^2
+    L_pi  = alpha * log pi(a|s, g) - min_i Q_i(s, a, g) - c * Q_g(s, a_b, g_b),
+            a ~ pi(.|s, g),  a_b = the mean action of pi(.|s, g_b)
 
-with c = max(c_min, 1 - update / c_decay) (official code: c_min = 0.3,
+Two goals, because hindsight relabelling rewrites one of them: g is the
+batch's goal, relabelled to an achieved goal in most rows, on which the
+hindsight reward and Q are defined; g_b is the *behaviour* subgoal, the one
+pi_h proposed when the step was collected, against which r_g was computed.
+Q_g is only meaningful on g_b, so its loss and the guide term both use it,
+as the official code does (its actor term is
+``g_critic(sub_obs, actor(sub_obs, deterministic=True))``).
+
+c = max(c_min, 1 - update / c_decay) (official code: c_min = 0.3,
 c_decay = 1e5) or a constant c (the paper's beta).
 """
 
@@ -231,17 +240,20 @@ class GuidedSACLoss(EnsembleSACLoss):
     """torchrl's :class:`~torchrl.objectives.SACLoss` (v2, no value net) plus the guiding critic Q_g.
 
     The critic loss, target computation, entropy term and twin-critic
-    plumbing are SACLoss's own. Only the actor loss is rewritten: SACLoss's
-    ``actor_loss`` does not expose the reparameterised action it draws, and
-    the guided objective must score that same action with Q_g. Q_g's
-    parameters enter the actor loss detached, as Q's do, so the actor loss
-    sends no gradient into either critic.
+    plumbing are SACLoss's own. Only the actor loss is rewritten: it adds
+    ``c * Q_g(s, a_b, g_b)``, with a_b the actor's mean action for the
+    behaviour subgoal g_b (one more actor forward; see the module docstring
+    for why there are two goals). Q_g's parameters enter the actor loss
+    detached, as Q's do, so the actor loss sends no gradient into either critic.
 
     Args:
-        actor_network: a probabilistic actor reading (observation, subgoal).
-        qvalue_network: Q(s, a, g_sub) -> ``state_action_value`` (copied into
+        actor_network: a probabilistic actor reading (observation, goal), the goal
+            under ``tensor_keys.goal`` (``"subgoal"``).
+        qvalue_network: Q(s, a, g) -> ``state_action_value`` (copied into
             ``num_qvalue_nets`` heads with target copies).
-        guide_network: Q_g(s, a, g_sub) -> ``guide_value``.
+        guide_network: Q_g(s, a, g_b) -> ``guide_value``, reading the behaviour
+            subgoal (``tensor_keys.behavior_goal``, ``"behavior_subgoal"``), not
+            the relabelled goal.
 
     Keyword Args:
         guide_coef_min, guide_decay: the schedule c = max(c_min, 1 - n / c_decay).
@@ -264,8 +276,17 @@ class GuidedSACLoss(EnsembleSACLoss):
 
     @dataclass
     class _AcceptedKeys(SACLoss._AcceptedKeys):
-        """SACLoss's keys plus ``guide_value`` (Q_g's output) and ``guide_reward`` (r_g, read from ``next``)."""
+        """SACLoss's keys plus the two goals, Q_g's output and r_g.
 
+        Attributes:
+            goal: the goal the actor and Q read (relabelled by hindsight).
+            behavior_goal: the subgoal in force when the step was collected (Q_g's goal).
+            guide_value: Q_g's output.
+            guide_reward: r_g, read from ``next``.
+        """
+
+        goal: NestedKey = "subgoal"
+        behavior_goal: NestedKey = "behavior_subgoal"
         guide_value: NestedKey = "guide_value"
         guide_reward: NestedKey = "guide_reward"
 
@@ -308,6 +329,28 @@ class GuidedSACLoss(EnsembleSACLoss):
         self.guide_coef_min, self.guide_decay, self.guide_coef_constant = guide_coef_min, guide_decay, guide_coef
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.long))
         self._set_in_keys()
+        self._check_goal_keys()
+
+    def _check_goal_keys(self) -> None:
+        """The actor must read ``goal`` and Q_g ``behavior_goal``, not the relabelled goal."""
+        keys = self.tensor_keys
+        if keys.goal not in self.actor_network.in_keys:
+            raise ValueError(
+                f"the actor reads {self.actor_network.in_keys}, not the goal key {keys.goal!r}: "
+                "set_keys(goal=...) to the key it reads"
+            )
+        guide_in = list(self.guide_network.in_keys)
+        if keys.behavior_goal not in guide_in or (keys.goal != keys.behavior_goal and keys.goal in guide_in):
+            raise ValueError(
+                f"the guiding critic reads {guide_in}: it must read the behaviour subgoal {keys.behavior_goal!r} "
+                f"(the goal r_g was computed against), not the relabelled goal {keys.goal!r}; build it with "
+                "make_low_level_networks or set_keys(behavior_goal=...)"
+            )
+
+    def set_keys(self, **kwargs) -> None:
+        super().set_keys(**kwargs)
+        if hasattr(self, "guide_network_params"):  # SACLoss.__init__ sets keys before Q_g is registered
+            self._check_goal_keys()
 
     # ------------------------------------------------------------- schedule
     @property
@@ -362,12 +405,33 @@ class GuidedSACLoss(EnsembleSACLoss):
             return net(td).get(self.tensor_keys.guide_value).squeeze(-1)
 
     def guide_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        """|| Q_g(s, a, g_sub) - r_g ||^2 on the stored action."""
+        """|| Q_g(s, a, g_b) - r_g ||^2 on the stored action and behaviour subgoal (Q_g reads g_b)."""
         target = require(tensordict, ("next", self.tensor_keys.guide_reward), "GuidedSACLoss").squeeze(-1)
         pred = self._guide_value(tensordict, self.guide_network_params)
         loss = (pred - target.to(pred.dtype)).pow(2)
         info = {"guide_value_mean": pred.detach().mean(), "guide_reward_mean": target.detach().float().mean()}
         return self._reduce_loss(loss, tensordict=tensordict, weights=None), info
+
+    def behavior_action(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """a_b: the actor's mean (deterministic) action for (s, g_b), differentiable in the actor's parameters."""
+        keys = self.tensor_keys
+        behavior = require(tensordict, keys.behavior_goal, "GuidedSACLoss")
+        if self._lean_actor is not None:
+            in_keys, head, low, high = self._lean_actor
+            tree = self._module_tree(self.actor_network_params)["0"]["module"]["net"]
+            inputs = (behavior if k == keys.goal else tensordict.get(k) for k in in_keys)
+            loc, _ = head.split(functional_forward(head.net, tree, *inputs))
+            action = torch.tanh(loc)  # TanhNormal's deterministic sample
+            if low is not None:
+                action = action * (high - low) / 2 + (high + low) / 2
+            return action
+        td = tensordict.select(*self.actor_network.in_keys, strict=False)
+        td.set(keys.goal, behavior)
+        with (
+            set_exploration_type(ExplorationType.DETERMINISTIC),
+            self.actor_network_params.to_module(self.actor_network),
+        ):
+            return self.actor_network(td).get(keys.action)
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         weights = self._maybe_get_priority_weight(tensordict)
@@ -375,7 +439,7 @@ class GuidedSACLoss(EnsembleSACLoss):
         min_q = self.critic_values(tensordict, action, self._cached_detached_qvalue_params).min(0)[0]
         coef = self.guide_coef
         if coef != 0:
-            guide = self._guide_value(tensordict, self._cached_detached_guide_params, action)
+            guide = self._guide_value(tensordict, self._cached_detached_guide_params, self.behavior_action(tensordict))
         else:
             guide = torch.zeros_like(min_q)
         loss = self._alpha * log_prob - (min_q + coef * guide)
