@@ -1,4 +1,5 @@
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -9,10 +10,13 @@ from torchrl_egrpo.data.datasets import (
     DatasetNotFoundError,
     check_dataset_matches,
     dataset_path,
+    drop_short_episodes,
+    episode_bounds,
     load_observations,
     load_transitions,
     read_generator_metadata,
     save_minari_dataset,
+    stitch_continuations,
     validate_transitions,
 )
 from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
@@ -141,3 +145,78 @@ def test_flat_observation_schema_needs_goal_dims():
     td = load_observations(dataset_id, goal_dims=[0, 1])
     np.testing.assert_allclose(td["achieved_goal"][:10].numpy(), eps[0].observations[:-1, :2], rtol=1e-6)
     shutil.rmtree(dataset_path(dataset_id))
+
+
+FIXTURES = Path(__file__).parent / "fixtures" / "minari"
+D4RL_ID = "D4RL/pointmaze/umaze-v2"
+
+
+@pytest.fixture(scope="module")
+def d4rl_umaze(minari_root):
+    """A D4RL-schema dataset written by Minari's DataCollector (tests/fixtures/make_d4rl_pointmaze.py)."""
+    src = FIXTURES / D4RL_ID
+    dst = Path(minari_root) / D4RL_ID
+    if dst.exists():
+        shutil.rmtree(dst)
+    shutil.copytree(src, dst)
+    for meta in ("D4RL/namespace_metadata.json", "D4RL/pointmaze/namespace_metadata.json"):
+        shutil.copy(FIXTURES / meta, Path(minari_root) / meta)
+    return D4RL_ID
+
+
+def test_d4rl_schema_with_single_transition_episodes_loads(d4rl_umaze, capsys):
+    import minari
+
+    raw = [len(ep.rewards) for ep in minari.load_dataset(d4rl_umaze).iterate_episodes()]
+    assert raw.count(1) >= 3  # the schema's one-transition episodes (a new goal in the agent's own cell)
+    for with_actions in (False, True):
+        td = load_transitions(d4rl_umaze, with_actions=with_actions, expected_dims={"observation": 4})
+        out = capsys.readouterr().out
+        assert f"{raw.count(1)} of {len(raw)} episodes have fewer than 2 transitions" in out
+        assert td.shape[0] == sum(raw)  # every one of them continued its neighbours: joined, none dropped
+        assert ("action" in td.keys()) == with_actions
+        starts, lengths = episode_bounds(td["episode"])
+        assert (lengths >= 2).all() and lengths.numel() < len(raw)
+        # inside an episode the trajectory is continuous; only its last step may be done
+        same = td["episode"][1:] == td["episode"][:-1]
+        assert torch.equal(td["next", "observation"][:-1][same], td["observation"][1:][same])
+        assert not td["next", "done"][:-1][same].any()
+
+
+def test_short_episodes_are_stitched_when_continued_and_dropped_otherwise(synthetic):
+    td = synthetic([4, 1, 5, 1, 3])  # synthetic episodes never continue each other (states jump)
+    for key in ("terminated", "truncated", "done"):  # make_synthetic shares one tensor among the three
+        td["next", key] = td["next", key].clone()
+    # make the one-step episode 1 continue episode 0 (a truncated cut, no reset)
+    td["next", "truncated"][3] = True
+    td["next", "done"][3] = True
+    td["observation"][4] = td["next", "observation"][3]
+    td["achieved_goal"][4] = td["next", "achieved_goal"][3]
+    stitched, joined = stitch_continuations(td)
+    assert joined == 1 and torch.equal(stitched["episode"][:5], torch.zeros(5, dtype=torch.long))
+    assert not stitched["next", "done"][3].item()
+    kept, episodes, rows = drop_short_episodes(stitched)
+    assert (episodes, rows) == (1, 1) and kept.shape[0] == td.shape[0] - 1  # episode 3 had no continuation
+    # a termination is not a cut to join
+    td["next", "terminated"][3] = True
+    assert stitch_continuations(td)[1] == 0
+    # nothing usable left
+    assert drop_short_episodes(synthetic([1, 1]))[0].shape[0] == 0
+
+
+def test_the_offline_stage_trains_on_a_d4rl_schema_dataset(d4rl_umaze, tmp_path):
+    from conftest import run_app
+
+    out = run_app(
+        "egrpo_recipes.pretrain",
+        "benchmark=pointmaze_umaze",
+        "preset=tiny",
+        "progress=false",
+        f"dataset.id={d4rl_umaze}",
+        f"run_dir={tmp_path}",
+        "pretrain.updates=50",
+        "pretrain.diag_pairs=200",
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "episodes have fewer than 2 transitions" in out.stdout
+    assert (tmp_path / "checkpoint.pt").exists() and (tmp_path / "diagnostics.json").exists()

@@ -43,6 +43,8 @@ __all__ = [
     "validate_transitions",
     "check_dataset_matches",
     "episode_bounds",
+    "stitch_continuations",
+    "drop_short_episodes",
 ]
 
 GENERATOR_METADATA_KEY = "egrpo_generator"
@@ -292,6 +294,59 @@ def validate_transitions(td: TensorDict, *, name: str = "dataset", min_episode_l
                 raise DatasetError(f"{name} has {bad} non-finite (NaN/inf) values in {key!r}")
 
 
+def stitch_continuations(td: TensorDict, min_episode_length: int = 2) -> tuple[TensorDict, int]:
+    """Join each episode shorter than ``min_episode_length`` to the episodes it continues and that continue it.
+
+    Minari's D4RL maze datasets record a continuing task and cut (truncate)
+    the episode at every success; Minari's ``DataCollector`` then starts the
+    next episode from the last observation, without a reset. When the new
+    goal lies in the agent's own cell, the next cut comes one step later: an
+    episode of one transition, too short to sample a goal from. The
+    trajectory goes on across such a cut, so the short episode and its
+    neighbours are one trajectory for goal sampling: the cut's
+    ``truncated``/``done`` flags are cleared and the episodes share one id.
+    A cut joins only when it is a truncation (not a termination) and the next
+    episode starts exactly where the previous one ended (no reset). Cuts
+    between two long-enough episodes stay, so a dataset without short
+    episodes is returned as it is.
+
+    Returns the transitions (rows unchanged, ``episode`` renumbered 0..n-1 in
+    order when any cut was joined) and the number of cuts joined.
+    """
+    starts, lengths = episode_bounds(td["episode"])
+    if starts.numel() < 2:
+        return td, 0
+    last = starts + lengths - 1
+    nxt = td.get("next")
+    truncated = nxt.get("truncated")[last[:-1]].reshape(-1) & ~nxt.get("terminated")[last[:-1]].reshape(-1)
+    same = torch.ones_like(truncated)
+    for key in ("observation", "achieved_goal"):
+        if key in td.keys():
+            ended, began = nxt.get(key)[last[:-1]], td.get(key)[starts[1:]]
+            same &= (ended == began).flatten(1).all(-1)
+    short = lengths < min_episode_length
+    join = truncated & same & (short[:-1] | short[1:])  # cut i joins episode i to episode i + 1
+    if not join.any():
+        return td, 0
+    new_id = torch.cat([torch.zeros(1, dtype=torch.long), torch.cumsum((~join).long(), 0)])
+    td = td.clone()
+    td["episode"] = torch.repeat_interleave(new_id, lengths)
+    rows = last[:-1][join]
+    for key in ("truncated", "done"):
+        td["next", key][rows] = False
+    return td, int(join.sum())
+
+
+def drop_short_episodes(td: TensorDict, min_episode_length: int = 2) -> tuple[TensorDict, int, int]:
+    """The transitions without the episodes shorter than ``min_episode_length``; (td, episodes, rows) dropped."""
+    starts, lengths = episode_bounds(td["episode"])
+    short = lengths < min_episode_length
+    if not short.any():
+        return td, 0, 0
+    keep = torch.repeat_interleave(~short, lengths)
+    return td[keep], int(short.sum()), int(lengths[short].sum())
+
+
 def check_dataset_matches(td: TensorDict, expected: Mapping[str, int], *, name: str = "dataset") -> None:
     """Check feature sizes, e.g. ``{"observation": 4, "achieved_goal": 2}`` from the env.
 
@@ -333,16 +388,35 @@ def load_transitions(
             without an ``achieved_goal`` key.
         expected_dims: sizes to check against (see :func:`check_dataset_matches`).
 
+    Episodes too short to sample goals from (one transition: Minari's D4RL
+    maze datasets have them, where a new goal fell in the agent's own cell)
+    are first joined to their continuation when the data continues them
+    (:func:`stitch_continuations`), else dropped (:func:`drop_short_episodes`);
+    a line says how many.
+
     Raises:
         DatasetNotFoundError: no such local dataset (the message says how to make it).
-        DatasetError: malformed data, NaNs, empty or one-step episodes, wrong sizes.
+        DatasetError: malformed data, NaNs, no usable episode left, wrong sizes.
     """
     if not dataset_exists(dataset_id):
         raise _not_found(dataset_id)
+    name = f"dataset {dataset_id!r}"
     td = _flatten(_read_episodes(dataset_id), goal_dims)
     if not with_actions:
         td = td.exclude(*ACTION_KEYS)
-    validate_transitions(td, name=f"dataset {dataset_id!r}")
+    _, lengths = episode_bounds(td["episode"])
+    if (lengths < 2).any():
+        episodes, short = lengths.numel(), int((lengths < 2).sum())
+        td, stitched = stitch_continuations(td)
+        td, dropped, rows = drop_short_episodes(td)
+        print(
+            f"{name}: {short} of {episodes} episodes have fewer than 2 transitions; {stitched} cuts joined to "
+            f"their continuation (truncated, next episode starts where it ended), {dropped} episodes "
+            f"({rows} transitions) dropped"
+        )
+        if td.shape[0] == 0:
+            raise DatasetError(f"{name} has no episode of at least 2 transitions left to sample goals from")
+    validate_transitions(td, name=name)
     if expected_dims is not None:
         check_dataset_matches(td, expected_dims, name=f"dataset {dataset_id!r}")
     return td
