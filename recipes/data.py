@@ -23,7 +23,10 @@ from omegaconf import DictConfig, OmegaConf
 from torchrl_egrpo.data.antmaze import AntMazeDataConfig, generate_antmaze_episodes
 from torchrl_egrpo.data.corruptions import apply_corruptions
 from torchrl_egrpo.data.datasets import (
+    DatasetError,
+    DatasetNotFoundError,
     dataset_exists,
+    egrpo_data_command,
     load_observations,
     read_generator_metadata,
     save_minari_dataset,
@@ -65,6 +68,49 @@ def data_config(cfg: DictConfig) -> PointMazeDataConfig | AntMazeDataConfig | Ma
     if b.family == "antmaze":  # its generator options live with the benchmark (the controller, its noise)
         return AntMazeDataConfig(**maze, **common, **OmegaConf.to_container(b.generator, resolve=True))
     return PointMazeDataConfig(**maze, **common, **OmegaConf.to_container(cfg.generator))
+
+
+def benchmark_dataset_id(cfg: DictConfig) -> str:
+    """The id of the benchmark's own dataset for this variant and preset (data.yaml's default ``dataset.id``)."""
+    b = cfg.benchmark
+    return f"egrpo/{b.family}/{b.dataset_name}{cfg.preset.dataset_suffix}-v{b.get('dataset_version') or 0}"
+
+
+def check_dataset_benchmark(cfg: DictConfig) -> None:
+    """An existing ``dataset.id`` must hold the benchmark's data: its maze map, or its manipulation task.
+
+    Read from the generator metadata our datasets store; a dataset from
+    elsewhere (e.g. D4RL) has none and is checked by its dimensions when loaded.
+    """
+    stored = read_generator_metadata(cfg.dataset.id)
+    gen = data_config(cfg)
+    if not isinstance(gen, (PointMazeDataConfig, AntMazeDataConfig)):
+        if stored.get("benchmark", cfg.benchmark.name) != cfg.benchmark.name:
+            raise DatasetError(
+                f"dataset {cfg.dataset.id} was generated on {stored['benchmark']!r}, not on benchmark "
+                f"{cfg.benchmark.name!r}; pass its dataset (dataset.id={benchmark_dataset_id(cfg)})"
+            )
+        return
+    if "maze_map" not in stored:
+        return
+    if [list(map(int, r)) for r in stored["maze_map"]] != [list(map(int, r)) for r in gen.layout().maze_map]:
+        raise DatasetError(
+            f"dataset {cfg.dataset.id} was generated on maze {stored.get('maze')!r}, which is not the map of "
+            f"benchmark {cfg.benchmark.name} (maze {gen.maze!r}); pass the benchmark's dataset "
+            f"(dataset.id={benchmark_dataset_id(cfg)}) or regenerate it"
+        )
+
+
+def refuse_foreign_id(cfg: DictConfig) -> None:
+    """Only the benchmark's own id is generated: another id would hold this benchmark's data under its name."""
+    own = benchmark_dataset_id(cfg)
+    if cfg.dataset.id != own:
+        cmd = egrpo_data_command(cfg.dataset.id)
+        raise DatasetNotFoundError(
+            f"dataset {cfg.dataset.id} not found, and benchmark {cfg.benchmark.name} generates only its own "
+            f"dataset ({own}; {cfg.preset.name} preset, {cfg.dataset.variant} variant)."
+            + (f" Make {cfg.dataset.id} with: {cmd}" if cmd else "")
+        )
 
 
 def dataset_env(gen: PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig):
@@ -130,6 +176,7 @@ def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     layout = gen.layout() if isinstance(gen, (PointMazeDataConfig, AntMazeDataConfig)) else None
     dataset_id = cfg.dataset.id
     if dataset_exists(dataset_id) and not cfg.dataset.overwrite:
+        check_dataset_benchmark(cfg)
         env = dataset_env(gen)
         stored = read_generator_metadata(dataset_id)
         wanted = gen.to_dict()
@@ -138,6 +185,7 @@ def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
         if diff:
             print(f"  note: it was made with other parameters (stored, requested): {diff}")
     else:
+        refuse_foreign_id(cfg)
         env = _generate(gen, dataset_id)
     td = load_observations(dataset_id, expected_dims=env.observation_space)
     summary, text = _summary(td, gen, dataset_id)

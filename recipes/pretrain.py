@@ -99,8 +99,10 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
     layout = gen.layout() if isinstance(gen, (PointMazeDataConfig, AntMazeDataConfig)) else None  # mazes only
     with dataset_lock(cfg.dataset.id):  # a parallel job generating it: wait, then load it
         if not dataset_exists(cfg.dataset.id):
+            data_recipe.refuse_foreign_id(cfg)
             print(f"Dataset {cfg.dataset.id} not found: generating it first.")
             data_recipe.run(cfg, out_dir=None)
+    data_recipe.check_dataset_benchmark(cfg)  # before any training on it
     env = data_recipe.dataset_env(gen)
     td = load_transitions(cfg.dataset.id, with_actions=with_actions, expected_dims=env.observation_space)
     env.close()

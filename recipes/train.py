@@ -54,7 +54,6 @@ from torchrl.envs import Compose, TransformedEnv
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, final_goal_policy
-from torchrl_egrpo.data.datasets import DatasetError, dataset_exists, read_generator_metadata
 from torchrl_egrpo.data.hindsight import EpisodeWriter, FilledRowsStorage, HindsightReplayBuffer
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
 from torchrl_egrpo.envs.goal_env import (
@@ -111,8 +110,6 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     """The pretrained V and pi_h of ``cfg.run_dir`` (trained now if missing or short)."""
     cfg = offline_config(cfg)
     run_dir = Path(cfg.run_dir)
-    if dataset_exists(cfg.dataset.id):
-        check_dataset_benchmark(cfg)  # before any training on it
     run_dir.parent.mkdir(parents=True, exist_ok=True)
     # Parallel sweep jobs share one offline stage (pretrain_seed): one trains it, the others wait for it.
     with FileLock(str(run_dir) + ".lock"):
@@ -179,26 +176,6 @@ def _batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generat
         return batch
 
     return relabelled
-
-
-def check_dataset_benchmark(cfg: DictConfig) -> None:
-    """The dataset must come from the benchmark's maze (every PointMaze is 4-d) or manipulation task."""
-    stored = read_generator_metadata(cfg.dataset.id)
-    if benchmark_family(cfg.benchmark.name) not in ("pointmaze", "antmaze"):
-        if stored and "benchmark" in stored and stored["benchmark"] != cfg.benchmark.name:
-            raise DatasetError(
-                f"dataset {cfg.dataset.id} was generated on {stored['benchmark']!r}, not on benchmark "
-                f"{cfg.benchmark.name!r}; pass its dataset (dataset.id=...)"
-            )
-        return
-    if not stored or "maze_map" not in stored:
-        return  # a dataset from elsewhere (e.g. D4RL): only its dimensions were checked
-    layout = benchmark_layout(cfg.benchmark.name, _maze_map(cfg))
-    if [list(map(int, r)) for r in stored["maze_map"]] != [list(map(int, r)) for r in layout.maze_map]:
-        raise DatasetError(
-            f"dataset {cfg.dataset.id} was generated on maze {stored.get('maze')!r}, which is not the map of "
-            f"benchmark {cfg.benchmark.name}; pass the benchmark's dataset (dataset.id=...) or regenerate it"
-        )
 
 
 def _maze_map(cfg: DictConfig):
@@ -317,8 +294,6 @@ def make_learner(cfg: DictConfig, stage: OfflineStage | None, env, layout=None, 
 
 def load_prior(cfg: DictConfig, generator: torch.Generator) -> PriorTransitions:
     """The dataset's transitions with their actions (ExPLORe's prior data), corruptions applied."""
-    if dataset_exists(cfg.dataset.id):
-        check_dataset_benchmark(cfg)
     td, _ = pretrain_recipe.load_dataset(offline_config(cfg), with_actions=True)  # corruptions seeded as EGR-PO's
     return PriorTransitions(td, threshold=float(cfg.benchmark.goal_threshold), generator=generator)
 

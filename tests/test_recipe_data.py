@@ -42,3 +42,34 @@ def test_bad_config_gets_a_clear_error(tmp_path, minari_root, args, message):
     out = _run(args, tmp_path, minari_root)
     assert out.returncode != 0
     assert message in out.stderr + out.stdout
+
+
+def test_only_the_benchmarks_own_id_is_generated(tmp_path, minari_root):
+    foreign = "egrpo/pointmaze/medium-diverse-tiny-v9"  # medium's name, asked of umaze
+    out = _run(["benchmark=pointmaze_umaze", "preset=tiny", f"dataset.id={foreign}"], tmp_path, minari_root)
+    assert out.returncode != 0
+    assert "generates only its own dataset (egrpo/pointmaze/umaze-diverse-tiny-v0" in out.stderr + out.stdout
+    assert not (Path(minari_root) / foreign).exists()
+
+
+def test_a_dataset_holding_another_mazes_data_is_refused_by_every_app(tmp_path, minari_root, umaze_tiny):
+    """Our datasets store their maze: egrpo-data, egrpo-pretrain and egrpo-train check it before use."""
+    import shutil
+
+    src = Path(minari_root) / umaze_tiny[0]
+    medium_id = "egrpo/pointmaze/medium-diverse-tiny-v0"  # medium's own id, with umaze's data in it
+    dst = Path(minari_root) / medium_id
+    shutil.rmtree(dst, ignore_errors=True)
+    shutil.copytree(src, dst)
+    try:
+        for module, extra in (
+            ("egrpo_recipes.data", [f"hydra.run.dir={tmp_path / 'data'}"]),
+            ("egrpo_recipes.pretrain", [f"run_dir={tmp_path / 'pretrain'}"]),
+            ("egrpo_recipes.train", [f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / 'train'}"]),
+        ):
+            out = run_app(module, "benchmark=pointmaze_medium", "preset=tiny", "progress=false", *extra)
+            assert out.returncode != 0, module
+            assert "was generated on maze 'umaze'" in out.stderr + out.stdout, module
+        assert not (tmp_path / "pretrain" / "checkpoint.pt").exists()
+    finally:
+        shutil.rmtree(dst)

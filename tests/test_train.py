@@ -11,6 +11,7 @@ import sys
 import time
 
 import pytest
+import torch
 from conftest import run_app
 
 
@@ -104,6 +105,7 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["algo=sac", "tag=a__b"], "tag must not contain '__'"),
         (["algo=ris", "algo.rnd_coef=0.5"], "the ris learner needs algo.ris"),
         (["algo=ris", "algo.ris.num_subgoals=0"], "algo.ris.num_subgoals must be >= 1"),
+        (["algo=egrpo", "algo.guide_goal=final"], "algo.guide_goal must be one of"),
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, monkeypatch, args, message):
@@ -201,14 +203,63 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
         stored["benchmark"]["generator"].pop("end_on_flip")
     assert _changed(ant_sac_her, _config("benchmark=antmaze_umaze", "algo=sac_her")) == []
     assert _changed(ant_egrpo, _config("benchmark=antmaze_umaze", "algo=egrpo")) == ["benchmark"]
-    # runs written before the baselines stored algo = {name: egrpo}: the same run as algo=egrpo
+    # runs written before the baselines stored algo = {name: egrpo}: EGR-PO as it was then, with Q_g on
+    # the relabelled goal (before algo.guide_goal), which is not the same run as today's
     legacy = {**egrpo, "algo": {"name": "egrpo"}}
     legacy.pop("pretrain_seed")
-    assert _changed(legacy, egrpo) == []
+    assert _changed(legacy, _config("algo=egrpo", "algo.guide_goal=relabelled")) == []
+    assert _changed(legacy, egrpo) == ["algo"]
+    before_fix = {**egrpo, "algo": {k: v for k, v in egrpo["algo"].items() if k != "guide_goal"}}
+    assert _changed(before_fix, egrpo) == ["algo"]
+    no_guidance = _config("algo=egrpo_no_guidance")  # no Q_g: its runs from before the fix still count
+    assert "guide_goal" not in no_guidance["algo"] and _changed(no_guidance, _config("algo=egrpo_no_guidance")) == []
     # runs written before online.eval_max_episode_steps evaluated on the training length: its null
     older = {**egrpo, "online": {k: v for k, v in egrpo["online"].items() if k != "eval_max_episode_steps"}}
     assert _changed(older, egrpo) == []
     assert _changed(older, _config("algo=egrpo", "online.eval_max_episode_steps=150")) == ["online"]
+
+
+def test_runs_on_another_map_name_their_maze():
+    corridor = [
+        "benchmark=pointmaze_medium",
+        "benchmark.maze=corridor",
+        "benchmark.maze_map=[[1,1,1],[1,0,1],[1,0,1],[1,1,1]]",
+    ]
+    custom, medium = _config(*corridor), _config("benchmark=pointmaze_medium")
+    assert custom["train_dir"] == "runs/train/pointmaze_medium-corridor__egrpo__tiny__seed0"
+    assert custom["run_dir"] == "runs/pretrain/pointmaze_medium-corridor__diverse__tiny__seed0"
+    assert custom["dataset"]["id"] == "egrpo/pointmaze/corridor-diverse-tiny-v0"
+    assert medium["train_dir"] == "runs/train/pointmaze_medium__egrpo__tiny__seed0"  # the benchmark's own map
+    assert _config("benchmark=pointmaze_medium", "benchmark.maze=large")["train_dir"].startswith(
+        "runs/train/pointmaze_medium-large__"
+    )
+    assert _config("benchmark=fetch_reach")["train_dir"] == "runs/train/fetch_reach__egrpo__tiny__seed0"
+
+
+def test_evaluation_subgoals_leave_the_training_stream_alone():
+    """pi_h's training draws must not depend on how often the policy is evaluated (online.eval_every)."""
+    from egrpo_recipes.train import make_env
+    from omegaconf import OmegaConf
+
+    from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, SubgoalDenoiser, VPSchedule
+    from torchrl_egrpo.modules.normalization import Normalizer
+
+    policy = DiffusionSubgoalPolicy(
+        SubgoalDenoiser(2, 4, 2, hidden=16, depth=1), VPSchedule(5), Normalizer(2), num_samples=2,
+        generator=torch.Generator().manual_seed(0),
+    )  # fmt: skip
+    stage = type("Stage", (), {"policy": policy})()
+    cfg = OmegaConf.create(_config("algo=egrpo_no_guidance"))
+    train_env = make_env(cfg, stage, 2, seed=0, guide=False)
+    eval_env = make_env(cfg, stage, 2, seed=10_000, guide=False, evaluation=True)
+    eval_policy = eval_env.transform[0].policy
+    assert train_env.transform[0].policy.generator is policy.generator
+    assert eval_policy.generator is not policy.generator and eval_policy.denoiser is policy.denoiser
+    state = policy.generator.get_state()
+    eval_env.rollout(5)
+    assert torch.equal(policy.generator.get_state(), state)  # evaluating drew nothing from training's generator
+    train_env.rollout(5)
+    assert not torch.equal(policy.generator.get_state(), state)
 
 
 def test_evaluation_episodes_may_be_longer_than_training_episodes():

@@ -126,12 +126,17 @@ def read_run(path: str | Path) -> Run:
     """A run directory of egrpo-train (config.yaml + metrics.csv; summary.json when finished)."""
     from omegaconf import OmegaConf
 
+    from torchrl_egrpo.envs.goal_env import run_benchmark_name
+
     path = Path(path)
     if not (path / "config.yaml").exists():
         raise FileNotFoundError(f"{path} is not an egrpo-train run (no config.yaml)")
     cfg = OmegaConf.load(path / "config.yaml")
     label = str(cfg.algo.name) + str(cfg.get("tag", "") or "")  # e.g. egrpo_k25 for a tagged variant
-    run = Run(path, str(cfg.benchmark.name), label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
+    benchmark = run_benchmark_name(  # a run on another map is not one of the benchmark's own
+        str(cfg.benchmark.name), OmegaConf.select(cfg, "benchmark.maze"), OmegaConf.select(cfg, "benchmark.maze_map")
+    )
+    run = Run(path, benchmark, label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
     if OmegaConf.select(cfg, "algo.prior") != "none":  # as train.run_identity: only a prior's runs depend on it
         run.dataset = OmegaConf.select(cfg, "dataset.id")
     if (path / "metrics.csv").exists():

@@ -5,7 +5,7 @@ defaults:
   - data
   - _self_
 
-run_dir: runs/pretrain/${benchmark.name}__${dataset.variant}__${preset.name}__seed${seed}
+run_dir: runs/pretrain/${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}__${dataset.variant}__${preset.name}__seed${seed}
 resume: true                  # continue from run_dir/checkpoint.pt when it exists
 logger: csv                   # csv | tensorboard (needs the tensorboard package)
 pretrain:

@@ -9,7 +9,7 @@ defaults:
   - _self_
   - algo: egrpo
 
-train_dir: runs/train/${benchmark.name}__${algo.name}${tag}__${preset.name}__seed${seed}
+train_dir: runs/train/${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}__${algo.name}${tag}__${preset.name}__seed${seed}
 tag: ""                      # a variant's label after the algo's name (no '__'), e.g. tag=_k25 with subgoal.interval=25
 pretrain_seed: null          # the offline stage's seed (null: the run's seed); a sweep may share one
 online:

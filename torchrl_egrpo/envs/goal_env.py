@@ -148,6 +148,19 @@ def benchmark_layout(benchmark: str, maze_map: Sequence[Sequence[int]] | None = 
     return MazeLayout.from_name(POINTMAZE_BENCHMARKS[benchmark][0], maze_map)
 
 
+def run_benchmark_name(benchmark: str, maze: str | None = None, maze_map=None) -> str:
+    """The benchmark's part of a run's name: ``benchmark``, or ``benchmark-maze`` on another map.
+
+    A maze benchmark runs on another map when it is given a ``maze_map`` or
+    another built-in ``maze``; its runs (and their directories) must not be
+    taken for the benchmark's own.
+    """
+    own = benchmark.split("_", 1)[1] if benchmark.startswith(("pointmaze_", "antmaze_")) else None
+    if maze is None or (maze_map is None and maze == own):
+        return benchmark
+    return f"{benchmark}-{maze}"
+
+
 def make_goal_env(
     benchmark: str,
     *,
@@ -235,4 +248,5 @@ __all__ = [
     "benchmark_layout",
     "default_episode_steps",
     "make_goal_env",
+    "run_benchmark_name",
 ]
