@@ -95,10 +95,7 @@ def sweep_command(args) -> list[str]:
     if args.tag:
         cmd.append(f"tag={args.tag}")
     # the runs go under --root, where status and aggregate look (train.yaml's train_dir, rooted there)
-    name = (
-        "${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}"
-    )
-    cmd.append(f"train_dir={args.root}/{name}__${{algo.name}}${{tag}}__${{preset.name}}__seed${{seed}}")
+    cmd.append(f"train_dir={args.root}/${{run_benchmark}}__${{algo.name}}${{tag}}__${{preset.name}}__seed${{seed}}")
     launcher = "joblib" if args.jobs > 1 and args.launcher == "basic" else args.launcher
     if launcher != "basic":
         cmd.append(f"hydra/launcher={launcher}")

@@ -106,7 +106,7 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     cmd = sample_efficiency.sweep_command(args)
     assert cmd[1] == "-m" and cmd.index("seed=0,1") < cmd.index("algo=egrpo,sac")
     # the runs go under --root, where status and aggregate look
-    assert "train_dir=runs/x/${benchmark.name}__${algo.name}${tag}__${preset.name}__seed${seed}" in cmd
+    assert "train_dir=runs/x/${run_benchmark}__${algo.name}${tag}__${preset.name}__seed${seed}" in cmd
     assert "pretrain_seed=0" in cmd and "tag=_k25" in cmd and cmd[-1] == "subgoal.interval=25"
     assert sample_efficiency.labels(args) == ["egrpo_k25", "sac_k25"]
     assert sample_efficiency.parse_seeds("0-2,5") == [0, 1, 2, 5]

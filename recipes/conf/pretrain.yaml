@@ -5,7 +5,9 @@ defaults:
   - data
   - _self_
 
-run_dir: runs/pretrain/${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}__${dataset.variant}__${preset.name}__seed${seed}
+# the benchmark's part of run names: the benchmark, or benchmark-maze on another map
+run_benchmark: ${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}
+run_dir: runs/pretrain/${run_benchmark}__${dataset.variant}__${preset.name}__seed${seed}
 resume: true                  # continue from run_dir/checkpoint.pt when it exists
 logger: csv                   # csv | tensorboard (needs the tensorboard package)
 pretrain:

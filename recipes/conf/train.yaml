@@ -9,7 +9,7 @@ defaults:
   - _self_
   - algo: egrpo
 
-train_dir: runs/train/${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}__${algo.name}${tag}__${preset.name}__seed${seed}
+train_dir: runs/train/${run_benchmark}__${algo.name}${tag}__${preset.name}__seed${seed}
 tag: ""                      # a variant's label after the algo's name (no '__'), e.g. tag=_k25 with subgoal.interval=25
 pretrain_seed: null          # the offline stage's seed (null: the run's seed); a sweep may share one
 online:
@@ -21,7 +21,7 @@ online:
   batch_size: ${preset.online.batch_size}
   buffer_size: 1000000
   max_episode_steps: ${oc.select:preset.online.max_episode_steps,null}   # null: the env's own limit (umaze 300, medium 600, large 800)
-  eval_max_episode_steps: null  # evaluation episodes' length (null: max_episode_steps'); e.g. shorter training episodes on ultra
+  eval_max_episode_steps: ${oc.select:preset.online.eval_max_episode_steps,null}  # evaluation episodes' length (null: max_episode_steps'); e.g. shorter training episodes on ultra
   eval_every: ${preset.online.eval_every}         # env steps
   eval_episodes: ${preset.online.eval_episodes}
   checkpoint_every: ${preset.online.checkpoint_every}

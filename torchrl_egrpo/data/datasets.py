@@ -49,7 +49,7 @@ __all__ = [
 
 GENERATOR_METADATA_KEY = "egrpo_generator"
 _ID_RE = re.compile(
-    r"^egrpo/(?P<family>pointmaze|antmaze)/(?P<maze>[A-Za-z0-9_]+)-(?P<variant>play|diverse)(?:-(?P<preset>tiny|cpu))?-v\d+$"
+    r"^egrpo/(?P<family>pointmaze|antmaze)/(?P<maze>[A-Za-z0-9_]+)-(?P<variant>play|diverse)(?:-(?P<preset>tiny|learn|cpu))?-v\d+$"
 )
 ACTION_KEYS = ("action", ("next", "reward"), "reward")
 

@@ -1,0 +1,61 @@
+"""Tests that fail when learning breaks, not only when the code crashes.
+
+Default suite: EGR-PO must learn PointMaze UMaze at the ``learn`` preset (a 30k-step
+dataset, 1.5k offline updates, 3k online env steps; about a minute and a half on 2 cores).
+
+How the setting and the threshold were chosen (``egrpo-train benchmark=pointmaze_umaze
+preset=learn online.eval_max_episode_steps=300`` on one offline stage, seed 0; success
+over 10 evaluation episodes at 1k / 2k / 3k env steps; the score is the mean of the last two):
+
+=============================  =====================================  =====================
+run                            seeds 0 / 1 / 2 / 3                    score
+=============================  =====================================  =====================
+egrpo                          0.7 0.9 0.8 / 0.0 0.5 0.7 /            0.85 / 0.60 / 0.30 /
+                               0.0 0.5 0.1 / 0.0 0.8 0.7              0.75
+egrpo_no_subgoal (final goal)  seed 1: 0.0 0.0 0.0                    0.00
+guide_goal=relabelled          seed 0: see below                      below
+=============================  =====================================  =====================
+
+(The table is filled from the runs recorded in BENCHMARKS.md, "Learning tests".)
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import torch
+from conftest import run_app
+
+LEARN = ["benchmark=pointmaze_umaze", "preset=learn", "progress=false"]
+THRESHOLD = 0.25
+
+
+def _score(train_dir) -> float:
+    with open(train_dir / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [int(float(r["env_steps"])) for r in rows][-2:] == [2000, 3040]
+    curve = [float(r["success_rate"]) for r in rows]
+    print(f"learning curve (success at 0 / 1k / 2k / 3k env steps): {curve}")
+    return sum(curve[-2:]) / 2, curve
+
+
+def _train(tmp_path, minari_root, *args):
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
+    # one thread: the run repeats the measured one exactly (float sums differ with the thread count,
+    # and a 3k-step run is then a new draw of its seed noise); run_app restores the thread count
+    torch.set_num_threads(1)
+    out = run_app(
+        "egrpo_recipes.train",
+        *LEARN,
+        f"run_dir={tmp_path / 'pretrain'}",
+        f"train_dir={tmp_path / 'train'}",
+        *args,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    return _score(tmp_path / "train")
+
+
+def test_egrpo_learns_umaze_at_the_learn_preset(tmp_path, minari_root):
+    score, curve = _train(tmp_path, minari_root, "seed=0")
+    assert score >= THRESHOLD, f"EGR-PO's success at 2k-3k env steps fell to {score:.2f} (< {THRESHOLD}); curve {curve}"
