@@ -24,6 +24,7 @@ from __future__ import annotations
 import csv
 import os
 
+import pytest
 import torch
 from conftest import run_app
 
@@ -59,3 +60,33 @@ def _train(tmp_path, minari_root, *args):
 def test_egrpo_learns_umaze_at_the_learn_preset(tmp_path, minari_root):
     score, curve = _train(tmp_path, minari_root, "seed=0")
     assert score >= THRESHOLD, f"EGR-PO's success at 2k-3k env steps fell to {score:.2f} (< {THRESHOLD}); curve {curve}"
+
+
+# ---------------------------------------------------------------- slow: the larger claims (make test-slow)
+MEDIUM = ["benchmark=pointmaze_medium", "preset=cpu", "progress=false", "seed=0"]
+
+
+def _medium(root, minari_root, algo: str) -> list[float]:
+    """One cpu-preset run on PointMaze medium (20k env steps), all algos on one offline stage."""
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root
+    out = run_app(
+        "egrpo_recipes.train", *MEDIUM, f"algo={algo}", f"run_dir={root / 'pretrain'}", f"train_dir={root / algo}"
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(root / algo / "metrics.csv") as f:
+        return [float(r["success_rate"]) for r in csv.DictReader(f)]
+
+
+@pytest.fixture(scope="module")
+def medium_root(tmp_path_factory):
+    return tmp_path_factory.mktemp("medium")
+
+
+@pytest.mark.slow  # ~35 min on 2 cores: the offline stage (20k updates), then two 20k-step runs
+def test_egrpo_beats_sac_her_on_pointmaze_medium(medium_root, minari_root):
+    """At 15k-20k env steps EGR-PO's five archived seeds score 0.70-0.85 (mean of the last two
+    evaluations), SAC+HER's 0.00-0.15 (BENCHMARKS.md, PointMaze medium)."""
+    egrpo, sac_her = (_medium(medium_root, minari_root, algo) for algo in ("egrpo", "sac_her"))
+    late = lambda curve: sum(curve[-2:]) / 2  # noqa: E731
+    assert late(egrpo) >= 0.5, egrpo
+    assert late(egrpo) >= late(sac_her) + 0.3, (egrpo, sac_her)
