@@ -58,3 +58,19 @@ def test_progress_in_a_recipe_evaluation():
     assert 0.0 <= m["progress"] <= 1.0 and rollout.shape[-1] == 30
     assert np.isnan(evaluate_success(env, None, 5, distance=None)[0]["progress"])
     env.close()
+
+
+def test_evaluation_builds_no_graph():
+    """The rollout runs under no_grad: a policy with parameters leaves no autograd history behind."""
+    import torch
+    from tensordict.nn import TensorDictModule
+
+    from torchrl_egrpo.envs.goal_env import make_goal_env
+    from torchrl_egrpo.evaluation import evaluate_success
+
+    env = make_goal_env("pointmaze_umaze")
+    net = torch.nn.Sequential(torch.nn.Linear(4, 2), torch.nn.Tanh())
+    policy = TensorDictModule(net, in_keys=["observation"], out_keys=["action"])
+    _, rollout = evaluate_success(env, policy, 5, distance=None)
+    assert not rollout["action"].requires_grad and rollout["action"].grad_fn is None
+    env.close()

@@ -90,3 +90,12 @@ def test_egrpo_beats_sac_her_on_pointmaze_medium(medium_root, minari_root):
     late = lambda curve: sum(curve[-2:]) / 2  # noqa: E731
     assert late(egrpo) >= 0.5, egrpo
     assert late(egrpo) >= late(sac_her) + 0.3, (egrpo, sac_her)
+
+
+@pytest.mark.slow  # ~10 min more (the egrpo run of the test above is reused when it ran first)
+def test_the_guiding_critic_speeds_up_learning_on_pointmaze_medium(medium_root, minari_root):
+    """With Q_g on the behaviour subgoal, EGR-PO's success at 5k env steps was 0.4-0.8 in five seeds,
+    without Q_g (``egrpo_no_guidance``) 0.0-0.2; by 20k both end near 0.85 (BENCHMARKS.md)."""
+    egrpo, no_guidance = (_medium(medium_root, minari_root, algo) for algo in ("egrpo", "egrpo_no_guidance"))
+    assert egrpo[1] >= 0.3, egrpo  # the evaluation at 5k env steps
+    assert egrpo[1] >= no_guidance[1] + 0.2, (egrpo, no_guidance)
