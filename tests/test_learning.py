@@ -1,22 +1,22 @@
 """Tests that fail when learning breaks, not only when the code crashes.
 
-Default suite: EGR-PO must learn PointMaze UMaze at the ``learn`` preset (a 30k-step
-dataset, 1.5k offline updates, 3k online env steps; about a minute and a half on 2 cores).
+Default suite: EGR-PO must learn PointMaze UMaze at the ``learn`` preset (a 30k-step dataset,
+1.5k offline updates, 3k online env steps; 90 s on 2 cores at one thread).
 
 How the setting and the threshold were chosen (``egrpo-train benchmark=pointmaze_umaze
-preset=learn online.eval_max_episode_steps=300`` on one offline stage, seed 0; success
-over 10 evaluation episodes at 1k / 2k / 3k env steps; the score is the mean of the last two):
+preset=learn seed=<s> pretrain_seed=0``, one thread; success over 10 evaluation episodes at
+1k / 2k / 3k env steps; the score is the mean of the last two; the runs are archived in
+``benchmarks/results/learning_test/`` and tabled in BENCHMARKS.md, "Tests that fail when
+learning breaks"):
 
-=============================  =====================================  =====================
-run                            seeds 0 / 1 / 2 / 3                    score
-=============================  =====================================  =====================
-egrpo                          0.7 0.9 0.8 / 0.0 0.5 0.7 /            0.85 / 0.60 / 0.30 /
-                               0.0 0.5 0.1 / 0.0 0.8 0.7              0.75
-egrpo_no_subgoal (final goal)  seed 1: 0.0 0.0 0.0                    0.00
-guide_goal=relabelled          seed 0: see below                      below
-=============================  =====================================  =====================
+- egrpo, seeds 0-3: 0.7 0.9 0.8 / 0.0 0.5 0.7 / 0.0 0.5 0.1 / 0.0 0.8 0.7, scores 0.85 / 0.60 /
+  0.30 / 0.75;
+- egrpo_no_subgoal (the final goal instead of pi_h's subgoals), three runs: scores 0.00-0.05;
+- Q_g on the relabelled goal (``algo.guide_goal=relabelled``), seed 0: 0.0 0.0 0.6, score 0.30.
 
-(The table is filled from the runs recorded in BENCHMARKS.md, "Learning tests".)
+The threshold 0.25 is below every EGR-PO seed and above every no-subgoal run. The wrong-goal
+wiring learns later but scores inside EGR-PO's seed spread, so the unit tests in
+``test_guided_sac.py`` check that wiring directly.
 """
 
 from __future__ import annotations
