@@ -83,6 +83,7 @@ def medium_root(tmp_path_factory):
 
 
 @pytest.mark.slow  # ~35 min on 2 cores: the offline stage (20k updates), then two 20k-step runs
+@pytest.mark.timeout(3600)  # over the suite's 600 s per test
 def test_egrpo_beats_sac_her_on_pointmaze_medium(medium_root, minari_root):
     """At 15k-20k env steps EGR-PO's five archived seeds score 0.70-0.85 (mean of the last two
     evaluations), SAC+HER's 0.00-0.15 (BENCHMARKS.md, PointMaze medium)."""
@@ -93,6 +94,7 @@ def test_egrpo_beats_sac_her_on_pointmaze_medium(medium_root, minari_root):
 
 
 @pytest.mark.slow  # ~10 min more (the egrpo run of the test above is reused when it ran first)
+@pytest.mark.timeout(3600)
 def test_the_guiding_critic_speeds_up_learning_on_pointmaze_medium(medium_root, minari_root):
     """With Q_g on the behaviour subgoal, EGR-PO's success at 5k env steps was 0.4-0.8 in five seeds,
     without Q_g (``egrpo_no_guidance``) 0.0-0.2; by 20k both end near 0.85 (BENCHMARKS.md)."""
