@@ -2,12 +2,12 @@
 
     python benchmarks/guide_terms.py runs/train/pointmaze_medium__egrpo__cpu__seed*/ --out guide_terms.csv
 
-EGR-PO's actor maximises ``min Q(s, a, g) + c * Q_g(s, a_b, g_b)`` (paper Eq. 8). Whether Q_g
+EGR-PO's actor maximises ``min Q(s, a, g) + c * Q_g(s, a_b, g_b)`` (paper Sec. 4.2). Whether Q_g
 changes what the actor learns depends on how large its pull is next to Q's. For each run this
 loads the last checkpoint (learner and replay buffer, ``egrpo_recipes.train.load_run``), draws
 ``--batches`` hindsight batches as training does, and reports:
 
-* r_g: mean, standard deviation and share of |r_g| > 0.1 (the exploration reward, Eq. 7);
+* r_g: mean, standard deviation and share of |r_g| > 0.1 (the exploration reward R_g, Sec. 4.2);
 * Q_g's fit on the behaviour subgoal: MSE against r_g and R^2 = 1 - MSE / Var(r_g);
 * Q_g on the relabelled goal instead (the wiring before 2026-12-17), for comparison;
 * the actor's two terms: the mean norm of d min Q / d a at a ~ pi(.|s, g) and of

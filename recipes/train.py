@@ -79,7 +79,7 @@ _PRIORS, _GOALS, _LEARNERS, _RND_INPUTS = (
     ("sac", "gcsl", "ris"),
     ("next_state", "state_action"),
 )
-# the goal Q_g is fitted and evaluated on: the behaviour subgoal (paper Eq. 8), or the relabelled goal (ablation)
+# the goal Q_g is fitted and evaluated on: the behaviour subgoal (paper Sec. 4.2), or the relabelled goal (ablation)
 _GUIDE_GOALS = ("behavior", "relabelled")
 METRICS = "metrics.csv"
 # online settings that may change between sittings of one run (the budget grows; evaluation / checkpoint cadence)

@@ -1,4 +1,4 @@
-"""Hindsight replay of the online stage (SPEC Stage 2).
+"""Hindsight replay of the online stage (paper Sec. 4.2).
 
 The low-level policy is trained on the subgoal task: the stored goal is the
 subgoal in force at each step. At sample time, ``her_ratio`` (0.8) of the
@@ -22,7 +22,7 @@ HERReplayBuffer cannot do:
 - the *behaviour* subgoal, the one in force when the step was collected,
   kept under its own key (``behavior_goal_key``), which relabelling never
   touches: the guiding critic's target r_g was computed against it, so
-  Q_g must be fitted on it, not on the relabelled goal (paper Sec. 4.3);
+  Q_g must be fitted on it, not on the relabelled goal (paper Sec. 4.2, the Q_g loss);
 - goal offsets that stay inside an episode that wraps past the end of a
   full storage (HERReplayBuffer's episode lookup returns an end *before*
   the sampled index for such an episode).

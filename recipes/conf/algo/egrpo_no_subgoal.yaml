@@ -6,7 +6,7 @@ algo:
   prior: observations
   goal: final
   guidance: true
-  guide_goal: behavior    # Q_g's goal: behavior (the subgoal in force at collection, Eq. 8) | relabelled (ablation)
+  guide_goal: behavior    # Q_g's goal: behavior (the subgoal in force at collection, paper Sec. 4.2) | relabelled (ablation)
   learner: sac
   rnd_coef: 0.0
   rnd_input: next_state
