@@ -1,4 +1,4 @@
-"""SAC with EGR-PO's guiding critic (paper Sec. 4.3, Eq. 8).
+"""SAC with EGR-PO's guiding critic (paper Sec. 4.2: the Q_g loss and the low-level policy objective).
 
 The low-level policy pi_l(a | s, g) is SAC on the hindsight-relabelled
 subgoal task, plus a guiding critic Q_g that regresses the exploration
@@ -212,15 +212,21 @@ class EnsembleSACLoss(SACLoss):
             if params is not None and params is not self.actor_network_params:
                 raise ValueError("other actor parameters need the lean actor path (a GaussianHead actor)")
             return _dist_rsample(self, tensordict)
+        loc, scale, low, high = self._lean_head(tensordict, params)
+        return tanh_normal_rsample(loc, scale, low, high)
+
+    def _lean_head(self, tensordict: TensorDictBase, params=None, inputs: dict | None = None):
+        """(loc, scale, low, high) of the lean actor's head; ``inputs`` replaces some of its input keys."""
         keys, head, low, high = self._lean_actor
         params = self.actor_network_params if params is None else params
         tree = self._module_tree(params)["0"]["module"]["net"]
-        out = functional_forward(head.net, tree, *(tensordict.get(k) for k in keys))
+        inputs = inputs or {}
+        out = functional_forward(head.net, tree, *(inputs[k] if k in inputs else tensordict.get(k) for k in keys))
         loc, scale = head.split(out)
         if low is not None and low.device != loc.device:  # moved once, then kept on the actor's device
             low, high = low.to(loc.device), high.to(loc.device)
             self._lean_actor = (keys, head, low, high)
-        return tanh_normal_rsample(loc, scale, low, high)
+        return loc, scale, low, high
 
     # --------------------------------------------------------------- target
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -417,10 +423,7 @@ class GuidedSACLoss(EnsembleSACLoss):
         keys = self.tensor_keys
         behavior = require(tensordict, keys.behavior_goal, "GuidedSACLoss")
         if self._lean_actor is not None:
-            in_keys, head, low, high = self._lean_actor
-            tree = self._module_tree(self.actor_network_params)["0"]["module"]["net"]
-            inputs = (behavior if k == keys.goal else tensordict.get(k) for k in in_keys)
-            loc, _ = head.split(functional_forward(head.net, tree, *inputs))
+            loc, _, low, high = self._lean_head(tensordict, inputs={keys.goal: behavior})
             action = torch.tanh(loc)  # TanhNormal's deterministic sample
             if low is not None:
                 action = action * (high - low) / 2 + (high + low) / 2
