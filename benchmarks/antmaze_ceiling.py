@@ -23,7 +23,7 @@ from types import SimpleNamespace
 import numpy as np
 from tqdm import tqdm
 
-from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController
+from torchrl_egrpo.data.controllers import DEFAULT_CONTROLLER, AntController
 from torchrl_egrpo.data.pointmaze import WaypointController
 from torchrl_egrpo.envs.ant import controller_input, torso_upside_down
 from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, make_antmaze_env

@@ -24,8 +24,8 @@ from egrpo_recipes.train import load_run
 from torchrl.envs.utils import ExplorationType
 from tqdm.auto import tqdm
 
-from torchrl_egrpo.analysis import mean, stratified_bootstrap_ci
 from torchrl_egrpo.evaluation import evaluate_success
+from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci
 
 MODES = {"deterministic": ExplorationType.DETERMINISTIC, "stochastic": ExplorationType.RANDOM}
 

@@ -40,9 +40,10 @@ from torchrl.data import Bounded
 from torchrl.envs import Compose, TransformedEnv
 
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
+from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
+from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.modules.networks import mlp
-from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
-from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
 
 SIZES = {"cpu": (256, 256, 2), "paper": (1024, 512, 3)}  # batch, hidden, depth (as the presets)
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
@@ -173,8 +174,8 @@ def bench_loss(size: str, n: int, windows: int) -> None:
     batch, hidden, depth = SIZES[size]
     cfg = LowLevelConfig(hidden=hidden, depth=depth)
     torch.manual_seed(0)
-    learner = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
-    vmapped = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
+    learner = make_online_learner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
+    vmapped = make_online_learner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
     vmapped.loss.ensemble_critics = False  # SACLoss's own vmap over the twin critics
     vmapped.loss._make_vmap()
     plain = PlainGuidedSAC(hidden, depth, cfg)
@@ -209,8 +210,8 @@ def bench_collect(
         data = synthetic_maze_data(20_000)
     stage = OfflineStage.build(
         data, ValueConfig(hidden=256, depth=3, obs_dims=[0, 1]),
-        PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1], num_samples=num_samples),
-        batch_size=64, success_threshold=0.5, seed=0,
+        PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1]),
+        batch_size=64, success_threshold=0.5, seed=0, num_samples=num_samples,
     )  # fmt: skip
     cfg = LowLevelConfig(hidden=256, depth=2)
     guided = TransformedEnv(

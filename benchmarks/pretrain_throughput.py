@@ -23,9 +23,9 @@ import torch
 from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
 from tensordict import TensorDict
 
+from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
 from torchrl_egrpo.modules.diffusion import sinusoidal_embedding
 from torchrl_egrpo.modules.networks import Mish, mlp
-from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
 
 SIZES = {  # (batch, value hidden, value depth, policy hidden, policy depth), as the presets
     "cpu": (256, 256, 3, 256, 2),

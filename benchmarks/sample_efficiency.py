@@ -50,7 +50,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from torchrl_egrpo.analysis import aggregate_curves, load_runs, plot_comparison, summarize, write_csv
+from torchrl_egrpo.evaluation.statistics import aggregate_curves, load_runs, plot_comparison, summarize, write_csv
 
 ALGOS = ["egrpo", "sac_her", "explore", "sac", "sac_rnd", "gcsl", "egrpo_no_subgoal", "egrpo_no_guidance", "ris"]
 RESULTS = Path(__file__).parent / "results"

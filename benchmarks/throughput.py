@@ -34,13 +34,16 @@ from torch.func import functional_call
 from torchrl.collectors import Collector
 from torchrl.envs import Compose, TransformedEnv
 
-from torchrl_egrpo.baselines import GCSLLearner, RNDBonus, final_goal_policy
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, make_goal_env
 from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, MazeTaskWrapper, benchmark_layout
+from torchrl_egrpo.envs.transforms import final_goal_policy
+from torchrl_egrpo.learners.gcsl import GCSLLearner
+from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
+from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.modules.networks import mlp
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
-from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
-from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
+from torchrl_egrpo.objectives.rnd import RNDBonus
 
 # algo -> (update kind, collection kind)
 ALGOS = {
@@ -167,21 +170,21 @@ def bench_updates(n: int, windows: int) -> dict[str, float]:
     b_prior = b.clone().set("optimistic", flag)
     nets = lambda: make_low_level_networks(4, 2, SPEC, cfg)  # noqa: E731
     kinds = {
-        "guided SAC": (OnlineLearner(*nets(), cfg), PlainGuidedSAC(hidden, depth, cfg), b),
-        "SAC": (OnlineLearner(*nets()[:2], None, cfg), PlainGuidedSAC(hidden, depth, cfg, guide=False), b),
+        "guided SAC": (make_online_learner(*nets(), cfg), PlainGuidedSAC(hidden, depth, cfg), b),
+        "SAC": (make_online_learner(*nets()[:2], None, cfg), PlainGuidedSAC(hidden, depth, cfg, guide=False), b),
         "SAC + RND(s')": (
-            OnlineLearner(*nets()[:2], None, cfg, rnd=RNDBonus([("next", "observation")], [4], coef=0.1)),
+            make_online_learner(*nets()[:2], None, cfg, rnd=RNDBonus([("next", "observation")], [4], coef=0.1)),
             PlainGuidedSAC(hidden, depth, cfg, guide=False, rnd="next_state", rnd_coef=0.1),
             b,
         ),
         "SAC + RND(s, a) on prior rows": (
-            OnlineLearner(*nets()[:2], None, cfg, rnd=RNDBonus(["observation", "action"], [4, 2], coef=0.5)),
+            make_online_learner(*nets()[:2], None, cfg, rnd=RNDBonus(["observation", "action"], [4, 2], coef=0.5)),
             PlainGuidedSAC(hidden, depth, cfg, guide=False, rnd="state_action", rnd_coef=0.5),
             b_prior,
         ),
         "GCSL": (GCSLLearner(nets()[0]), PlainGCSL(hidden, depth), b),
         "RIS": (
-            OnlineLearner(
+            make_online_learner(
                 *nets()[:2], None, ris_cfg, subgoal_net=LaplaceSubgoalNet(4, 2), ris=RISConfig(), goal_dims=[0, 1]
             ),
             PlainRIS(hidden, depth, ris_cfg, RISConfig()),
@@ -212,7 +215,7 @@ def _stage(benchmark: str) -> OfflineStage:
     return OfflineStage.build(
         synthetic_maze_data(20_000),
         ValueConfig(hidden=256, depth=3, obs_dims=[0, 1]),
-        PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1], num_samples=32),
+        PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1]),
         batch_size=64,
         success_threshold=0.5,
         seed=0,

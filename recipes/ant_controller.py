@@ -5,10 +5,10 @@
     egrpo-ant-controller seed=0 export=torchrl_egrpo/assets/ant_controller.pt
     egrpo-ant-controller seed=0 init_from=<learner.pt> env_steps=400000   # continue on a fresh machine
 
-The learner is the online stage's SAC (:class:`~torchrl_egrpo.online.OnlineLearner`
+The learner is the online stage's SAC (:class:`~torchrl_egrpo.learners.online.OnlineLearner`
 without a guide: torchrl's SACLoss with our lean paths) on the networks of
-:func:`~torchrl_egrpo.online.make_low_level_networks`, with the target offset as the
-goal input. Every ``eval_every`` env steps: :func:`~torchrl_egrpo.ant_controller.evaluate_controller`
+:func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`, with the target offset as the
+goal input. Every ``eval_every`` env steps: :func:`~torchrl_egrpo.data.controllers.evaluate_controller`
 (10 targets 5-10 m away, fixed seeds), a row of ``metrics.csv``, ``controller.pt`` and a
 checkpoint (learner, replay buffer, RNG), so a killed run resumes where its last
 checkpoint was and loses no row already written. ``learner.pt`` is the same without
@@ -29,17 +29,18 @@ import hydra
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+from tensordict import TensorDictBase
+from torchrl.data import TensorDictReplayBuffer
 from torchrl.envs import Compose, DoubleToFloat, GymWrapper, RewardSum, StepCounter, TransformedEnv
-from tqdm.auto import tqdm
 
-from torchrl_egrpo.ant_controller import AntController, evaluate_controller
+from torchrl_egrpo.data.controllers import AntController, evaluate_controller
+from torchrl_egrpo.data.hindsight import FilledRowsStorage
 from torchrl_egrpo.envs.ant import ANT_OBS_DIM, AntTargetEnv, torso_upside_down
-from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
-from torchrl_egrpo.pretrain import CHECKPOINT, atomic_save
-
-from .train import METRICS, _Means, _read_metrics, _write_metrics
+from torchrl_egrpo.learners.loop import OnlineLoop
+from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
 CONTROLLER = "controller.pt"
 LEARNER = "learner.pt"  # actor, critics, optimiser and metrics, without the replay buffer
@@ -110,6 +111,100 @@ def _relabel(transitions, stored_config: dict | None, cfg: DictConfig):
     return transitions
 
 
+class ControllerLoop(OnlineLoop):
+    """egrpo-ant-controller's part of the online loop: plain replay, reach-rate rows, the controller file."""
+
+    def __init__(self, cfg: DictConfig, learner, llc: LowLevelConfig, config: dict, run_dir: Path):
+        super().__init__(
+            learner, total=int(cfg.env_steps), frames_per_batch=int(cfg.frames_per_batch), utd=float(cfg.utd),
+            batch_size=int(cfg.batch_size), eval_every=int(cfg.eval_every), checkpoint_every=int(cfg.eval_every),
+            metrics_path=run_dir / METRICS, progress=bool(cfg.progress), desc="ant controller",
+        )  # fmt: skip
+        # the filled rows only in a checkpoint (FilledRowsStorage), not the whole preallocated buffer_size
+        storage = FilledRowsStorage(int(cfg.buffer_size))
+        self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=int(cfg.batch_size))
+        self.cfg, self.llc, self.config, self.run_dir = cfg, llc, config, run_dir
+        self.episodes = {"n": 0, "return": 0.0, "steps": 0}
+
+    def store(self, data: TensorDictBase) -> None:
+        done = data.get(("next", "done")).squeeze(-1)
+        self.episodes["n"] += int(done.sum())
+        self.episodes["return"] += float(data.get(("next", "episode_reward")).squeeze(-1)[done].sum())
+        self.episodes["steps"] += int(data.get(("next", "step_count")).squeeze(-1)[done].sum())
+        self.buffer.extend(data.reshape(-1))
+
+    def buffer_rows(self) -> int:
+        return len(self.buffer)
+
+    def sample(self) -> TensorDictBase:
+        return self.buffer.sample()
+
+    def controller(self) -> AntController:
+        return AntController.from_actor(self.learner.actor, self.llc)
+
+    def evaluate(self) -> dict:
+        t0 = time.perf_counter()
+        m = evaluate_controller(
+            self.controller().act, episodes=int(self.cfg.eval_episodes), max_steps=int(self.cfg.eval_max_steps),
+            seed=1_000_000,
+        )  # fmt: skip
+        n = max(self.episodes["n"], 1)
+        row = {
+            "env_steps": self.env_steps,
+            "updates": self.learner.updates,
+            **{k: v for k, v in m.items() if k != "episodes"},
+            "train_episode_return": self.episodes["return"] / n,
+            "train_episode_steps": self.episodes["steps"] / n,
+            "wall_time": self.wall_time(),
+            "eval_seconds": time.perf_counter() - t0,
+            **self.means.pop(),
+        }
+        self.episodes.update(n=0, steps=0, **{"return": 0.0})
+        return row
+
+    def postfix(self, row: dict) -> dict:
+        return {"reach": f"{row['reach_rate']:.1f}", "speed": f"{row['speed_mps']:.2f}"}
+
+    def checkpoint(self) -> None:
+        self.controller().save(self.run_dir / CONTROLLER, env_steps=self.env_steps, seed=int(self.cfg.seed))
+        learner_state = {
+            "learner": self.learner.state_dict(),
+            "env_steps": self.env_steps,
+            "wall_time": self.wall_time(),
+            "rows": self.rows,
+            "config": self.config,
+        }
+        atomic_save(learner_state, self.run_dir / LEARNER)  # small: what init_from continues from elsewhere
+        state = {**learner_state, "buffer": self.buffer.state_dict(), "rng": torch.get_rng_state()}
+        atomic_save(state, self.run_dir / CHECKPOINT)
+        write_metrics(self.metrics_path, self.rows)
+        plot_curves(self.rows, self.run_dir / "training_curve.png", CURVE_PANELS)
+
+    def resume(self, state: dict) -> None:
+        """Continue from this run's checkpoint (its three formats; see :func:`_load_buffer`)."""
+        self.learner.load_state_dict(state["learner"])
+        _load_buffer(self.buffer, state, self.cfg)
+        torch.set_rng_state(state["rng"])
+        self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
+        self.rows = read_metrics(self.metrics_path, self.env_steps)  # strings: rewritten as read
+
+
+def _load_buffer(buffer, state: dict, cfg: DictConfig) -> None:
+    """The checkpoint's transitions into ``buffer``, relabelled for this run's env settings (:func:`_relabel`).
+
+    Three formats: the buffer's state (the filled rows, FilledRowsStorage's), a copy of the
+    filled rows (``transitions``, checkpoints before the shared online loop), or the whole
+    preallocated storage (the first version, which nothing relabels).
+    """
+    if "transitions" in state:
+        buffer.extend(_relabel(state["transitions"], state.get("config"), cfg))
+        return
+    rows = state["buffer"]["_storage"].get("rows")
+    if rows is not None:
+        state["buffer"]["_storage"]["rows"] = _relabel(rows, state.get("config"), cfg)
+    buffer.load_state_dict(state["buffer"])
+
+
 def run(cfg: DictConfig) -> dict:
     _check(cfg)
     torch.set_num_threads(int(cfg.threads))
@@ -123,110 +218,24 @@ def run(cfg: DictConfig) -> dict:
     env.set_seed(int(cfg.seed))
     llc = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
     actor, qnet, _ = make_low_level_networks(ANT_OBS_DIM, 2, env.action_spec_unbatched, llc, goal_key="target")
-    learner = OnlineLearner(actor, qnet, None, llc)
-    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(int(cfg.buffer_size)), batch_size=int(cfg.batch_size))
-    env_steps, rows, wall = 0, [], 0.0
+    loop = ControllerLoop(cfg, make_online_learner(actor, qnet, None, llc), llc, config, run_dir)
     ckpt_path = run_dir / CHECKPOINT
     if ckpt_path.exists():
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        learner.load_state_dict(state["learner"])
-        if "transitions" in state:
-            buffer.extend(_relabel(state["transitions"], state.get("config"), cfg))
-        else:  # a checkpoint of the first version: the whole preallocated storage
-            buffer.load_state_dict(state["buffer"])
-        torch.set_rng_state(state["rng"])
-        env_steps, wall = int(state["env_steps"]), float(state["wall_time"])
-        rows = _read_metrics(run_dir / METRICS, env_steps)  # strings: rewritten as read
-        print(f"Resuming {run_dir} at {env_steps} env steps ({learner.updates} updates, {len(buffer)} transitions)")
-    total, fpb, warmup = int(cfg.env_steps), int(cfg.frames_per_batch), int(cfg.warmup_frames)
-    random_frames, updates_from = max(0, warmup - env_steps), warmup
+        loop.resume(torch.load(ckpt_path, map_location="cpu", weights_only=False))
+        print(f"Resuming {run_dir} at {loop.env_steps} env steps ({loop.learner.updates} updates, {len(loop.buffer)} transitions)")
+    warmup = int(cfg.warmup_frames)
+    random_frames, updates_from = max(0, warmup - loop.env_steps), warmup
     if not ckpt_path.exists() and cfg.init_from:
         # another machine's run, from its learner file (no replay buffer: a fresh machine refills it
         # with warmup_frames of the loaded policy's own data before the updates go on)
         state = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
-        learner.load_state_dict(state["learner"])
-        env_steps, wall, rows = int(state["env_steps"]), float(state["wall_time"]), list(state["rows"])
-        random_frames, updates_from = 0, env_steps + warmup
-        print(f"Continuing {cfg.init_from} at {env_steps} env steps ({learner.updates} updates), buffer refilled first")
-    means, episodes = _Means(), {"n": 0, "return": 0.0, "steps": 0}
-    t_start = time.perf_counter()
-
-    def controller() -> AntController:
-        return AntController.from_actor(learner.actor, llc)
-
-    def evaluate() -> dict:
-        t0 = time.perf_counter()
-        m = evaluate_controller(
-            controller().act, episodes=int(cfg.eval_episodes), max_steps=int(cfg.eval_max_steps), seed=1_000_000
-        )
-        row = {
-            "env_steps": env_steps,
-            "updates": learner.updates,
-            **{k: v for k, v in m.items() if k != "episodes"},
-            "train_episode_return": episodes["return"] / max(episodes["n"], 1),
-            "train_episode_steps": episodes["steps"] / max(episodes["n"], 1),
-            "wall_time": wall + time.perf_counter() - t_start,
-            "eval_seconds": time.perf_counter() - t0,
-            **means.pop(),
-        }
-        episodes.update(n=0, steps=0)
-        episodes["return"] = 0.0
-        return row
-
-    def save() -> None:
-        controller().save(run_dir / CONTROLLER, env_steps=env_steps, seed=int(cfg.seed))
-        learner_state = {
-            "learner": learner.state_dict(),
-            "env_steps": env_steps,
-            "wall_time": wall + time.perf_counter() - t_start,
-            "rows": rows,
-            "config": config,
-        }
-        atomic_save(learner_state, run_dir / LEARNER)  # small: what init_from continues from elsewhere
-        # the filled rows only, as a copy: the storage's state dict, or a slice of it (a view), would
-        # save the whole preallocated buffer_size (373 MB at 1M rows)
-        filled = buffer[: len(buffer)].clone()
-        atomic_save({**learner_state, "transitions": filled, "rng": torch.get_rng_state()}, ckpt_path)
-        _write_metrics(run_dir / METRICS, rows)
-        plot_controller_curve(rows, run_dir / "training_curve.png")
-
-    if not rows:
-        rows.append(evaluate())
-    remaining = total - env_steps
-    if remaining > 0:
-        collector = Collector(
-            env,
-            learner.actor,
-            frames_per_batch=fpb,
-            total_frames=-(-remaining // fpb) * fpb,
-            init_random_frames=random_frames,
-            auto_register_policy_transforms=False,  # the actor is a plain MLP: it needs no env transform
-        )
-        every = int(cfg.eval_every)
-        with tqdm(total=total, initial=env_steps, desc="ant controller", unit="step", disable=not cfg.progress) as bar:
-            for data in collector:
-                data = data.exclude("collector")
-                done = data.get(("next", "done")).squeeze(-1)
-                episodes["n"] += int(done.sum())
-                episodes["return"] += float(data.get(("next", "episode_reward")).squeeze(-1)[done].sum())
-                episodes["steps"] += int(data.get(("next", "step_count")).squeeze(-1)[done].sum())
-                buffer.extend(data.reshape(-1))
-                env_steps += data.numel()
-                bar.update(data.numel())
-                if env_steps > updates_from and len(buffer) >= int(cfg.batch_size):
-                    for _ in range(max(1, round(data.numel() * float(cfg.utd)))):
-                        means.add(learner.update(buffer.sample()))
-                if env_steps // every > (env_steps - data.numel()) // every or env_steps >= total:
-                    rows.append(evaluate())
-                    bar.set_postfix(reach=f"{rows[-1]['reach_rate']:.1f}", speed=f"{rows[-1]['speed_mps']:.2f}")
-                    save()
-                if env_steps >= total:
-                    break
-        collector.shutdown()
-    else:
-        save()
-    last = {k: float(v) for k, v in rows[-1].items()}  # a resumed run's rows are the csv's strings
-    summary = {**last, "seed": int(cfg.seed), "env_steps": env_steps, "updates": learner.updates}
+        loop.learner.load_state_dict(state["learner"])
+        loop.env_steps, loop.wall_before, loop.rows = int(state["env_steps"]), float(state["wall_time"]), list(state["rows"])
+        random_frames, updates_from = 0, loop.env_steps + warmup
+        print(f"Continuing {cfg.init_from} at {loop.env_steps} env steps ({loop.learner.updates} updates), buffer refilled first")
+    loop.run(env, loop.learner.actor, random_frames=random_frames, updates_from=updates_from)
+    last = {k: float(v) for k, v in loop.rows[-1].items()}  # a resumed run's rows are the csv's strings
+    summary = {**last, "seed": int(cfg.seed), "env_steps": loop.env_steps, "updates": loop.learner.updates}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     for src, dst in ((CONTROLLER, cfg.export), (LEARNER, cfg.export_learner)):
         if dst:
@@ -235,32 +244,17 @@ def run(cfg: DictConfig) -> dict:
             print(f"{src} exported to {dst}")
     print(
         f"ant controller: reaches {last['reach_rate']:.0%} of targets 5-10 m away at "
-        f"{last['speed_mps']:.2f} m/s after {env_steps} env steps; {run_dir / CONTROLLER}"
+        f"{last['speed_mps']:.2f} m/s after {loop.env_steps} env steps; {run_dir / CONTROLLER}"
     )
     env.close(raise_if_closed=False)
     return summary
 
 
-def plot_controller_curve(rows: list[dict], path: Path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    steps = [float(r["env_steps"]) for r in rows]
-    fig, axes = plt.subplots(1, 3, figsize=(12, 3.2))
-    for ax, key, label in zip(
-        axes,
-        ("reach_rate", "speed_mps", "train_episode_return"),
-        ("targets reached (5-10 m, 20 s)", "speed towards the target (m/s)", "training episode return"),
-    ):
-        ax.plot(steps, [float(r[key]) for r in rows], marker="o", ms=3)
-        ax.set(xlabel="env steps", title=label)
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+CURVE_PANELS = (
+    ("reach_rate", "targets reached (5-10 m, 20 s)"),
+    ("speed_mps", "speed towards the target (m/s)"),
+    ("train_episode_return", "training episode return"),
+)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="ant_controller")

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import write_fake_run
 
-from torchrl_egrpo.analysis import (
+from torchrl_egrpo.evaluation.statistics import (
     aggregate_curves,
     iqm,
     load_runs,

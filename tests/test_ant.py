@@ -8,7 +8,7 @@ import pytest
 import torch
 from conftest import run_app
 
-from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController, evaluate_controller
+from torchrl_egrpo.data.controllers import DEFAULT_CONTROLLER, AntController, evaluate_controller
 from torchrl_egrpo.envs.ant import (
     ANT_OBS_DIM,
     ANT_STATE_DIM,

@@ -12,13 +12,13 @@ from conftest import run_app
 from torchrl.data import Bounded
 from torchrl.envs.utils import check_env_specs
 
-from torchrl_egrpo.ant_controller import DEFAULT_CONTROLLER, AntController
 from torchrl_egrpo.data.antmaze import AntMazeDataConfig, generate_antmaze_episodes
+from torchrl_egrpo.data.controllers import DEFAULT_CONTROLLER, AntController
 from torchrl_egrpo.envs import achieved_goal_dims, benchmark_layout, default_episode_steps, make_goal_env
 from torchrl_egrpo.envs.ant import ANT_OBS_DIM, ANT_STATE_DIM
 from torchrl_egrpo.envs.antmaze import ANTMAZE_SUCCESS_RADIUS, make_antmaze_env
 from torchrl_egrpo.envs.mazes import MAZE_MAPS
-from torchrl_egrpo.online import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 
 
 @pytest.fixture(scope="module")

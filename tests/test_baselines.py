@@ -7,10 +7,14 @@ from tensordict import TensorDict
 from torchrl.data import Bounded
 from torchrl.envs import TransformedEnv
 
-from torchrl_egrpo.baselines import GCSLLearner, PriorTransitions, RNDBonus, final_goal_policy
+from torchrl_egrpo.data.prior import PriorTransitions
 from torchrl_egrpo.envs import SubgoalTransform, make_goal_env
-from torchrl_egrpo.objectives.guided_sac import EnsembleSACLoss
-from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
+from torchrl_egrpo.envs.transforms import final_goal_policy
+from torchrl_egrpo.learners.gcsl import GCSLLearner
+from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss
+from torchrl_egrpo.objectives.rnd import RNDBonus
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 CFG = LowLevelConfig(hidden=32, depth=2)
@@ -47,7 +51,7 @@ def test_rnd_bonus_drops_where_the_predictor_was_trained():
 def test_online_learner_without_guide_is_plain_sac_and_bonus_goes_to_optimistic_rows_only():
     actor, qnet, guide = make_low_level_networks(4, 2, SPEC, CFG)
     rnd = RNDBonus(["observation", "action"], [4, 2], coef=0.5)
-    learner = OnlineLearner(actor, qnet, None, CFG, rnd=rnd)
+    learner = make_online_learner(actor, qnet, None, CFG, rnd=rnd)
     # torchrl's SACLoss, the critics evaluated as an ensemble; no guiding critic
     assert type(learner.loss) is EnsembleSACLoss and learner.guide_coef == 0.0
     batch = low_level_batch(64)
@@ -64,7 +68,7 @@ def test_online_learner_without_guide_is_plain_sac_and_bonus_goes_to_optimistic_
     assert any(not torch.equal(a, b) for a, b in zip(before, rnd.predictor.parameters()))
     state = learner.state_dict()
     assert "rnd" in state
-    fresh = OnlineLearner(
+    fresh = make_online_learner(
         *make_low_level_networks(4, 2, SPEC, CFG)[:2],
         None,
         CFG,
@@ -115,7 +119,7 @@ def test_prior_transitions_get_the_task_reward_for_the_given_goals():
 
 def test_a_non_finite_loss_raises_before_the_weights_change():
     actor, qnet, guide = make_low_level_networks(4, 2, SPEC, CFG)
-    learner = OnlineLearner(actor, qnet, None, CFG)
+    learner = make_online_learner(actor, qnet, None, CFG)
     batch = low_level_batch(32)
     batch.set(("next", "reward"), torch.full((32, 1), float("nan")))
     before = [p.detach().clone() for p in learner.loss.parameters()]

@@ -8,11 +8,11 @@ from test_guided_sac import SPEC, _batch
 from torch import nn
 
 from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, parameter_tree, supports_ensemble
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.modules.networks import ConcatMLP, GoalValueNetwork
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives import GoalValueLoss
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
-from torchrl_egrpo.online import LowLevelConfig, make_low_level_networks
 
 
 def _stacked(module: nn.Module, heads: int, seed: int = 0) -> TensorDict:

@@ -7,8 +7,10 @@ from torchrl.data import Bounded, LazyTensorStorage
 from torchrl.modules import TanhNormal
 
 from torchrl_egrpo.data.hindsight import HindsightReplayBuffer
-from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss, guide_coefficient, tanh_normal_rsample
-from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
+from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.objectives.ensemble_sac import tanh_normal_rsample
+from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss, guide_coefficient
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 
@@ -237,7 +239,7 @@ def test_a_guiding_critic_on_the_relabelled_goal_is_refused():
 
 def test_learner_update_and_bad_config():
     cfg = LowLevelConfig(hidden=16, depth=2)
-    learner = OnlineLearner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
+    learner = make_online_learner(*make_low_level_networks(4, 2, SPEC, cfg), cfg)
     before = [p.clone() for p in learner.loss.qvalue_network_params.values(True, True)]
     target_before = [p.clone() for p in learner.loss.target_qvalue_network_params.values(True, True)]
     m = learner.update(_batch())

@@ -188,7 +188,7 @@ def test_sac_her_runs_without_prior_data(tmp_path, minari_root, benchmark):
 
 
 def test_goal_space_diagnostics_on_a_perfect_value_and_policy():
-    from torchrl_egrpo.diagnostics import goal_space_diagnostics
+    from torchrl_egrpo.evaluation.diagnostics import goal_space_diagnostics
 
     class Halfway:  # a "policy" whose subgoals are halfway between the achieved goal and the goal
         def sample(self, observation, goal, achieved_goal, generator=None):

@@ -13,19 +13,20 @@ import torch
 from conftest import run_app
 
 from torchrl_egrpo.data.datasets import load_observations
-from torchrl_egrpo.diagnostics import format_by_distance, subgoal_quality, value_image, value_spearman
 from torchrl_egrpo.envs.mazes import MazeLayout
-from torchrl_egrpo.pretrain import OfflineStage, PolicyConfig, ValueConfig
+from torchrl_egrpo.evaluation.diagnostics import format_by_distance, subgoal_quality, value_image, value_spearman
+from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
 
 
 def _stage(td, seed=0):
     return OfflineStage.build(
         td,
         ValueConfig(hidden=16, depth=2),
-        PolicyConfig(hidden=16, depth=2, num_samples=2, subgoal_steps=5),
+        PolicyConfig(hidden=16, depth=2, subgoal_steps=5),
         batch_size=32,
         success_threshold=0.5,
         seed=seed,
+        num_samples=2,
     )
 
 

@@ -8,8 +8,9 @@ from torch.distributions import Independent, Laplace
 from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig, RISLoss
-from torchrl_egrpo.online import LowLevelConfig, OnlineLearner, make_low_level_networks
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 CFG = LowLevelConfig(hidden=32, depth=2)
@@ -119,7 +120,7 @@ def test_online_learner_with_ris_trains_pi_h_and_moves_the_target_actor():
     torch.manual_seed(0)
     actor, qnet, _ = make_low_level_networks(4, 2, SPEC, CFG)
     net = LaplaceSubgoalNet(4, 2, hidden=32)
-    learner = OnlineLearner(actor, qnet, None, CFG, subgoal_net=net, ris=RISConfig(), goal_dims=[0, 1])
+    learner = make_online_learner(actor, qnet, None, CFG, subgoal_net=net, ris=RISConfig(), goal_dims=[0, 1])
     before_h = [p.detach().clone() for p in net.parameters()]
     before_target = [p.clone() for p in learner.loss.target_actor_network_params.flatten_keys().values()]
     metrics = learner.update(low_level_batch())
@@ -132,7 +133,7 @@ def test_online_learner_with_ris_trains_pi_h_and_moves_the_target_actor():
     state = learner.state_dict()
     other_net = LaplaceSubgoalNet(4, 2, hidden=32)
     a2, q2, _ = make_low_level_networks(4, 2, SPEC, CFG)
-    other = OnlineLearner(a2, q2, None, CFG, subgoal_net=other_net, ris=RISConfig(), goal_dims=[0, 1])
+    other = make_online_learner(a2, q2, None, CFG, subgoal_net=other_net, ris=RISConfig(), goal_dims=[0, 1])
     other.load_state_dict(state)
     for a, b in zip(net.parameters(), other_net.parameters()):
         assert torch.equal(a, b)
@@ -150,4 +151,4 @@ def test_bad_ris_settings_get_a_clear_error(kwargs, message):
 def test_ris_without_its_config_is_refused():
     actor, qnet, _ = make_low_level_networks(4, 2, SPEC, CFG)
     with pytest.raises(ValueError, match="RISConfig"):
-        OnlineLearner(actor, qnet, None, CFG, subgoal_net=LaplaceSubgoalNet(4, 2))
+        make_online_learner(actor, qnet, None, CFG, subgoal_net=LaplaceSubgoalNet(4, 2))

@@ -7,10 +7,10 @@ from tensordict.nn import TensorDictModule
 from torchrl.data import Bounded
 from torchrl.objectives import SoftUpdate
 
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.modules.networks import GoalValueNetwork
 from torchrl_egrpo.objectives import ForeachSoftUpdate, GoalValueLoss
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
-from torchrl_egrpo.online import LowLevelConfig, make_low_level_networks
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 

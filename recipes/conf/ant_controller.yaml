@@ -26,7 +26,7 @@ env:
   terminate_when_flipped: true # end on the ant's back too (Ant-v5 ends on the torso height only)
   reset_noise_scale: 0.1
   max_episode_steps: 500      # 25 s
-low_level:                    # torchrl_egrpo.online.LowLevelConfig: SAC with a tuned temperature
+low_level:                    # torchrl_egrpo.modules.low_level.LowLevelConfig: SAC with a tuned temperature
   hidden: 256
   depth: 2
   act: relu

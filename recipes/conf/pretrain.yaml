@@ -9,7 +9,7 @@ defaults:
 run_benchmark: ${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}
 run_dir: runs/pretrain/${run_benchmark}__${dataset.variant}__${preset.name}__seed${seed}
 resume: true                  # continue from run_dir/checkpoint.pt when it exists
-logger: csv                   # csv | tensorboard (needs the tensorboard package)
+logger: csv                   # csv | tensorboard | wandb (pip extras [tensorboard], [wandb]; W&B runs offline unless WANDB_MODE=online)
 pretrain:
   updates: ${preset.pretrain.updates}
   batch_size: ${preset.pretrain.batch_size}
@@ -42,11 +42,13 @@ policy:                       # SPEC 1b
   awr: x0                     # x0 (official: AWR on full-chain samples) | eps (ELBO surrogate)
   max_weight: 100.0
   mode: ${oc.select:benchmark.subgoal_mode,abs}   # abs | diff (official maze2d: subgoal as offset from achieved_goal); a benchmark may set its own
-  num_samples: 32             # M samples averaged per query (1: a single sample)
   clip_denoised: 5.0          # clamp predicted x0 (normalised units); null disables
   obs_dims: ${benchmark.offline_obs_dims}   # observation entries pi_h sees (null: the whole state)
   mixture: [0.7, 0.3]         # trajectory / random goals (paper; official maze2d [0.5, 0.5])
   subgoal_steps: ${benchmark.subgoal_steps}
+subgoal:
+  num_samples: 32             # M, pi_h samples averaged per subgoal query (official 32; 1: one sample); the diagnostics'
+                              # and the online stage's (egrpo-train sets its own); not part of the offline stage's identity
 
 hydra:
   run:

@@ -2,7 +2,7 @@
 
 The planner is PointMaze's (:meth:`~torchrl_egrpo.data.pointmaze.WaypointController.waypoint`:
 exact BFS over maze cells, the next cell's jittered centre, the goal itself in
-its cell). The ant controller (:class:`~torchrl_egrpo.ant_controller.AntController`,
+its cell). The ant controller (:class:`~torchrl_egrpo.data.controllers.AntController`,
 trained by ``egrpo-ant-controller``) walks to that waypoint, with Gaussian
 action noise of std ``action_noise`` (D4RL: 0.2). Each episode starts in a
 random free cell; its goal cell is drawn from the ``play`` goal set (fixed
@@ -71,12 +71,12 @@ class AntMazeDataConfig(MazeDataMixin):
 def generate_antmaze_episodes(cfg: AntMazeDataConfig, controller=None):
     """Roll out the planner and the noisy ant controller; returns ``(episodes, stats, env)``.
 
-    ``controller``: an :class:`~torchrl_egrpo.ant_controller.AntController`
+    ``controller``: an :class:`~torchrl_egrpo.data.controllers.AntController`
     (default: loaded from ``cfg.controller``). ``stats``: goals reached, episodes,
     steps, the share of steps with the ant on its back and, for a loaded
     controller, its identity (``controller_sha256``, ``controller_env_steps``).
     """
-    from torchrl_egrpo.ant_controller import AntController
+    from torchrl_egrpo.data.controllers import AntController
 
     policy = controller if controller is not None else AntController.load(cfg.controller)
     layout = cfg.layout()

@@ -6,6 +6,7 @@ from torchrl_egrpo.envs.goal_env import (
     benchmark_family,
     benchmark_layout,
     default_episode_steps,
+    is_maze,
     make_goal_env,
 )
 from torchrl_egrpo.envs.manipulation import (
@@ -15,7 +16,12 @@ from torchrl_egrpo.envs.manipulation import (
     SawyerReachGoalEnv,
 )
 from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
-from torchrl_egrpo.envs.transforms import ExplorationRewardTransform, SubgoalTransform
+from torchrl_egrpo.envs.transforms import (
+    ExplorationRewardTransform,
+    SubgoalTransform,
+    final_goal_policy,
+    find_subgoal_transform,
+)
 
 __all__ = [
     "BENCHMARK_FAMILIES",
@@ -30,9 +36,12 @@ __all__ = [
     "MazeTask",
     "MazeTaskWrapper",
     "SubgoalTransform",
+    "final_goal_policy",
+    "find_subgoal_transform",
     "achieved_goal_dims",
     "benchmark_family",
     "benchmark_layout",
     "default_episode_steps",
+    "is_maze",
     "make_goal_env",
 ]

@@ -115,6 +115,14 @@ def benchmark_family(benchmark: str) -> str:
         raise _unknown(benchmark) from None
 
 
+MAZE_FAMILIES = ("pointmaze", "antmaze")
+
+
+def is_maze(benchmark: str) -> bool:
+    """Whether the benchmark is a maze (PointMaze, AntMaze): it has a :class:`MazeLayout`, cells and geodesic distances."""
+    return benchmark_family(benchmark) in MAZE_FAMILIES
+
+
 def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
     """The observation dims that are the achieved goal (PointMaze: x, y = observation[:2]).
 
@@ -122,7 +130,7 @@ def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
     FetchReach: the gripper position (0:3); FetchPickAndPlace: the object's (3:6);
     SawyerReach: the whole 3-d state (the end-effector position).
     """
-    if benchmark_family(benchmark) in ("pointmaze", "antmaze"):
+    if is_maze(benchmark):
         return (0, 1)
     return MANIPULATION_BENCHMARKS[benchmark][2]
 

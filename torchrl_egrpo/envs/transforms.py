@@ -26,6 +26,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
 from tensordict.utils import NestedKey
+from torch import nn
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
@@ -222,4 +223,28 @@ class ExplorationRewardTransform(Transform):
         return observation_spec
 
 
-__all__ = ["ExplorationRewardTransform", "SubgoalTransform"]
+class _FinalGoal(nn.Module):
+    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        return goal.clone()
+
+
+def final_goal_policy(out_key: NestedKey = "subgoal") -> TensorDictModule:
+    """A subgoal "policy" for :class:`SubgoalTransform` that returns the final goal itself.
+
+    Example:
+        >>> env = TransformedEnv(make_goal_env("pointmaze_umaze"), SubgoalTransform(final_goal_policy()))
+        >>> td = env.reset()   # td["subgoal"] == td["desired_goal"]
+    """
+    return TensorDictModule(_FinalGoal(), in_keys=["observation", "goal"], out_keys=[out_key])
+
+
+def find_subgoal_transform(env) -> SubgoalTransform:
+    """The :class:`SubgoalTransform` of a ``TransformedEnv`` (its transform, or one in its ``Compose``)."""
+    transform = getattr(env, "transform", None)
+    for t in getattr(transform, "transforms", [transform]):
+        if isinstance(t, SubgoalTransform):
+            return t
+    raise ValueError(f"{type(env).__name__} has no SubgoalTransform")
+
+
+__all__ = ["ExplorationRewardTransform", "SubgoalTransform", "final_goal_policy", "find_subgoal_transform"]

@@ -49,7 +49,7 @@ from torchrl.objectives import SACLoss
 
 from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.modules.normalization import Normalizer
-from torchrl_egrpo.objectives.guided_sac import EnsembleSACLoss, actor_rsample
+from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss, actor_rsample
 
 
 class LaplaceSubgoalNet(nn.Module):
@@ -133,7 +133,7 @@ class RISLoss(EnsembleSACLoss):
     RIS's KL weight: ``alpha * (log pi - log pi_prior)`` is SAC's entropy term
     plus the cross-entropy to the prior. The twin critics are evaluated by
     :func:`~torchrl_egrpo.modules.ensemble.ensemble_forward`
-    (:class:`~torchrl_egrpo.objectives.guided_sac.EnsembleSACLoss`).
+    (:class:`~torchrl_egrpo.objectives.ensemble_sac.EnsembleSACLoss`).
 
     Args:
         actor_network: a probabilistic actor reading (observation, goal).
@@ -142,7 +142,7 @@ class RISLoss(EnsembleSACLoss):
         goal_dims: the state dims that are the achieved goal.
 
     Keyword Args:
-        kl_coef, temperature, num_subgoals, epsilon: :class:`RISConfig`.
+        kl_coef, temperature, num_subgoals, epsilon, subgoal_lr: :class:`RISConfig`.
         gamma: discount, also for the value clip ``[-1 / (1 - gamma), 0]``.
         Other keyword arguments go to :class:`SACLoss`.
 
@@ -174,6 +174,7 @@ class RISLoss(EnsembleSACLoss):
         num_subgoals: int = 10,
         epsilon: float = 1e-16,
         gamma: float = 0.99,
+        subgoal_lr: float = 1e-4,
         **kwargs,
     ):
         RISConfig(kl_coef=kl_coef, temperature=temperature, num_subgoals=num_subgoals, epsilon=epsilon)  # validates
@@ -182,6 +183,7 @@ class RISLoss(EnsembleSACLoss):
             actor_network, qvalue_network, alpha_init=kl_coef, fixed_alpha=True, delay_actor=True, **kwargs
         )
         self.subgoal_network = subgoal_network
+        self.subgoal_lr = float(subgoal_lr)
         self.register_buffer("goal_dims", torch.as_tensor(list(goal_dims), dtype=torch.long))
         self.temperature, self.num_subgoals, self.log_epsilon = float(temperature), int(num_subgoals), math.log(epsilon)
         self.value_min = -1.0 / (1.0 - gamma) if gamma < 1 else -float("inf")
@@ -258,8 +260,8 @@ class RISLoss(EnsembleSACLoss):
         td_q.set(self.tensor_keys.action, action)
         min_q = self._min_q(td_q, self._cached_detached_qvalue_params)
         loss = self._alpha * kl - min_q
-        self._actor_diagnostics = {"kl": kl.detach().mean(), "q_mean": min_q.detach().mean()}
-        return self._reduce_loss(loss, tensordict=tensordict, weights=weights), {"log_prob": log_prob.detach()}
+        info = {"log_prob": log_prob.detach(), "kl": kl.detach().mean(), "q_mean": min_q.detach().mean()}
+        return self._reduce_loss(loss, tensordict=tensordict, weights=weights), info
 
     def subgoal_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
         """Advantage-weighted regression of pi_H onto buffer states (the batch's states, shuffled)."""
@@ -281,12 +283,16 @@ class RISLoss(EnsembleSACLoss):
 
     @dispatch
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        out = super().forward(tensordict)
+        out, actor_info = self.sac_losses(tensordict)
         loss_subgoal, info = self.subgoal_loss(tensordict)
         out.set("loss_subgoal", loss_subgoal)
-        for key, value in {**info, **getattr(self, "_actor_diagnostics", {})}.items():
+        for key, value in {**info, **actor_info}.items():
             out.set(key, value)
         return out
+
+    def param_groups(self, actor_lr: float, critic_lr: float) -> list[dict]:
+        """The actor and critics' groups, and pi_H at ``subgoal_lr`` (alpha is RIS's fixed KL weight)."""
+        return [*super().param_groups(actor_lr, critic_lr), {"params": list(self.subgoal_network.parameters()), "lr": self.subgoal_lr}]
 
 
 __all__ = ["LaplaceSubgoalNet", "RISConfig", "RISLoss"]

@@ -10,7 +10,6 @@ every RNG stream), so a killed run resumes exactly. The Hydra app
 from __future__ import annotations
 
 import copy
-import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,11 +23,9 @@ from torchrl_egrpo.modules import DiffusionSubgoalPolicy, GoalValueNetwork, Norm
 from torchrl_egrpo.modules.networks import ObservationSelect
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 
-__all__ = ["ValueConfig", "PolicyConfig", "OfflineStage", "CHECKPOINT"]
-
-CHECKPOINT = "checkpoint.pt"
-
+__all__ = ["ValueConfig", "PolicyConfig", "OfflineStage"]
 
 @dataclass
 class ValueConfig:
@@ -68,20 +65,10 @@ class PolicyConfig:
     awr: str = "x0"
     max_weight: float = 100.0
     mode: str = "abs"
-    num_samples: int = 32
     clip_denoised: float | None = 5.0
     obs_dims: list | None = None  # observation entries pi_h sees (None: all)
     mixture: tuple = (0.7, 0.3)
     subgoal_steps: int = 25
-
-
-def atomic_save(obj, path: str | Path) -> Path:
-    """``torch.save`` to a temporary file, then rename: a kill mid-write leaves the previous file intact."""
-    path = Path(path)
-    tmp = path.with_suffix(".tmp")
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
-    return path
 
 
 @dataclass
@@ -110,8 +97,14 @@ class OfflineStage:
         batch_size: int,
         success_threshold: float | None,
         seed: int,
+        num_samples: int = 32,
     ) -> OfflineStage:
-        """Fit normalisers on ``observations`` (the action-free dataset) and build everything."""
+        """Fit normalisers on ``observations`` (the action-free dataset) and build everything.
+
+        ``num_samples`` is M, the pi_h samples averaged per subgoal query (official: 32). It
+        is not a training setting: the offline stage's updates do not depend on it, only its
+        queries (the diagnostics, the online stage's subgoals) do.
+        """
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         torch.manual_seed(seed)  # network initialisation
@@ -174,7 +167,7 @@ class OfflineStage:
             VPSchedule(policy_cfg.diffusion_steps, policy_cfg.beta_min, policy_cfg.beta_max),
             Normalizer(goal_dim).fit(target),
             mode=policy_cfg.mode,
-            num_samples=policy_cfg.num_samples,
+            num_samples=num_samples,
             clip_denoised=policy_cfg.clip_denoised,
             generator=torch.Generator().manual_seed(seed + 2),
         )

@@ -32,7 +32,7 @@ class AntController(nn.Module):
     Args:
         net: the actor's :class:`~torchrl_egrpo.modules.networks.GaussianHead`
             (``make_low_level_networks(27, 2, ...)``, goal key ``target``).
-        config: the :class:`~torchrl_egrpo.online.LowLevelConfig` fields it was built with.
+        config: the :class:`~torchrl_egrpo.modules.low_level.LowLevelConfig` fields it was built with.
     """
 
     def __init__(self, net: nn.Module, config: dict):
@@ -53,14 +53,14 @@ class AntController(nn.Module):
 
     @classmethod
     def from_actor(cls, actor, config) -> AntController:
-        """From the ``ProbabilisticActor`` of :func:`~torchrl_egrpo.online.make_low_level_networks`."""
+        """From the ``ProbabilisticActor`` of :func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`."""
         import copy
 
         net = copy.deepcopy(actor.module[0].module)  # TensorDictModule(GaussianHead) -> GaussianHead
         return cls(net.eval(), asdict(config) if not isinstance(config, dict) else config)
 
     def save(self, path: str | Path, **extra) -> Path:
-        from torchrl_egrpo.pretrain import atomic_save
+        from torchrl_egrpo.runs.checkpoint import atomic_save
 
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -71,7 +71,7 @@ class AntController(nn.Module):
         """The controller saved at ``path`` (default: the committed one, :data:`DEFAULT_CONTROLLER`)."""
         from torchrl.data import Bounded
 
-        from torchrl_egrpo.online import LowLevelConfig, make_low_level_networks
+        from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 
         path = Path(path) if path is not None else DEFAULT_CONTROLLER
         if not path.is_file():

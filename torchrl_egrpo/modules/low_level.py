@@ -1,0 +1,105 @@
+"""The low-level networks of the online stage: pi_l(a | s, g), Q(s, a, g) and Q_g(s, a, g_b), and their config."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass
+
+from tensordict.nn import TensorDictModule
+from torchrl.data import TensorSpec
+from torchrl.modules import ProbabilisticActor, TanhNormal
+
+from torchrl_egrpo.modules.networks import ConcatMLP, GaussianHead
+from torchrl_egrpo.modules.normalization import Normalizer
+
+
+@dataclass
+class LowLevelConfig:
+    """The low-level SAC learner (official code defaults; the cpu preset shrinks the nets).
+
+    Attributes:
+        hidden, depth, act: actor and critic MLPs (official 3x512 ReLU + LayerNorm).
+        actor_lr, critic_lr: Adam learning rates (official 3e-4 / 8e-4); Q and Q_g share critic_lr.
+        alpha: SAC temperature (official 0.04); ``fixed_alpha=False`` tunes it to -|A|.
+        gamma: discount of the hindsight TD target.
+        polyak: target-critic Polyak rate.
+        guide_coef_min, guide_decay: c = max(c_min, 1 - update / c_decay).
+        guide_coef: a constant c instead (the paper's beta); 0 disables the guidance term.
+    """
+
+    hidden: int = 512
+    depth: int = 3
+    act: str = "relu"
+    actor_lr: float = 3e-4
+    critic_lr: float = 8e-4
+    alpha: float = 0.04
+    fixed_alpha: bool = True
+    gamma: float = 0.99
+    polyak: float = 0.005
+    guide_coef_min: float = 0.3
+    guide_decay: float = 1e5
+    guide_coef: float | None = None
+
+    def __post_init__(self):
+        for name in ("hidden", "depth"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"low_level.{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("actor_lr", "critic_lr", "alpha", "polyak"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"low_level.{name} must be > 0, got {getattr(self, name)}")
+        if not 0 < self.gamma <= 1:
+            raise ValueError(f"low_level.gamma must be in (0, 1], got {self.gamma}")
+
+
+def make_low_level_networks(
+    obs_dim: int,
+    goal_dim: int,
+    action_spec: TensorSpec,
+    cfg: LowLevelConfig,
+    *,
+    obs_normalizer: Normalizer | None = None,
+    goal_normalizer: Normalizer | None = None,
+    observation_key: str = "observation",
+    goal_key: str = "subgoal",
+    behavior_goal_key: str = "behavior_subgoal",
+) -> tuple[ProbabilisticActor, TensorDictModule, TensorDictModule]:
+    """pi_l(a | s, g) (tanh-Gaussian), Q(s, a, g) and Q_g(s, a, g_b).
+
+    pi_l and Q read ``goal_key``, the goal hindsight relabels; Q_g reads
+    ``behavior_goal_key``, the subgoal in force when the step was collected,
+    which :class:`~torchrl_egrpo.data.hindsight.HindsightReplayBuffer` keeps
+    (r_g was computed against it; see :class:`GuidedSACLoss`).
+    The normalisers (fitted on the prior dataset, e.g. the offline stage's)
+    are copied into each network, so each is self-contained in its state dict.
+    """
+    action_dim = action_spec.shape[-1]
+
+    def norms(with_action: bool):
+        o = Normalizer(obs_dim) if obs_normalizer is None else copy.deepcopy(obs_normalizer)
+        g = Normalizer(goal_dim) if goal_normalizer is None else copy.deepcopy(goal_normalizer)
+        return [o, None, g] if with_action else [o, g]
+
+    kw = dict(hidden=cfg.hidden, depth=cfg.depth, act=cfg.act)
+    actor_net = GaussianHead(ConcatMLP([obs_dim, goal_dim], 2 * action_dim, normalizers=norms(False), **kw))
+    actor = ProbabilisticActor(
+        TensorDictModule(actor_net, in_keys=[observation_key, goal_key], out_keys=["loc", "scale"]),
+        in_keys=["loc", "scale"],
+        spec=action_spec,
+        distribution_class=TanhNormal,
+        distribution_kwargs={"low": action_spec.space.low, "high": action_spec.space.high},
+        return_log_prob=False,
+    )
+    qnet = TensorDictModule(
+        ConcatMLP([obs_dim, action_dim, goal_dim], 1, normalizers=norms(True), **kw),
+        in_keys=[observation_key, "action", goal_key],
+        out_keys=["state_action_value"],
+    )
+    guide = TensorDictModule(
+        ConcatMLP([obs_dim, action_dim, goal_dim], 1, normalizers=norms(True), **kw),
+        in_keys=[observation_key, "action", behavior_goal_key],
+        out_keys=["guide_value"],
+    )
+    return actor, qnet, guide
+
+
+__all__ = ["LowLevelConfig", "make_low_level_networks"]
