@@ -23,7 +23,10 @@ import csv
 from pathlib import Path
 
 import torch
-from egrpo_recipes.train import CHECKPOINT, load_run, make_buffer
+from egrpo_recipes.setup import make_buffer, num_prior
+from egrpo_recipes.train import load_run
+
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT
 
 FIELDS = [
     "run", "updates", "guide_coef", "r_g_mean", "r_g_std", "r_g_share_above_0.1",
@@ -37,7 +40,11 @@ def guide_terms(path: Path, batches: int, seed: int) -> dict:
     if not hasattr(loss, "guide_network"):
         raise ValueError(f"{path} has no guiding critic (algo {run.cfg.algo.name})")
     state = torch.load(path / CHECKPOINT, map_location="cpu", weights_only=False)
-    buffer = make_buffer(run.cfg, torch.Generator().manual_seed(seed))
+    cfg = run.cfg
+    buffer = make_buffer(
+        cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold, num_prior=num_prior(cfg.online, cfg.algo),
+        generator=torch.Generator().manual_seed(seed),
+    )  # fmt: skip
     buffer.load_state_dict(state["buffer"])
     torch.manual_seed(seed)
     sums: dict[str, float] = {}

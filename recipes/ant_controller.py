@@ -71,7 +71,7 @@ def _check(cfg: DictConfig) -> None:
         raise ValueError(f"warmup_frames must be >= 0 and utd > 0, got {cfg.warmup_frames}, {cfg.utd}")
 
 
-def _relabel(transitions, stored_config: dict | None, cfg: DictConfig):
+def relabel_transitions(transitions, stored_config: dict | None, cfg: DictConfig):
     """The checkpoint's transitions relabelled for this run's ``env.healthy_reward`` and
     ``env.terminate_when_flipped``, when the stored run had others.
 
@@ -190,18 +190,18 @@ class ControllerLoop(OnlineLoop):
 
 
 def _load_buffer(buffer, state: dict, cfg: DictConfig) -> None:
-    """The checkpoint's transitions into ``buffer``, relabelled for this run's env settings (:func:`_relabel`).
+    """The checkpoint's transitions into ``buffer``, relabelled for this run's env settings (:func:`relabel_transitions`).
 
     Three formats: the buffer's state (the filled rows, FilledRowsStorage's), a copy of the
     filled rows (``transitions``, checkpoints before the shared online loop), or the whole
     preallocated storage (the first version, which nothing relabels).
     """
     if "transitions" in state:
-        buffer.extend(_relabel(state["transitions"], state.get("config"), cfg))
+        buffer.extend(relabel_transitions(state["transitions"], state.get("config"), cfg))
         return
     rows = state["buffer"]["_storage"].get("rows")
     if rows is not None:
-        state["buffer"]["_storage"]["rows"] = _relabel(rows, state.get("config"), cfg)
+        state["buffer"]["_storage"]["rows"] = relabel_transitions(rows, state.get("config"), cfg)
     buffer.load_state_dict(state["buffer"])
 
 

@@ -119,7 +119,7 @@ def test_recipe_trains_resumes_and_exports(tmp_path):
 
 
 def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
-    from egrpo_recipes.ant_controller import _relabel
+    from egrpo_recipes.ant_controller import relabel_transitions
     from omegaconf import OmegaConf
     from tensordict import TensorDict
 
@@ -132,12 +132,12 @@ def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
         return TensorDict({"next": {**nxt, "observation": obs}}, [3])
 
     cfg = OmegaConf.create({"env": {"healthy_reward": 1.0, "terminate_when_flipped": False}})
-    out = _relabel(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
+    out = relabel_transitions(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
     # +0.5 on the steps the ant stayed up; the step that ended in a fall had no healthy reward
     torch.testing.assert_close(out["next", "reward"], torch.tensor([[1.2], [-0.2], [0.6]]))
     # ending on a flip: the third step now ends its episode, without the healthy reward
     cfg.env.terminate_when_flipped = True
-    out = _relabel(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
+    out = relabel_transitions(stored(), {"env": {"healthy_reward": 0.5}}, cfg)
     torch.testing.assert_close(out["next", "reward"], torch.tensor([[1.2], [-0.2], [-0.4]]))
     assert (
         out["next", "terminated"].squeeze(-1).tolist()
@@ -146,10 +146,10 @@ def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
     )
     same = {"env": {"healthy_reward": 1.0, "terminate_when_flipped": True}}
     for unchanged in (same, None):
-        torch.testing.assert_close(_relabel(stored(), unchanged, cfg)["next", "reward"], stored()["next", "reward"])
+        torch.testing.assert_close(relabel_transitions(stored(), unchanged, cfg)["next", "reward"], stored()["next", "reward"])
     cfg.env.terminate_when_flipped = False
     with pytest.raises(ValueError, match="terminate_when_flipped"):
-        _relabel(stored(), same, cfg)
+        relabel_transitions(stored(), same, cfg)
 
 
 def test_a_run_continues_from_its_learner_file_elsewhere(tmp_path):

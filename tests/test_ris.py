@@ -53,12 +53,10 @@ def test_td_target_is_sacs_without_the_entropy_term():
 def test_kl_vanishes_when_every_imagined_subgoal_is_the_goal():
     # the target actor starts as a copy of the actor, so with s_g = g the prior is the policy itself
     loss = _loss(subgoal_net=_PointMass())
-    loss(low_level_batch())
-    assert abs(float(loss._actor_diagnostics["kl"])) < 1e-4
+    assert abs(float(loss(low_level_batch())["kl"])) < 1e-4  # the actor loss's info, in forward's output
     # a subgoal net that proposes other states gives a positive KL on average
     loss = _loss()
-    loss(low_level_batch())
-    assert float(loss._actor_diagnostics["kl"]) > 0
+    assert float(loss(low_level_batch())["kl"]) > 0
 
 
 def test_each_loss_sends_gradient_only_to_its_own_network():

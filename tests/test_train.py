@@ -183,7 +183,7 @@ def _config(*overrides):
 
 
 def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
-    from egrpo_recipes.train import _changed
+    from torchrl_egrpo.runs.identity import changed_settings as _changed
 
     egrpo, sac = _config("algo=egrpo"), _config("algo=sac")
     assert _changed(egrpo, _config("algo=egrpo", "online.env_steps=99999", "online.eval_every=7")) == []
@@ -238,9 +238,10 @@ def test_runs_on_another_map_name_their_maze():
 
 def test_evaluation_subgoals_leave_the_training_stream_alone():
     """pi_h's training draws must not depend on how often the policy is evaluated (online.eval_every)."""
-    from egrpo_recipes.train import make_env
+    from egrpo_recipes.setup import make_env
     from omegaconf import OmegaConf
 
+    from torchrl_egrpo.envs import find_subgoal_transform
     from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, SubgoalDenoiser, VPSchedule
     from torchrl_egrpo.modules.normalization import Normalizer
 
@@ -250,10 +251,11 @@ def test_evaluation_subgoals_leave_the_training_stream_alone():
     )  # fmt: skip
     stage = type("Stage", (), {"policy": policy})()
     cfg = OmegaConf.create(_config("algo=egrpo_no_guidance"))
-    train_env = make_env(cfg, stage, 2, seed=0, guide=False)
-    eval_env = make_env(cfg, stage, 2, seed=10_000, guide=False, evaluation=True)
-    eval_policy = eval_env.transform[0].policy
-    assert train_env.transform[0].policy.generator is policy.generator
+    common = dict(num_envs=2, max_episode_steps=100, exploration_reward=False)
+    train_env = make_env(cfg.benchmark, cfg.algo, cfg.subgoal, stage, seed=0, **common)
+    eval_env = make_env(cfg.benchmark, cfg.algo, cfg.subgoal, stage, seed=10_000, evaluation=True, **common)
+    eval_policy = find_subgoal_transform(eval_env).policy
+    assert find_subgoal_transform(train_env).policy.generator is policy.generator
     assert eval_policy.generator is not policy.generator and eval_policy.denoiser is policy.denoiser
     state = policy.generator.get_state()
     eval_env.rollout(5)
@@ -263,8 +265,11 @@ def test_evaluation_subgoals_leave_the_training_stream_alone():
 
 
 def test_evaluation_episodes_may_be_longer_than_training_episodes():
-    from egrpo_recipes.train import episode_steps
+    from egrpo_recipes.setup import episode_steps as _steps
     from omegaconf import OmegaConf
+
+    def episode_steps(cfg, evaluation=False):
+        return _steps(cfg.online, cfg.benchmark.name, evaluation)
 
     tiny = OmegaConf.create(_config())  # the tiny preset trains on 100-step episodes
     assert episode_steps(tiny) == episode_steps(tiny, evaluation=True) == 100
@@ -277,7 +282,7 @@ def test_evaluation_episodes_may_be_longer_than_training_episodes():
 
 
 def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not_see_it():
-    from egrpo_recipes.train import _changed
+    from torchrl_egrpo.runs.identity import changed_settings as _changed
 
     large = _config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo")
     medium = _config("benchmark=pointmaze_medium", "preset=cpu", "algo=egrpo")

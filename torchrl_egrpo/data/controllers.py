@@ -23,7 +23,7 @@ from torchrl_egrpo.envs.ant import ANT_OBS_DIM, AntTargetEnv
 
 ACTION_DIM = 8
 # where the committed weights live (trained by egrpo-ant-controller; BENCHMARKS.md "Ant controller")
-DEFAULT_CONTROLLER = Path(__file__).parent / "assets" / "ant_controller.pt"
+DEFAULT_CONTROLLER = Path(__file__).parents[1] / "assets" / "ant_controller.pt"
 
 
 class AntController(nn.Module):

@@ -1,0 +1,1 @@
+"""Run bookkeeping: checkpoints, run identity, metrics, loggers."""

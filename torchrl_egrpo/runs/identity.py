@@ -1,0 +1,141 @@
+"""Run identity: what must match for a run directory to be resumed, or counted as finished.
+
+A run's directory holds its resolved config (``config.yaml``, and in every
+checkpoint). Run again, an app resumes only when the settings that change its
+results are the same; settings that may change between sittings (the budget,
+the logging and checkpoint cadence, per-preset budgets of other apps) are left
+out. Keys added after runs were written are mapped onto what those runs did
+(the ``LEGACY`` constants), so the archived runs keep resuming and counting.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+# The offline stage: what must match for its checkpoint to be continued (pretrain.updates may grow).
+OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
+# Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
+# dataset_version -> dataset.id), which count there.
+_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
+# Query settings that runs written before they had their own key stored in the policy section
+# (M, the pi_h samples per query, is now subgoal.num_samples): not part of the offline stage.
+_POLICY_QUERY_ONLY = ("num_samples",)
+# online settings that may change between sittings (the budget grows; evaluation / checkpoint cadence)
+_ONLINE_FREE = ("env_steps", "eval_every", "checkpoint_every")
+# online keys added later whose null is the behaviour of runs written before them (not part of their identity)
+_ONLINE_NULL_IS_OLD = ("eval_max_episode_steps",)
+# Runs written before the baselines existed stored algo = {name: egrpo}: EGR-PO with these settings.
+LEGACY_EGRPO = {"prior": "observations", "goal": "subgoal", "guidance": True, "learner": "sac", "rnd_coef": 0.0,
+                "rnd_input": "next_state", "prior_ratio": 0.0}  # fmt: skip
+
+
+def section(config: dict, key: str):
+    """``config[key]`` as it counts for identity: the benchmark without its per-preset budgets (``cpu_*``)
+    and defaults-only keys, the policy without its query settings."""
+    value = config.get(key)
+    if key == "benchmark" and isinstance(value, dict):
+        value = {k: v for k, v in value.items() if not k.startswith("cpu_") and k not in _BENCHMARK_DEFAULTS_ONLY}
+    if key == "policy" and isinstance(value, dict):
+        value = {k: v for k, v in value.items() if k not in _POLICY_QUERY_ONLY}
+    return value
+
+
+def check_same_offline_run(
+    run_dir: Path, stored: dict, config: dict, identity=OFFLINE_IDENTITY, dir_key: str = "run_dir"
+) -> None:
+    """Raise if the checkpoint's config ``stored`` differs from ``config`` in a setting of ``identity``."""
+    changed = [k for k in identity if k in stored and section(stored, k) != section(config, k)]
+    if stored.get("pretrain", {}).get("batch_size") not in (None, config["pretrain"]["batch_size"]):
+        changed.append("pretrain.batch_size")
+    if changed:
+        raise ValueError(
+            f"{run_dir} holds a run with a different {', '.join(changed)}; "
+            f"pass another {dir_key}=... or resume=false to start over there"
+        )
+
+
+def algo_config(config: dict) -> dict:
+    """The run's ``algo`` section, with the settings of runs written before a key existed."""
+    algo = dict(config.get("algo") or {})
+    if set(algo) == {"name"} and algo["name"] == "egrpo":
+        algo.update(LEGACY_EGRPO)
+    if algo.get("guidance") and "guide_goal" not in algo:
+        algo["guide_goal"] = "relabelled"  # runs from before 2026-12-17 fitted Q_g on the relabelled goal
+    return algo
+
+
+def online_run_identity(config: dict) -> dict:
+    """What must match for an egrpo-train run to be continued, or counted as finished: all that changes its results.
+
+    Only the parts the algo uses count: a baseline without prior data does not
+    depend on the dataset or the offline stage, one on the final goal not on
+    pi_h's sampling. ``online.env_steps`` may grow between sittings.
+    """
+    algo = algo_config(config)
+    ident = {
+        "seed": config.get("seed"),
+        "algo": algo,
+        "benchmark": section(config, "benchmark"),
+        "hindsight": config.get("hindsight"),
+        "low_level": config.get("low_level"),
+        "online": {
+            k: v
+            for k, v in (config.get("online") or {}).items()
+            if k not in _ONLINE_FREE and not (k in _ONLINE_NULL_IS_OLD and v is None)
+        },
+    }
+    if algo.get("prior") != "none":
+        ident["dataset"] = config.get("dataset")
+    elif isinstance(ident["benchmark"], dict):  # how the benchmark's dataset is generated (e.g. AntMaze's end_on_flip)
+        ident["benchmark"] = {k: v for k, v in ident["benchmark"].items() if k != "generator"}
+    if algo.get("prior") == "observations":
+        pretrain = config.get("pretrain") or {}
+        ident["offline"] = {
+            "seed": config.get("pretrain_seed") if config.get("pretrain_seed") is not None else config.get("seed"),
+            "value": config.get("value"),
+            "policy": section(config, "policy"),
+            "updates": pretrain.get("updates"),
+            "batch_size": pretrain.get("batch_size"),
+        }
+    subgoal = config.get("subgoal") or {}
+    ident["subgoal"] = {
+        **(
+            {"interval": subgoal.get("interval"), "num_samples": subgoal.get("num_samples")}
+            if algo.get("goal") == "subgoal"
+            else {}
+        ),
+        **({"eta": subgoal.get("eta")} if algo.get("guidance") else {}),
+    }
+    return ident
+
+
+def changed_settings(stored: dict, config: dict) -> list[str]:
+    """The sections of :func:`online_run_identity` in which ``config`` differs from the stored run's."""
+    old, new = online_run_identity(stored), online_run_identity(config)
+    return [k for k in new if old.get(k) != new[k]]
+
+
+def complete_summary(train_dir: Path, config: dict) -> dict | None:
+    """summary.json of a finished run of this same config with at least ``online.env_steps``, else None.
+
+    What lets a sweep accumulate over several sittings: finished runs are not redone.
+    """
+    path = Path(train_dir) / "summary.json"
+    if not path.exists():
+        return None
+    summary = json.loads(path.read_text())
+    same = not changed_settings(summary.get("config", {}), config)
+    return summary if same and int(summary["env_steps"]) >= int(config["online"]["env_steps"]) else None
+
+
+__all__ = [
+    "LEGACY_EGRPO",
+    "OFFLINE_IDENTITY",
+    "algo_config",
+    "changed_settings",
+    "check_same_offline_run",
+    "complete_summary",
+    "online_run_identity",
+    "section",
+]

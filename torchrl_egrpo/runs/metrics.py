@@ -1,0 +1,77 @@
+"""A run's metrics: ``metrics.csv`` rows (one per evaluation), running means of the update metrics, curve plots."""
+
+from __future__ import annotations
+
+import csv
+import os
+from collections.abc import Sequence
+from pathlib import Path
+
+METRICS = "metrics.csv"
+
+
+def read_metrics(path: str | Path, up_to: int) -> list[dict]:
+    """The rows of a ``metrics.csv`` up to ``up_to`` env steps (those a resumed run keeps); [] if there is none."""
+    path = Path(path)
+    if not path.exists():
+        return []
+    with open(path) as f:
+        return [row for row in csv.DictReader(f) if int(float(row["env_steps"])) <= up_to]
+
+
+def write_metrics(path: str | Path, rows: Sequence[dict]) -> None:
+    """Write all ``rows`` (columns: every key any row has, in first-seen order), atomically."""
+    path = Path(path)
+    fields = list(dict.fromkeys(k for row in rows for k in row))
+    tmp = path.with_suffix(".tmp")
+    with open(tmp, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=fields)
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+class RunningMeans:
+    """Running means of the update metrics between two evaluations (``pop`` returns them as ``train/<key>``)."""
+
+    def __init__(self):
+        self.sums, self.n = {}, 0
+
+    def add(self, metrics: dict) -> None:
+        for k, v in metrics.items():
+            self.sums[k] = self.sums.get(k, 0.0) + v
+        self.n += 1
+
+    def pop(self) -> dict:
+        out = {f"train/{k}": v / self.n for k, v in self.sums.items()} if self.n else {}
+        self.sums, self.n = {}, 0
+        return out
+
+
+def plot_curves(
+    rows: Sequence[dict], path: str | Path, panels: Sequence[tuple[str, str]], *, title: str | None = None,
+    ylim: tuple[float, float] | None = None,
+) -> Path:  # fmt: skip
+    """One panel per ``(metric, label)`` of ``panels`` against env steps, saved to ``path``."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    steps = [float(r["env_steps"]) for r in rows]
+    fig, axes = plt.subplots(1, len(panels), figsize=(5 if len(panels) == 1 else 4 * len(panels), 3.2), squeeze=False)
+    for ax, (key, label) in zip(axes[0], panels):
+        ax.plot(steps, [float(r[key]) for r in rows], marker="o", ms=3 if len(panels) > 1 else 6)
+        ax.set(
+            xlabel="env steps", ylabel=label if len(panels) == 1 else None, title=title if len(panels) == 1 else label
+        )
+        if ylim is not None:
+            ax.set_ylim(*ylim)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return Path(path)
+
+
+__all__ = ["METRICS", "RunningMeans", "plot_curves", "read_metrics", "write_metrics"]
