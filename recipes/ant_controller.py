@@ -40,6 +40,7 @@ from torchrl_egrpo.learners.loop import OnlineLoop
 from torchrl_egrpo.learners.online import make_online_learner
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
 CONTROLLER = "controller.pt"
@@ -114,7 +115,7 @@ def relabel_transitions(transitions, stored_config: dict | None, cfg: DictConfig
 class ControllerLoop(OnlineLoop):
     """egrpo-ant-controller's part of the online loop: plain replay, reach-rate rows, the controller file."""
 
-    def __init__(self, cfg: DictConfig, learner, llc: LowLevelConfig, config: dict, run_dir: Path):
+    def __init__(self, cfg: DictConfig, learner, low_level: LowLevelConfig, config: dict, run_dir: Path):
         super().__init__(
             learner, total=int(cfg.env_steps), frames_per_batch=int(cfg.frames_per_batch), utd=float(cfg.utd),
             batch_size=int(cfg.batch_size), eval_every=int(cfg.eval_every), checkpoint_every=int(cfg.eval_every),
@@ -123,7 +124,8 @@ class ControllerLoop(OnlineLoop):
         # the filled rows only in a checkpoint (FilledRowsStorage), not the whole preallocated buffer_size
         storage = FilledRowsStorage(int(cfg.buffer_size))
         self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=int(cfg.batch_size))
-        self.cfg, self.llc, self.config, self.run_dir = cfg, llc, config, run_dir
+        self.cfg, self.low_level, self.config, self.run_dir = cfg, low_level, config, run_dir
+        self.logger = make_logger(cfg.logger, run_dir, config=config)
         self.episodes = {"n": 0, "return": 0.0, "steps": 0}
 
     def store(self, data: TensorDictBase) -> None:
@@ -140,7 +142,7 @@ class ControllerLoop(OnlineLoop):
         return self.buffer.sample()
 
     def controller(self) -> AntController:
-        return AntController.from_actor(self.learner.actor, self.llc)
+        return AntController.from_actor(self.learner.actor, self.low_level)
 
     def evaluate(self) -> dict:
         t0 = time.perf_counter()
@@ -160,6 +162,9 @@ class ControllerLoop(OnlineLoop):
             **self.means.pop(),
         }
         self.episodes.update(n=0, steps=0, **{"return": 0.0})
+        for key, value in row.items():
+            if key != "env_steps":
+                self.logger.log_scalar(key if "/" in key else f"eval/{key}", value, step=self.env_steps)
         return row
 
     def postfix(self, row: dict) -> dict:
@@ -216,9 +221,9 @@ def run(cfg: DictConfig) -> dict:
     torch.manual_seed(int(cfg.seed))
     env = make_env(cfg)
     env.set_seed(int(cfg.seed))
-    llc = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
-    actor, qnet, _ = make_low_level_networks(ANT_OBS_DIM, 2, env.action_spec_unbatched, llc, goal_key="target")
-    loop = ControllerLoop(cfg, make_online_learner(actor, qnet, None, llc), llc, config, run_dir)
+    low_level = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
+    actor, qnet, _ = make_low_level_networks(ANT_OBS_DIM, 2, env.action_spec_unbatched, low_level, goal_key="target")
+    loop = ControllerLoop(cfg, make_online_learner(actor, qnet, None, low_level), low_level, config, run_dir)
     ckpt_path = run_dir / CHECKPOINT
     if ckpt_path.exists():
         loop.resume(torch.load(ckpt_path, map_location="cpu", weights_only=False))

@@ -24,6 +24,11 @@ For EGR-PO:
    a random warm-up, and evaluation of the hierarchical policy on the
    benchmark's evaluation tasks every ``online.eval_every`` env steps.
 
+The factories are :mod:`egrpo_recipes.setup`'s (online) and
+:mod:`egrpo_recipes.stages`' (dataset, offline stage); the loop is
+:class:`~torchrl_egrpo.learners.loop.OnlineLoop`, which ``egrpo-ant-controller``
+runs too; :class:`TrainLoop` is what this app adds to it.
+
 Writes to ``train_dir``: ``metrics.csv`` (one row per evaluation),
 ``summary.json`` (final success rate, env steps, wall time, config),
 ``learning_curve.png``, TorchRL logger output under ``logs/``, and
@@ -33,6 +38,7 @@ arguments, it resumes from the last checkpoint: same step count, metrics
 appended, buffer restored; the envs start fresh episodes (an env's MuJoCo
 state is not checkpointed, so the unfinished episodes are stored as truncated).
 """
+
 from __future__ import annotations
 
 import json

@@ -52,6 +52,13 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     assert (train / "learning_curve.png").stat().st_size > 5_000
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists()  # the offline stage ran first
 
+    # runs written before M had one key (subgoal.num_samples) kept it under policy too: they still load and resume
+    _to_old_layout(train, tmp_path / "pretrain")
+    from egrpo_recipes.train import load_run
+
+    loaded = load_run(train)
+    assert loaded.stage.policy.num_samples == 4 and [int(r["env_steps"]) for r in loaded.metrics] == [0, 320]
+
     # a longer budget continues the same run: same step count, metrics appended, buffer restored
     second = _run(tmp_path, minari_root, "online.env_steps=640")
     assert second.returncode == 0, second.stderr[-3000:]
@@ -59,6 +66,20 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     assert [int(r["env_steps"]) for r in _rows(train / "metrics.csv")] == [0, 320, 640]
     summary = json.loads((train / "summary.json").read_text())
     assert summary["env_steps"] == 640 and summary["updates"] > 320 - 80
+
+
+def _to_old_layout(train_dir, run_dir):
+    """Rewrite a run's stored configs as the code before the redesign wrote them: M also under ``policy``."""
+    import yaml
+
+    for path in (train_dir / "config.yaml", run_dir / "config.yaml"):
+        config = yaml.safe_load(path.read_text())
+        config["policy"]["num_samples"] = 32
+        path.write_text(yaml.safe_dump(config))
+    for path in (train_dir / "checkpoint.pt", run_dir / "checkpoint.pt"):
+        state = torch.load(path, map_location="cpu", weights_only=False)
+        state["config"]["policy"]["num_samples"] = 32
+        torch.save(state, path)
 
 
 def test_train_resumes_after_a_kill(tmp_path, minari_root):

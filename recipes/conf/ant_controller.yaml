@@ -18,6 +18,7 @@ export: null                  # also copy the final controller here (the committ
 export_learner: null          # and its learner.pt (no replay buffer) here, for init_from on another machine
 init_from: null               # a learner.pt to continue from when run_dir has no checkpoint
 progress: true
+logger: csv                   # csv | tensorboard | wandb: the metrics rows, also under run_dir/logs (W&B offline unless WANDB_MODE=online)
 threads: 1                    # torch threads (2 cores: leave one to the env / another job)
 env:
   target_distance: [2.0, 8.0] # m, new targets around the ant

@@ -17,7 +17,7 @@ dataset:
     fraction: null            # keep this fraction of trajectories, e.g. 0.1
     remove_region: null       # begin | medium | goal (thirds of the eval start->goal path)
     segments: null            # cut every trajectory into n pieces, e.g. 2, 3, 4
-generator:                    # PointMaze: the D4RL maze2d controller (SPEC "Benchmarks"); Fetch: benchmark.generator
+generator:                    # PointMaze: the D4RL maze2d controller (the paper's maze data, Sec. 5 and App. D); Fetch: benchmark.generator
   p_gain: 10.0
   d_gain: -1.0
   action_noise: 0.5

@@ -17,7 +17,7 @@ pretrain:
   checkpoint_every: ${preset.pretrain.checkpoint_every}
   diagnose: true              # value Spearman and subgoal quality at the end (mazes)
   diag_pairs: 4000
-value:                        # SPEC 1a
+value:                        # V(s, g): paper Sec. 4.1, Eq. 3 (goals App. A.2, sizes Table 1)
   hidden: ${preset.pretrain.value_hidden}
   depth: ${preset.pretrain.value_depth}
   act: gelu
@@ -29,7 +29,7 @@ value:                        # SPEC 1a
   lr: ${preset.pretrain.value_lr}           # paper 3e-4
   mixture: [0.2, 0.5, 0.3]    # current / trajectory (geometric) / random goals
   deactivate_vmap: true       # loop over the twin heads: faster than vmap on 2 CPU cores (BENCHMARKS.md); false on GPU
-policy:                       # SPEC 1b
+policy:                       # pi_h: paper Sec. 4.1, Eqs. 4-7 (schedule App. A.1, Eq. 12; goals App. A.2 and B)
   hidden: ${preset.pretrain.policy_hidden}
   depth: ${preset.pretrain.policy_depth}
   act: mish

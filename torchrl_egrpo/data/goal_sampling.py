@@ -14,8 +14,8 @@ States are indexed per episode ``s_0 .. s_T``: row ``t`` of the storage holds
 observation) is reachable as a goal. All sampling is vectorised and draws
 from an explicit ``torch.Generator``.
 
-Value batches (EGR-PO / GCIVL, SPEC 1a), goal mixture ``p_cur, p_traj, p_rand``
-(default 0.2 / 0.5 / 0.3):
+Value batches (for paper Eq. 3; GCIVL), goal mixture ``p_cur, p_traj, p_rand``
+(default 0.2 / 0.5 / 0.3, paper App. A.2):
 
 * current: ``g = achieved_goal(s_t)``;
 * trajectory: ``g = achieved_goal(s_{min(t + j, T)})``, ``j ~ Geometric(1 - gamma)`` (j >= 1);
@@ -25,7 +25,8 @@ Value batches (EGR-PO / GCIVL, SPEC 1a), goal mixture ``p_cur, p_traj, p_rand``
 equality when the threshold is ``None``), ``reward = success - 1`` and
 ``terminated = success`` (the loss's mask is ``1 - terminated``).
 
-High-level batches (SPEC 1b), mixture ``p_traj, p_rand`` (default 0.7 / 0.3):
+High-level batches (for paper Eqs. 5-7; App. A.2), mixture ``p_traj, p_rand`` (default 0.7 / 0.3,
+paper App. B; official maze2d code: 0.5 / 0.5):
 trajectory goals ``t_g ~ U{t+1, .., T}`` with subgoal state
 ``s_{min(t+k, t_g)}``; random goals with subgoal state ``s_{min(t+k, T)}``.
 """

@@ -1,6 +1,6 @@
 """Manipulation observation datasets: scripted noisy controllers, mixed with random and failing behaviour.
 
-Non-expert data, as SPEC and the manipulation issue ask: useful (it covers the
+Non-expert, state-only data, as the prior observations of paper Sec. 3 and 4.1: useful (it covers the
 workspace and often reaches goals) but far from optimal. Each 50-step episode
 (the env's own length, truncated, never terminated) draws one behaviour:
 

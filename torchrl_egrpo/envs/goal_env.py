@@ -1,4 +1,4 @@
-"""Goal-conditioned TorchRL environments for the online stage (SPEC Stage 2).
+"""Goal-conditioned TorchRL environments for the online stage (paper Sec. 4.2; tasks of Sec. 5 and App. D).
 
 Every env produced here has the same TensorDict layout, whatever the task:
 

@@ -1,4 +1,4 @@
-"""TorchRL transforms of EGR-PO's online stage (SPEC Stage 2).
+"""TorchRL transforms of EGR-PO's online stage (paper Sec. 4.2; Algorithm 1, lines 9-10).
 
 - :class:`SubgoalTransform` queries the high-level policy pi_h(g_sub | s, g)
   at reset and every ``subgoal_interval`` steps and writes ``subgoal``.
@@ -148,7 +148,8 @@ class SubgoalTransform(Transform):
 class ExplorationRewardTransform(Transform):
     """r_g = tanh(eta * (V(s', g_sub) - V(s, g_sub))), written to ``next[guide_reward]``.
 
-    The exploration guidance of SPEC Stage 2: positive when the step moved
+    The exploration reward of paper Sec. 4.2, Eq. 9, taken against the subgoal
+    (the g_sub that Eq. 10 pairs r_g with): positive when the step moved
     toward the current subgoal under the pretrained value. ``eta = 0.5``
     reproduces the official code's ``2 * sigmoid(dV) - 1 = tanh(dV / 2)``.
     The subgoal is the one in force when the action was taken (the root

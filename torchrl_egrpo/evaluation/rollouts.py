@@ -1,4 +1,4 @@
-"""Evaluation of a goal-reaching policy: success rate on the final goal (SPEC Stage 2), and how far
+"""Evaluation of a goal-reaching policy: success rate on the final goal (paper Sec. 5; App. B), and how far
 towards it the policy got (``progress``), which still tells methods apart on tasks none solves yet."""
 
 from __future__ import annotations

@@ -27,48 +27,147 @@ from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 
 __all__ = ["ValueConfig", "PolicyConfig", "OfflineStage"]
 
+
 @dataclass
 class ValueConfig:
-    """V(s, g) (SPEC 1a). Paper: 512 x 3, lr 3e-4, batch 1024, gamma 0.99, tau 0.7, Polyak 0.005."""
+    """The state-goal value V(s, g) of paper Sec. 4.1, Eq. 3 (twin heads with target copies), set by ``value.*``
+    in recipes/conf/pretrain.yaml. Defaults are the paper's sizes; the cpu preset shrinks them."""
 
     hidden: int = 512
+    """Width of each hidden layer of the MLP on concat(s, g) (paper Table 1: 512; ``value.hidden``)."""
     depth: int = 3
+    """Hidden layers, each with LayerNorm (paper Table 1: 3; ``value.depth``)."""
     act: str = "gelu"
+    """Hidden activation (paper Table 1: GELU; ``value.act``)."""
     goal_rep_dim: int | None = None
-    obs_dims: list | None = None  # observation entries V sees (None: all)
+    """Output size of an optional length-normalised goal encoder (paper App. B: 10); ``None``: V reads the env's
+    goal space, as the official code does on the mazes (``value.goal_rep_dim``)."""
+    obs_dims: list | None = None
+    """Observation entries V sees; ``None``: the whole state (``value.obs_dims`` = ``benchmark.offline_obs_dims``)."""
     gamma: float = 0.99
+    """Discount of Eq. 3, also the trajectory goals' Geometric(1 - gamma) offset of paper App. A.2
+    (paper Table 1: 0.99; ``value.gamma``)."""
     expectile: float = 0.7
+    """IQL expectile tau of the loss L_2^tau in Eq. 3 (paper Table 1: 0.7; ``value.expectile``)."""
     polyak: float = 0.005
+    """Polyak rate of the target value V-bar of Eq. 3 (paper Table 1: 0.005; ``value.polyak``, cpu preset 0.05)."""
     lr: float = 3e-4
+    """Adam learning rate (paper Table 1: 3e-4; ``value.lr``, cpu preset 1e-3)."""
     mixture: tuple = (0.2, 0.5, 0.3)
-    # The twin heads evaluated from their stacked parameters (modules/ensemble.py); the
-    # vmap settings below apply only when that is off or the network is not one of ours.
+    """Goal mixture (current state, future state of the trajectory, random state), summing to 1
+    (paper App. A.2: 0.2 / 0.5 / 0.3; ``value.mixture``)."""
     ensemble: bool = True
-    # With ensemble off: loop over the twin heads instead of vmapping them (0.85 vs 0.87 of a plain loop
-    # on 2 CPU cores; 1.02 vs 0.94 at the paper size, BENCHMARKS.md).
+    """Evaluate the twin heads from their stacked parameters (modules/ensemble.py); ``deactivate_vmap`` applies only
+    when this is off or the network is not one of ours (``value.ensemble``: not in pretrain.yaml, add it with
+    ``+value.ensemble=false``)."""
     deactivate_vmap: bool = True
+    """With ``ensemble`` off: loop over the twin heads instead of vmapping them (0.85 vs 0.87 of a plain loop on
+    2 CPU cores; 1.02 vs 0.94 at the paper size, BENCHMARKS.md); false on GPU (``value.deactivate_vmap``)."""
 
 
 @dataclass
 class PolicyConfig:
-    """pi_h (SPEC 1b). Official: 3 x 512 Mish, N = 5, alpha 1, awr x0; paper: 256 x 2, alpha 0.5."""
+    """The diffusion subgoal policy pi_h(g_sub | s, g) of paper Sec. 4.1, Eqs. 4-7, set by ``policy.*`` in
+    recipes/conf/pretrain.yaml. M, the number of pi_h samples averaged per subgoal query, is not here: it is
+    ``subgoal.num_samples``, passed to ``OfflineStage.build(num_samples=...)``."""
 
     hidden: int = 512
+    """Width of each hidden layer of the denoiser eps_phi (official: 512; paper Table 1: 256; ``policy.hidden``)."""
     depth: int = 3
+    """Hidden layers of the denoiser (official: 3; paper Table 1: 2; ``policy.depth``)."""
     act: str = "mish"
+    """Hidden activation of the denoiser (official: Mish; paper Table 1: GELU; ``policy.act``)."""
     diffusion_steps: int = 5
+    """N, the denoising steps of Eq. 4, kept small in paper App. A.1 (official: 5; ``policy.diffusion_steps``)."""
     beta_min: float = 0.1
+    """beta_min of the VP-SDE noise schedule, paper App. A.1, Eq. 12 (0.1; ``policy.beta_min``)."""
     beta_max: float = 10.0
+    """beta_max of that schedule (paper App. A.1: 10; ``policy.beta_max``)."""
     lr: float = 3e-4
+    """Adam learning rate (paper Table 1: 3e-4; ``policy.lr``)."""
     alpha: float = 0.5
+    """alpha of Eq. 7, the weight of the AWR term, "diversity of subgoals" (paper Table 1: 0.5; official code: 1.0;
+    ``policy.alpha``)."""
     beta: float = 1.0
+    """AWR inverse temperature beta of Eq. 6 (paper Table 1: 1.0; ``policy.beta``)."""
     awr: str = "x0"
+    """How the AWR term of Eq. 6 is computed: ``x0`` (official code: the weighted error of full N-step reverse-chain
+    samples, with gradients through the chain) or ``eps`` (log pi as the negative ELBO surrogate, i.e. the weighted
+    denoising loss) (``policy.awr``)."""
     max_weight: float = 100.0
+    """Upper clip of the AWR weight exp(beta * A) (100; ``policy.max_weight``)."""
     mode: str = "abs"
+    """What the chain predicts: ``abs``, the subgoal, or ``diff``, its offset from achieved_goal(s) (official maze2d:
+    ``pred_goal=diff``) (``policy.mode``, from ``benchmark.subgoal_mode``, default abs)."""
     clip_denoised: float | None = 5.0
-    obs_dims: list | None = None  # observation entries pi_h sees (None: all)
+    """Clamp of the predicted x0, in normalised units; ``None`` disables it (``policy.clip_denoised``)."""
+    obs_dims: list | None = None
+    """Observation entries pi_h sees; ``None``: the whole state
+    (``policy.obs_dims`` = ``benchmark.offline_obs_dims``)."""
     mixture: tuple = (0.7, 0.3)
+    """Goal mixture (future state of the trajectory, random state), summing to 1 (paper App. B: 0.7 / 0.3; official
+    maze2d: 0.5 / 0.5; ``policy.mixture``)."""
     subgoal_steps: int = 25
+    """k: the subgoal target is the state min(k, steps to the goal) ahead (paper App. A.2); paper App. B: 50 on
+    AntMaze-Ultra, 15 on FetchReach, FetchPickAndPlace and SawyerReach, 25 elsewhere (``policy.subgoal_steps``,
+    from ``benchmark.subgoal_steps``)."""
+
+
+def _obs_normalizer(data: GoalConditionedDataset, dims) -> Normalizer:
+    """A normaliser of the observation entries ``dims`` (None: all), fitted on the dataset."""
+    select = ObservationSelect(data.observations.shape[-1], dims)
+    return Normalizer(select.out_dim).fit(select(data.observations))
+
+
+def _value_loss(data: GoalConditionedDataset, cfg: ValueConfig, goal_norm: Normalizer) -> GoalValueLoss:
+    """V(s, g) and its expectile loss (paper Sec. 4.1, Eq. 3), the normalisers fitted on the data."""
+    value_net = TensorDictModule(
+        GoalValueNetwork(
+            data.observations.shape[-1],
+            data.achieved_goals.shape[-1],
+            hidden=cfg.hidden,
+            depth=cfg.depth,
+            act=cfg.act,
+            goal_rep_dim=cfg.goal_rep_dim,
+            obs_dims=cfg.obs_dims,
+            obs_normalizer=_obs_normalizer(data, cfg.obs_dims),
+            goal_normalizer=goal_norm,
+        ),
+        in_keys=["observation", "goal"],
+        out_keys=["state_value"],
+    )
+    return GoalValueLoss(
+        value_net, expectile=cfg.expectile, gamma=cfg.gamma, deactivate_vmap=cfg.deactivate_vmap, ensemble=cfg.ensemble
+    )
+
+
+def _subgoal_policy(
+    data: GoalConditionedDataset, cfg: PolicyConfig, goal_norm: Normalizer, num_samples: int, seed: int
+) -> DiffusionSubgoalPolicy:
+    """pi_h (paper Sec. 4.1, Eq. 4); its output normaliser fitted on subgoals drawn from the data."""
+    probe = data.sample_high_level(min(20_000, 50 * data.num_rows))
+    target = probe["subgoal"] - probe["achieved_goal"] if cfg.mode == "diff" else probe["subgoal"]
+    obs_dim, goal_dim = data.observations.shape[-1], data.achieved_goals.shape[-1]
+    denoiser = SubgoalDenoiser(
+        goal_dim,
+        obs_dim,
+        goal_dim,
+        hidden=cfg.hidden,
+        depth=cfg.depth,
+        act=cfg.act,
+        obs_dims=cfg.obs_dims,
+        obs_normalizer=_obs_normalizer(data, cfg.obs_dims),
+        goal_normalizer=goal_norm,
+    )
+    return DiffusionSubgoalPolicy(
+        denoiser,
+        VPSchedule(cfg.diffusion_steps, cfg.beta_min, cfg.beta_max),
+        Normalizer(goal_dim).fit(target),
+        mode=cfg.mode,
+        num_samples=num_samples,
+        clip_denoised=cfg.clip_denoised,
+        generator=torch.Generator().manual_seed(seed),
+    )
 
 
 @dataclass
@@ -117,60 +216,11 @@ class OfflineStage:
             success_threshold=success_threshold,
             generator=torch.Generator().manual_seed(seed),
         )
-        obs_dim, goal_dim = data.observations.shape[-1], data.achieved_goals.shape[-1]
-
-        def obs_normalizer(dims) -> Normalizer:
-            select = ObservationSelect(obs_dim, dims)
-            return Normalizer(select.out_dim).fit(select(data.observations))
-
-        goal_norm = Normalizer(goal_dim).fit(data.achieved_goals)
-        value_net = TensorDictModule(
-            GoalValueNetwork(
-                obs_dim,
-                goal_dim,
-                hidden=value_cfg.hidden,
-                depth=value_cfg.depth,
-                act=value_cfg.act,
-                goal_rep_dim=value_cfg.goal_rep_dim,
-                obs_dims=value_cfg.obs_dims,
-                obs_normalizer=obs_normalizer(value_cfg.obs_dims),
-                goal_normalizer=goal_norm,
-            ),
-            in_keys=["observation", "goal"],
-            out_keys=["state_value"],
-        )
-        value_loss = GoalValueLoss(
-            value_net,
-            expectile=value_cfg.expectile,
-            gamma=value_cfg.gamma,
-            deactivate_vmap=value_cfg.deactivate_vmap,
-            ensemble=value_cfg.ensemble,
-        )
+        goal_norm = Normalizer(data.achieved_goals.shape[-1]).fit(data.achieved_goals)
+        value_loss = _value_loss(data, value_cfg, goal_norm)
         target_updater = ForeachSoftUpdate(value_loss, tau=value_cfg.polyak)
-
         loss_generator = torch.Generator().manual_seed(seed + 1)
-        probe = data.sample_high_level(min(20_000, 50 * data.num_rows))
-        target = probe["subgoal"] - probe["achieved_goal"] if policy_cfg.mode == "diff" else probe["subgoal"]
-        denoiser = SubgoalDenoiser(
-            goal_dim,
-            obs_dim,
-            goal_dim,
-            hidden=policy_cfg.hidden,
-            depth=policy_cfg.depth,
-            act=policy_cfg.act,
-            obs_dims=policy_cfg.obs_dims,
-            obs_normalizer=obs_normalizer(policy_cfg.obs_dims),
-            goal_normalizer=copy.deepcopy(goal_norm),
-        )
-        policy = DiffusionSubgoalPolicy(
-            denoiser,
-            VPSchedule(policy_cfg.diffusion_steps, policy_cfg.beta_min, policy_cfg.beta_max),
-            Normalizer(goal_dim).fit(target),
-            mode=policy_cfg.mode,
-            num_samples=num_samples,
-            clip_denoised=policy_cfg.clip_denoised,
-            generator=torch.Generator().manual_seed(seed + 2),
-        )
+        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2)
         subgoal_loss = SubgoalDiffusionLoss(
             policy,
             value_loss.estimate_value,

@@ -1,4 +1,4 @@
-"""Diffusion high-level policy pi_h(g_sub | s, g) (EGR-PO Stage 1b).
+"""Diffusion high-level policy pi_h(g_sub | s, g) (paper Sec. 4.1, Eq. 4; noise schedule App. A.1, Eq. 12).
 
 Three separable parts, as in diffusion-policy codebases:
 
@@ -156,7 +156,7 @@ class SubgoalDenoiser(nn.Module):
 
     ``obs_dims`` selects the observation entries it sees (all when ``None``).
 
-    Official EGR-PO code: 3 x 512 Mish; paper table: 2 x 256.
+    Official EGR-PO code: 3 x 512 Mish; paper Table 1: 2 x 256.
     """
 
     def __init__(

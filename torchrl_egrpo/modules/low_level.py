@@ -15,30 +15,35 @@ from torchrl_egrpo.modules.normalization import Normalizer
 
 @dataclass
 class LowLevelConfig:
-    """The low-level SAC learner (official code defaults; the cpu preset shrinks the nets).
-
-    Attributes:
-        hidden, depth, act: actor and critic MLPs (official 3x512 ReLU + LayerNorm).
-        actor_lr, critic_lr: Adam learning rates (official 3e-4 / 8e-4); Q and Q_g share critic_lr.
-        alpha: SAC temperature (official 0.04); ``fixed_alpha=False`` tunes it to -|A|.
-        gamma: discount of the hindsight TD target.
-        polyak: target-critic Polyak rate.
-        guide_coef_min, guide_decay: c = max(c_min, 1 - update / c_decay).
-        guide_coef: a constant c instead (the paper's beta); 0 disables the guidance term.
-    """
+    """The low-level SAC learner (pi_l, Q, Q_g of paper Sec. 4.2, Eqs. 8, 10, 11), set by ``low_level.*`` in
+    recipes/conf/train.yaml. Defaults are the official code's; the cpu preset shrinks the nets."""
 
     hidden: int = 512
+    """Width of each hidden layer of the actor and critics (official: 512; ``low_level.hidden``)."""
     depth: int = 3
+    """Hidden layers of the actor and critics, each with LayerNorm (official: 3; ``low_level.depth``)."""
     act: str = "relu"
+    """Hidden activation of the actor and critics (official: ReLU; ``low_level.act``)."""
     actor_lr: float = 3e-4
+    """Adam learning rate of pi_l (official: 3e-4; ``low_level.actor_lr``)."""
     critic_lr: float = 8e-4
+    """Adam learning rate of the twin critics Q and of Q_g, shared (official: 8e-4; ``low_level.critic_lr``)."""
     alpha: float = 0.04
+    """SAC entropy temperature, its initial value when tuned (official: 0.04; ``low_level.alpha``)."""
     fixed_alpha: bool = True
+    """Keep ``alpha`` fixed (official); ``False`` tunes it toward entropy -|A| (``low_level.fixed_alpha``)."""
     gamma: float = 0.99
+    """Discount of Q's hindsight TD target, paper Eq. 8 (paper Table 1 and official: 0.99; ``low_level.gamma``)."""
     polyak: float = 0.005
+    """Polyak rate of the target critics of paper Eq. 8 (official: 0.005; ``low_level.polyak``)."""
     guide_coef_min: float = 0.3
+    """c_min of the guide weight c = max(c_min, 1 - update / c_decay) on Q_g in the actor loss
+    (official: 0.3; ``low_level.guide_coef_min``)."""
     guide_decay: float = 1e5
+    """c_decay of that schedule, in updates (official: 1e5; ``low_level.guide_decay``)."""
     guide_coef: float | None = None
+    """A constant c instead (the paper's beta, Eq. 11); 0 disables guidance; ``None``: the official schedule
+    (``low_level.guide_coef``)."""
 
     def __post_init__(self):
         for name in ("hidden", "depth"):

@@ -1,4 +1,5 @@
-"""Goal-conditioned networks of EGR-PO's offline stage (SPEC 1a)."""
+"""Goal-conditioned networks of EGR-PO: V(s, g) of the offline stage (paper Sec. 4.1, Eq. 3; sizes in Table 1)
+and the MLPs of the online stage (Sec. 4.2)."""
 
 from __future__ import annotations
 
@@ -188,8 +189,8 @@ def broadcast_leading(inputs: Sequence[torch.Tensor]) -> Sequence[torch.Tensor]:
 class ConcatMLP(nn.Module):
     """MLP on the concatenation of several normalised inputs, e.g. (s, g_sub) or (s, a, g_sub).
 
-    The online stage's actor and critics (SPEC Stage 2: 3x512 ReLU + LayerNorm
-    in the official code). Each input may get its own :class:`Normalizer`
+    The online stage's actor and critics (paper Sec. 4.2, which gives no size;
+    official code: 3x512 ReLU + LayerNorm). Each input may get its own :class:`Normalizer`
     (``None``: passed through, e.g. actions already in [-1, 1]).
 
     Example:

@@ -1,4 +1,4 @@
-"""Diffusion subgoal loss: epsilon-prediction BC plus advantage-weighted regression (SPEC 1b)."""
+"""Diffusion subgoal loss: epsilon-prediction BC plus advantage-weighted regression (paper Sec. 4.1, Eqs. 5-7)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,10 @@ AWR_VARIANTS = ("x0", "eps")
 
 
 class SubgoalDiffusionLoss(LossModule):
-    r"""J = J_BC + alpha * J_AWR for :class:`DiffusionSubgoalPolicy` (SPEC 1b).
+    r"""J = J_BC + alpha * J_AWR for :class:`DiffusionSubgoalPolicy` (paper Sec. 4.1, Eq. 7).
+
+    Eq. 7 is J_BC (Eq. 5) - alpha * J_I, with J_I the advantage-weighted log-likelihood of Eq. 6; J_AWR
+    below is a weighted regression loss standing in for -J_I, and A is the advantage of paper App. A.3, Eq. 14.
 
     .. math::
         J_{BC} = \mathbb{E}\,\|\epsilon - \epsilon_\phi(\sqrt{\bar\alpha_i} x_0 + \sqrt{1-\bar\alpha_i}\epsilon, s, g, i)\|^2,

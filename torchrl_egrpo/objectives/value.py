@@ -1,4 +1,4 @@
-"""Action-free goal-conditioned expectile value loss (EGR-PO Stage 1a, "GCIVL")."""
+"""Action-free goal-conditioned expectile value loss (paper Sec. 4.1, Eq. 3; "GCIVL")."""
 
 from __future__ import annotations
 
@@ -55,7 +55,10 @@ class _MeanOfHeads(nn.Module):
 
 
 class GoalValueLoss(LossModule):
-    r"""Expectile regression of twin state-goal values V_1, V_2 without actions (SPEC 1a).
+    r"""Expectile regression of twin state-goal values V_1, V_2 without actions (paper Sec. 4.1, Eq. 3).
+
+    Eq. 3 has a single V; the twin heads and the expectile weight taken from the target advantage ``A``
+    follow HIQL's GCIVL (Park et al. 2024), whose settings the paper says it mostly follows (App. B).
 
     .. math::
         q_i = r + \gamma m \bar V_i(s', g), \quad

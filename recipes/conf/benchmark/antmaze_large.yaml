@@ -9,7 +9,7 @@ maze_map: null              # set a list of rows (1 wall, 0 free) to use any oth
 env_id: AntMaze_Large-v5
 episode_length: 1000         # dataset episode length (D4RL AntMaze: 1000)
 goal_threshold: 0.5         # success radius (D4RL AntMaze)
-subgoal_steps: 25           # k (SPEC 1b)
+subgoal_steps: 25           # k (paper App. B: 25 on AntMaze other than ultra)
 # V and pi_h see the torso x, y, as in PointMaze: the maze's distances are about positions; null
 # gives them the whole 29-d state.
 offline_obs_dims: [0, 1]

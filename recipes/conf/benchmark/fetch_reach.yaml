@@ -5,7 +5,7 @@ env_id: FetchReach-v4
 dataset_name: reach          # dataset id egrpo/fetch/reach[-cpu|-tiny]-v0
 episode_length: 50           # the env's own episode length (dataset and online)
 goal_threshold: 0.05         # the env's distance_threshold (m)
-subgoal_steps: 15            # k (SPEC 1b; the paper's value for the manipulation tasks)
+subgoal_steps: 15            # k (paper App. B: 15 on FetchReach, FetchPickAndPlace and SawyerReach)
 offline_obs_dims: null       # V and pi_h see the whole 10-d state (gripper position, fingers, velocities)
 generator:                   # torchrl_egrpo.data.manipulation: the behaviour mix of the non-expert data
   behaviour_probs: [0.4, 0.4, 0.2]   # goal (P controller to the episode's goal), wander (random waypoints), random

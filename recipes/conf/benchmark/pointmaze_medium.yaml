@@ -6,8 +6,8 @@ dataset_name: ${benchmark.maze}-${dataset.variant}   # the dataset id's name par
 maze_map: null              # set a list of rows (1 wall, 0 free) to use any other map
 env_id: PointMaze_Medium-v3     # gymnasium-robotics id; the map above replaces its maze_map
 episode_length: 600          # dataset episode length (Minari/D4RL pointmaze convention)
-goal_threshold: 0.5         # success radius in goal space (SPEC 1a)
-subgoal_steps: 25           # k (SPEC 1b)
+goal_threshold: 0.5         # success radius in goal space: r(s, g) = 0 within it, -1 outside (paper App. A.3)
+subgoal_steps: 25           # k (paper App. B: 25 on the mazes other than ultra)
 # V and pi_h see the position (x, y) only. With the full state, V's ranking of random pairs stalls
 # at Spearman ~0.75 (the ball's 4 m/s velocity dominates it); on positions it reaches 0.93-0.96
 # in 4-6k updates (BENCHMARKS.md). null gives them the whole 4-d state.

@@ -7,7 +7,7 @@ env_id: reach-v3
 dataset_name: reach          # dataset id egrpo/sawyer/reach[-cpu|-tiny]-v0
 episode_length: 50           # as multiworld's SawyerReach and Fetch (the scripted reach needs 23-32 steps)
 goal_threshold: 0.05         # reach-v3's success radius (m)
-subgoal_steps: 15            # k (SPEC 1b; the paper's value for SawyerReach)
+subgoal_steps: 15            # k (paper App. B: 15 on SawyerReach)
 offline_obs_dims: null       # the whole 3-d state
 generator:                   # torchrl_egrpo.data.manipulation: the behaviour mix of the non-expert data
   behaviour_probs: [0.4, 0.4, 0.2]   # goal (P controller to the episode's goal), wander (random waypoints), random
