@@ -39,7 +39,12 @@ RUNS = [
         (
             f"umaze_{algo}",
             "egrpo_recipes.train",
-            ["benchmark=pointmaze_umaze", f"algo={algo}", "run_dir={out}/pretrain_umaze", f"train_dir={{out}}/umaze_{algo}"],
+            [
+                "benchmark=pointmaze_umaze",
+                f"algo={algo}",
+                "run_dir={out}/pretrain_umaze",
+                f"train_dir={{out}}/umaze_{algo}",
+            ],
         )
         for algo in ALGOS
     ],
@@ -48,15 +53,30 @@ RUNS = [
         (
             f"fetch_{algo}",
             "egrpo_recipes.train",
-            ["benchmark=fetch_reach", f"algo={algo}", "run_dir={out}/pretrain_fetch", f"train_dir={{out}}/fetch_{algo}"],
+            [
+                "benchmark=fetch_reach",
+                f"algo={algo}",
+                "run_dir={out}/pretrain_fetch",
+                f"train_dir={{out}}/fetch_{algo}",
+            ],
         )
         for algo in ("egrpo", "sac")
     ],
     (
         "ant_controller",
         "egrpo_recipes.ant_controller",
-        ["run_dir={out}/ant_controller", "env_steps=300", "warmup_frames=100", "frames_per_batch=50", "eval_every=100",
-         "eval_episodes=1", "eval_max_steps=20", "batch_size=32", "buffer_size=1000", "low_level.hidden=32"],
+        [
+            "run_dir={out}/ant_controller",
+            "env_steps=300",
+            "warmup_frames=100",
+            "frames_per_batch=50",
+            "eval_every=100",
+            "eval_episodes=1",
+            "eval_max_steps=20",
+            "batch_size=32",
+            "buffer_size=1000",
+            "low_level.hidden=32",
+        ],
     ),  # fmt: skip
 ]
 TINY = ["preset=tiny", "seed=0", "progress=false"]
@@ -79,7 +99,11 @@ def run_all(out: Path, pythonpath: str | None) -> None:
         cmd = [sys.executable, "-m", module, *args, *extra, f"hydra.run.dir={out}/hydra/{name}"]
         print(f"{name}: {' '.join(cmd[2:])}", flush=True)
         if pythonpath:  # the copy's code must be what runs
-            check = [sys.executable, "-c", "import torchrl_egrpo, egrpo_recipes; print(torchrl_egrpo.__file__, egrpo_recipes.__file__)"]
+            check = [
+                sys.executable,
+                "-c",
+                "import torchrl_egrpo, egrpo_recipes; print(torchrl_egrpo.__file__, egrpo_recipes.__file__)",
+            ]
             where = subprocess.run(check, env=env, capture_output=True, text=True, cwd=out).stdout
             if where.count(str(Path(pythonpath).resolve())) != 2:
                 raise SystemExit(f"--pythonpath {pythonpath} is not what runs: {where}")
@@ -129,7 +153,9 @@ def compare(new: Path, ref: Path) -> list[str]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True, help="a new directory for the runs")
-    parser.add_argument("--compare", type=Path, help="a record to compare against (e.g. benchmarks/results/behaviour_snapshot)")
+    parser.add_argument(
+        "--compare", type=Path, help="a record to compare against (e.g. benchmarks/results/behaviour_snapshot)"
+    )
     parser.add_argument("--record", type=Path, help="where to write the record (default: OUT/record)")
     parser.add_argument("--pythonpath", help="run the recipes from this copy of the code")
     args = parser.parse_args()

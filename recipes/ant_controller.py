@@ -112,6 +112,13 @@ def relabel_transitions(transitions, stored_config: dict | None, cfg: DictConfig
     return transitions
 
 
+CURVE_PANELS = (
+    ("reach_rate", "targets reached (5-10 m, 20 s)"),
+    ("speed_mps", "speed towards the target (m/s)"),
+    ("train_episode_return", "training episode return"),
+)
+
+
 class ControllerLoop(OnlineLoop):
     """egrpo-ant-controller's part of the online loop: plain replay, reach-rate rows, the controller file."""
 
@@ -186,28 +193,29 @@ class ControllerLoop(OnlineLoop):
         plot_curves(self.rows, self.run_dir / "training_curve.png", CURVE_PANELS)
 
     def resume(self, state: dict) -> None:
-        """Continue from this run's checkpoint (its three formats; see :func:`_load_buffer`)."""
+        """Continue from this run's checkpoint (its three formats; see :func:`load_buffer`)."""
         self.learner.load_state_dict(state["learner"])
-        _load_buffer(self.buffer, state, self.cfg)
+        load_buffer(self.buffer, state, self.cfg)
         torch.set_rng_state(state["rng"])
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)  # strings: rewritten as read
 
 
-def _load_buffer(buffer, state: dict, cfg: DictConfig) -> None:
-    """The checkpoint's transitions into ``buffer``, relabelled for this run's env settings (:func:`relabel_transitions`).
+def load_buffer(buffer, state: dict, cfg: DictConfig) -> None:
+    """The checkpoint's transitions into ``buffer``, relabelled for this run's env settings
+    (:func:`relabel_transitions`).
 
-    Three formats: the buffer's state (the filled rows, FilledRowsStorage's), a copy of the
-    filled rows (``transitions``, checkpoints before the shared online loop), or the whole
-    preallocated storage (the first version, which nothing relabels).
+    Three formats: the buffer's state (its filled rows, :class:`FilledRowsStorage`'s), a copy
+    of the filled rows (``transitions``, checkpoints before the shared online loop), or the
+    whole preallocated storage (the first version, which nothing relabels). The rows are
+    written into this run's buffer, so a resumed run may change ``batch_size`` and
+    ``buffer_size`` (a buffer's own ``load_state_dict`` would restore the saved ones).
     """
-    if "transitions" in state:
-        buffer.extend(relabel_transitions(state["transitions"], state.get("config"), cfg))
-        return
-    rows = state["buffer"]["_storage"].get("rows")
-    if rows is not None:
-        state["buffer"]["_storage"]["rows"] = relabel_transitions(rows, state.get("config"), cfg)
-    buffer.load_state_dict(state["buffer"])
+    rows = state["transitions"] if "transitions" in state else state["buffer"]["_storage"].get("rows")
+    if rows is None:
+        buffer.load_state_dict(state["buffer"])  # the first version's whole storage
+    elif len(rows):
+        buffer.extend(relabel_transitions(rows, state.get("config"), cfg))
 
 
 def run(cfg: DictConfig) -> dict:
@@ -227,7 +235,9 @@ def run(cfg: DictConfig) -> dict:
     ckpt_path = run_dir / CHECKPOINT
     if ckpt_path.exists():
         loop.resume(torch.load(ckpt_path, map_location="cpu", weights_only=False))
-        print(f"Resuming {run_dir} at {loop.env_steps} env steps ({loop.learner.updates} updates, {len(loop.buffer)} transitions)")
+        print(
+            f"Resuming {run_dir} at {loop.env_steps} env steps ({loop.learner.updates} updates, {len(loop.buffer)} transitions)"
+        )
     warmup = int(cfg.warmup_frames)
     random_frames, updates_from = max(0, warmup - loop.env_steps), warmup
     if not ckpt_path.exists() and cfg.init_from:
@@ -235,9 +245,15 @@ def run(cfg: DictConfig) -> dict:
         # with warmup_frames of the loaded policy's own data before the updates go on)
         state = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
         loop.learner.load_state_dict(state["learner"])
-        loop.env_steps, loop.wall_before, loop.rows = int(state["env_steps"]), float(state["wall_time"]), list(state["rows"])
+        loop.env_steps, loop.wall_before, loop.rows = (
+            int(state["env_steps"]),
+            float(state["wall_time"]),
+            list(state["rows"]),
+        )
         random_frames, updates_from = 0, loop.env_steps + warmup
-        print(f"Continuing {cfg.init_from} at {loop.env_steps} env steps ({loop.learner.updates} updates), buffer refilled first")
+        print(
+            f"Continuing {cfg.init_from} at {loop.env_steps} env steps ({loop.learner.updates} updates), buffer refilled first"
+        )
     loop.run(env, loop.learner.actor, random_frames=random_frames, updates_from=updates_from)
     last = {k: float(v) for k, v in loop.rows[-1].items()}  # a resumed run's rows are the csv's strings
     summary = {**last, "seed": int(cfg.seed), "env_steps": loop.env_steps, "updates": loop.learner.updates}
@@ -253,13 +269,6 @@ def run(cfg: DictConfig) -> dict:
     )
     env.close(raise_if_closed=False)
     return summary
-
-
-CURVE_PANELS = (
-    ("reach_rate", "targets reached (5-10 m, 20 s)"),
-    ("speed_mps", "speed towards the target (m/s)"),
-    ("train_episode_return", "training episode return"),
-)
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="ant_controller")

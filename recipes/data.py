@@ -56,7 +56,7 @@ def _summary(td, gen, name: str) -> tuple[dict, str]:
 def run(cfg: DictConfig, out_dir: str | Path | None = None) -> dict:
     """Generate (or load) the dataset of ``cfg``; returns its summary."""
     gen = data_config(cfg)
-    layout = gen.layout() if is_maze(cfg.benchmark.name) else None
+    layout = gen.layout() if is_maze(cfg.benchmark.name, cfg.benchmark.family) else None
     dataset_id = cfg.dataset.id
     if dataset_exists(dataset_id) and not cfg.dataset.overwrite:
         check_dataset_benchmark(cfg)

@@ -208,7 +208,7 @@ def random_rollout_normalizers(benchmark: str, obs_dim: int, goal_dim: int) -> t
 def make_learner(
     algo: DictConfig,
     low_level: DictConfig,
-    benchmark: str,
+    benchmark: DictConfig,
     stage: OfflineStage | None,
     env,
     layout=None,
@@ -228,7 +228,7 @@ def make_learner(
     if data is not None:
         obs_norm, goal_norm = Normalizer(obs_dim).fit(data[0]), Normalizer(goal_dim).fit(data[1])
     else:
-        obs_norm, goal_norm = geometry_normalizers(benchmark, layout, obs_dim, goal_dim)
+        obs_norm, goal_norm = geometry_normalizers(benchmark.name, layout, obs_dim, goal_dim)
     action_spec = env.action_spec_unbatched
     actor, qnet, guide = make_low_level_networks(
         obs_dim, goal_dim, action_spec, config, obs_normalizer=obs_norm, goal_normalizer=goal_norm
@@ -241,7 +241,7 @@ def make_learner(
             obs_dim, goal_dim, hidden=ris.hidden, depth=ris.depth, obs_normalizer=obs_norm, goal_normalizer=goal_norm
         )
         return make_online_learner(
-            actor, qnet, None, config, subgoal_net=subgoal_net, ris=ris, goal_dims=achieved_goal_dims(benchmark)
+            actor, qnet, None, config, subgoal_net=subgoal_net, ris=ris, goal_dims=achieved_goal_dims(benchmark.name)
         )
     rnd = None
     if float(algo.rnd_coef) > 0:

@@ -64,7 +64,7 @@ def maze_map(benchmark: DictConfig):
 
 def maze_layout(benchmark: DictConfig):
     """The benchmark's :class:`~torchrl_egrpo.envs.mazes.MazeLayout`, or None when it is not a maze."""
-    return benchmark_layout(benchmark.name, maze_map(benchmark)) if is_maze(benchmark.name) else None
+    return benchmark_layout(benchmark.name, maze_map(benchmark)) if is_maze(benchmark.name, benchmark.family) else None
 
 
 def data_config(cfg: DictConfig) -> DataConfig:
@@ -79,7 +79,7 @@ def data_config(cfg: DictConfig) -> DataConfig:
         env_id=b.env_id,
         show_progress=bool(cfg.progress),
     )
-    if not is_maze(b.name):
+    if not is_maze(b.name, b.family):
         return ManipulationDataConfig(benchmark=b.name, **common, **OmegaConf.to_container(b.generator, resolve=True))
     maze = dict(maze=b.maze, maze_map=maze_map(b), variant=cfg.dataset.variant)
     if b.family == "antmaze":  # its generator options live with the benchmark (the controller, its noise)
@@ -101,7 +101,7 @@ def check_dataset_benchmark(cfg: DictConfig) -> None:
     """
     stored = read_generator_metadata(cfg.dataset.id)
     gen = data_config(cfg)
-    if not is_maze(cfg.benchmark.name):
+    if not is_maze(cfg.benchmark.name, cfg.benchmark.family):
         if stored.get("benchmark", cfg.benchmark.name) != cfg.benchmark.name:
             raise DatasetError(
                 f"dataset {cfg.dataset.id} was generated on {stored['benchmark']!r}, not on benchmark "
@@ -195,7 +195,9 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
     env = dataset_env(gen)
     td = load_transitions(cfg.dataset.id, with_actions=with_actions, expected_dims=env.observation_space)
     env.close()
-    layout = gen.layout() if is_maze(cfg.benchmark.name) else None  # the generator's (AntMaze: its own scaling)
+    layout = (
+        gen.layout() if is_maze(cfg.benchmark.name, cfg.benchmark.family) else None
+    )  # the generator's (AntMaze: its own scaling)
     return apply_corruptions(td, corruption_config(cfg.dataset), layout=layout, seed=int(cfg.seed)), layout
 
 

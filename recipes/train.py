@@ -129,11 +129,16 @@ class TrainLoop(OnlineLoop):
             if key != "env_steps":
                 self.logger.log_scalar(key if "/" in key else f"eval/{key}", value, step=self.env_steps)
         if self.t_loop is not None:  # pi_h's share of this sitting's collection time
-            row["subgoal_time_share"] = self.subgoal_transform.query_seconds / max(time.perf_counter() - self.t_loop, 1e-9)
+            row["subgoal_time_share"] = self.subgoal_transform.query_seconds / max(
+                time.perf_counter() - self.t_loop, 1e-9
+            )
         return row
 
     def postfix(self, row: dict) -> dict:
         return {"success": f"{row['success_rate']:.2f}"}
+
+    def collection_started(self) -> None:
+        self.subgoal_transform.query_seconds = 0.0  # pi_h's time from here on (the collector's first reset came before)
 
     def checkpoint(self) -> None:
         state = {
@@ -188,7 +193,7 @@ def run(cfg: DictConfig) -> dict:
     )  # fmt: skip
     prior_gen = torch.Generator().manual_seed(seed + 5)
     prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
-    learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark.name, stage, env, layout, prior)
+    learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior)
     n_prior = num_prior(cfg.online, cfg.algo)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
     buffer = make_buffer(
@@ -200,28 +205,33 @@ def run(cfg: DictConfig) -> dict:
     if stage is not None and cfg.algo.goal == "subgoal":
         rngs["eval_policy"] = find_subgoal_transform(eval_env).policy.generator
     guide_goal = cfg.algo.guide_goal if cfg.algo.guidance else "behavior"
-    loop = TrainLoop(
-        cfg, learner=learner, buffer=buffer, sample=batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal),
-        eval_env=eval_env, subgoal_transform=find_subgoal_transform(env),
-        # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
-        distance=layout.geodesic_distance if layout is not None else euclidean,
-        rngs=rngs, logger=None, config=config, train_dir=train_dir,
-    )  # fmt: skip
-    if cfg.resume and loop.ckpt_path.exists():
-        state = torch.load(loop.ckpt_path, map_location="cpu", weights_only=False)
+    ckpt_path = train_dir / CHECKPOINT
+    state = None
+    if cfg.resume and ckpt_path.exists():
+        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         changed = changed_settings(state.get("config", {}), config)
         if changed:
             raise ValueError(
                 f"{train_dir} holds a run with a different {', '.join(changed)}; "
                 "pass another train_dir=... or resume=false to start over there"
             )
+    # absolute directories, so load_run works from any working directory (e.g. a notebook's)
+    saved = {
+        **config,
+        "run_dir": str(Path(offline_config(cfg).run_dir).resolve()),
+        "train_dir": str(train_dir.resolve()),
+    }
+    (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
+    loop = TrainLoop(
+        cfg, learner=learner, buffer=buffer, sample=batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal),
+        eval_env=eval_env, subgoal_transform=find_subgoal_transform(env),
+        # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
+        distance=layout.geodesic_distance if layout is not None else euclidean,
+        rngs=rngs, logger=make_logger(cfg.logger, train_dir, config=config), config=config, train_dir=train_dir,
+    )  # fmt: skip
+    if state is not None:
         loop.resume(state)
         print(f"Resuming {train_dir} at {loop.env_steps} env steps ({len(buffer)} transitions in the buffer).")
-    # absolute directories, so load_run works from any working directory (e.g. a notebook's)
-    saved = {**config, "run_dir": str(Path(offline_config(cfg).run_dir).resolve()), "train_dir": str(train_dir.resolve())}
-    (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
-    loop.logger = make_logger(cfg.logger, train_dir, config=config)
-    find_subgoal_transform(env).query_seconds = 0.0
     warmup = int(cfg.online.warmup_frames)
     loop.run(env, learner.actor, random_frames=max(0, warmup - loop.env_steps), updates_from=warmup)
     summary = write_summary(cfg, loop, stage is not None, train_dir)
@@ -275,7 +285,9 @@ def load_run(train_dir: str | Path) -> SimpleNamespace:
     cfg.algo = algo_config(OmegaConf.to_container(cfg, resolve=True))  # a run from before the baselines: EGR-PO
     stage, layout = stage_if_used(cfg)
     spec_env = make_goal_env(cfg.benchmark.name, maze_map=maze_map(cfg.benchmark))  # for the specs
-    learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark.name, stage, spec_env, layout)  # normalisers: the checkpoint's
+    learner = make_learner(
+        cfg.algo, cfg.low_level, cfg.benchmark, stage, spec_env, layout
+    )  # normalisers: the checkpoint's
     spec_env.close()
     state = torch.load(train_dir / CHECKPOINT, map_location="cpu", weights_only=False)
     learner.load_state_dict(state["learner"])

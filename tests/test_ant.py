@@ -146,7 +146,9 @@ def test_a_resumed_run_relabels_its_stored_transitions_for_a_new_reward():
     )
     same = {"env": {"healthy_reward": 1.0, "terminate_when_flipped": True}}
     for unchanged in (same, None):
-        torch.testing.assert_close(relabel_transitions(stored(), unchanged, cfg)["next", "reward"], stored()["next", "reward"])
+        torch.testing.assert_close(
+            relabel_transitions(stored(), unchanged, cfg)["next", "reward"], stored()["next", "reward"]
+        )
     cfg.env.terminate_when_flipped = False
     with pytest.raises(ValueError, match="terminate_when_flipped"):
         relabel_transitions(stored(), same, cfg)
@@ -185,3 +187,23 @@ def test_committed_controller_walks_to_targets():
     random = evaluate_controller(lambda o, t: rng.uniform(-1, 1, 8), episodes=5, max_steps=200)
     # the committed controller (260k env steps) closes 0.89 m/s over 30 targets, random actions 0.11
     assert m["speed_mps"] > 0.5 and m["speed_mps"] > random["speed_mps"] + 0.3, (m, random)
+
+
+def test_a_resumed_buffer_takes_this_runs_batch_and_buffer_size():
+    """The checkpoint's rows go into the new run's buffer: its batch_size and buffer_size, not the saved ones."""
+    from egrpo_recipes.ant_controller import load_buffer
+    from omegaconf import OmegaConf
+    from tensordict import TensorDict
+    from torchrl.data import TensorDictReplayBuffer
+
+    from torchrl_egrpo.data.hindsight import FilledRowsStorage
+
+    rows = TensorDict({"observation": torch.arange(30.0).unsqueeze(-1)}, batch_size=[30])
+    saved = TensorDictReplayBuffer(storage=FilledRowsStorage(100), batch_size=2)
+    saved.extend(rows)
+    cfg = OmegaConf.create({"env": {"healthy_reward": 1.0, "terminate_when_flipped": True}})
+    for state in ({"buffer": saved.state_dict()}, {"transitions": rows.clone()}):  # this format, the one before
+        resumed = TensorDictReplayBuffer(storage=FilledRowsStorage(50), batch_size=4)
+        load_buffer(resumed, state, cfg)
+        assert len(resumed) == 30 and resumed.sample().shape == (4,)
+        torch.testing.assert_close(resumed[:30]["observation"], rows["observation"])

@@ -73,7 +73,7 @@ class FilledRowsStorage(LazyTensorStorage):
         if int(state_dict["max_size"]) != self.max_size:
             raise ValueError(
                 f"checkpointed buffer has {state_dict['max_size']} rows, this one {self.max_size}: "
-                "resume with the same online.buffer_size"
+                "resume with the same buffer size (egrpo-train: online.buffer_size)"
             )
         rows = state_dict["rows"]
         if rows is not None:

@@ -118,9 +118,13 @@ def benchmark_family(benchmark: str) -> str:
 MAZE_FAMILIES = ("pointmaze", "antmaze")
 
 
-def is_maze(benchmark: str) -> bool:
-    """Whether the benchmark is a maze (PointMaze, AntMaze): it has a :class:`MazeLayout`, cells and geodesic distances."""
-    return benchmark_family(benchmark) in MAZE_FAMILIES
+def is_maze(benchmark: str, family: str | None = None) -> bool:
+    """Whether the benchmark is a maze (PointMaze, AntMaze): it has a :class:`MazeLayout`, cells and geodesic distances.
+
+    ``family`` answers for a benchmark this module does not know (a config's own
+    ``benchmark.family``, e.g. a new maze for the data apps); else the benchmark's own.
+    """
+    return (family if family is not None else benchmark_family(benchmark)) in MAZE_FAMILIES
 
 
 def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:

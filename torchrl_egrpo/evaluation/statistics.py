@@ -137,7 +137,9 @@ def read_run(path: str | Path) -> Run:
         str(cfg.benchmark.name), OmegaConf.select(cfg, "benchmark.maze"), OmegaConf.select(cfg, "benchmark.maze_map")
     )
     run = Run(path, benchmark, label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
-    if OmegaConf.select(cfg, "algo.prior") != "none":  # as train.run_identity: only a prior's runs depend on it
+    if (
+        OmegaConf.select(cfg, "algo.prior") != "none"
+    ):  # as runs.identity.online_run_identity: only a prior's runs depend on it
         run.dataset = OmegaConf.select(cfg, "dataset.id")
     if (path / "metrics.csv").exists():
         with open(path / "metrics.csv") as f:

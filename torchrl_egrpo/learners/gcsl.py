@@ -17,8 +17,9 @@ class GCSLLearner:
     tanh-Gaussian actor is fitted by maximum likelihood; actions are kept
     just inside the bounds, where the tanh's inverse is finite.
 
-    Same interface as :class:`OnlineLearner`: ``update(batch)``, ``actor``,
-    ``updates``, ``state_dict`` / ``load_state_dict``.
+    What :class:`~torchrl_egrpo.learners.loop.OnlineLoop` and the recipes use of
+    :class:`~torchrl_egrpo.learners.online.OnlineLearner`: ``update(batch)``, ``actor``,
+    ``updates``, ``guide_coef`` (0) and ``state_dict`` / ``load_state_dict``; it has no ``loss``.
     """
 
     guide_coef = 0.0

@@ -35,8 +35,10 @@ class OnlineLoop:
     """One online run: a learner trained on the batches a collector brings, evaluated every ``eval_every`` env steps.
 
     Args:
-        learner: anything with ``update(batch) -> dict`` and ``updates`` (an
-            :class:`~torchrl_egrpo.learners.online.OnlineLearner`, a GCSL learner).
+        learner: anything with ``update(batch) -> dict`` (the update's scalar metrics) and
+            ``updates`` (an :class:`~torchrl_egrpo.learners.online.OnlineLearner`, a
+            :class:`~torchrl_egrpo.learners.gcsl.GCSLLearner`); the app's hooks use the rest
+            (``actor``, ``state_dict`` / ``load_state_dict``).
         total: the run's env steps.
         frames_per_batch: env steps per collected batch.
         utd: updates per env step (``max(1, round(frames_per_batch * utd))`` per batch).
@@ -95,10 +97,13 @@ class OnlineLoop:
         """What the progress bar shows after an evaluation."""
         return {}
 
+    def collection_started(self) -> None:
+        """Called once the collector is built (its envs reset), just before the first batch is collected."""
+
     # ------------------------------------------------------------------- the loop
     def wall_time(self) -> float:
-        """Seconds spent on the run, over all its sittings."""
-        return self.wall_before + time.perf_counter() - self.t_start
+        """Seconds spent on the run, over all its sittings (those before this one's :meth:`run`, before it starts)."""
+        return self.wall_before + (time.perf_counter() - self.t_start if self.t_start is not None else 0.0)
 
     def run(self, env, policy, *, random_frames: int, updates_from: int) -> None:
         """Collect until ``total`` env steps: ``random_frames`` of uniform random actions first, no update
@@ -118,6 +123,7 @@ class OnlineLoop:
             init_random_frames=random_frames,
             auto_register_policy_transforms=False,  # the env's transforms are given with the env
         )
+        self.collection_started()
         self.t_loop = time.perf_counter()
         bar = tqdm(total=self.total, initial=self.env_steps, desc=self.desc, unit="step", disable=not self.progress)
         with bar:

@@ -3,8 +3,9 @@
 :class:`OfflineStage` builds the networks from a config and the dataset
 (normalisers fitted on the data, saved with the models), runs one update of
 both losses, and saves/loads complete checkpoints (models, optimisers, step,
-every RNG stream), so a killed run resumes exactly. The Hydra app
-``egrpo-pretrain`` (``recipes/pretrain.py``) drives it.
+every RNG stream), so a killed run resumes exactly. ``egrpo-pretrain`` and
+``egrpo-train`` (when the stage is missing) drive it through
+``recipes/stages.py: train_offline_stage``.
 """
 
 from __future__ import annotations

@@ -29,7 +29,9 @@ class OnlineLearner:
     """Loss, target updater and optimiser of the low-level learner; ``update(batch)`` is one step.
 
     Args:
-        loss: an :class:`EnsembleSACLoss` (or a subclass), its value estimator made.
+        loss: an :class:`EnsembleSACLoss` (or a subclass), its value estimator made. Another
+            TorchRL loss works too: without ``param_groups`` all its parameters train at
+            ``critic_lr``, without ``step_schedule`` nothing is scheduled.
         polyak: the target networks' Polyak rate.
         actor_lr, critic_lr: the learning rates of the loss's ``param_groups``.
 
@@ -57,7 +59,10 @@ class OnlineLearner:
         self.loss = loss
         self.actor = loss.actor_network
         self.target_updater = ForeachSoftUpdate(loss, tau=polyak)
-        groups = loss.param_groups(actor_lr, critic_lr)
+        if hasattr(loss, "param_groups"):
+            groups = loss.param_groups(actor_lr, critic_lr)
+        else:  # another torchrl loss: every trainable parameter at the critic's rate
+            groups = [{"params": [p for p in loss.parameters() if p.requires_grad], "lr": critic_lr}]
         self.rnd = rnd
         if rnd is not None:
             groups.append({"params": list(rnd.predictor.parameters()), "lr": rnd_lr})
@@ -96,7 +101,8 @@ class OnlineLearner:
         sum(losses.values()).backward()
         self.optim.step()
         self.target_updater.step()
-        self.loss.step_schedule()
+        if hasattr(self.loss, "step_schedule"):
+            self.loss.step_schedule()
         self.updates += 1
         return metrics
 

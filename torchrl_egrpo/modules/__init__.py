@@ -1,5 +1,6 @@
 from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, SubgoalDenoiser, VPSchedule, sinusoidal_embedding
 from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.modules.networks import (
     ConcatMLP,
     GaussianHead,
@@ -16,12 +17,14 @@ __all__ = [
     "GaussianHead",
     "GoalValueNetwork",
     "LengthNormalizedGoalEncoder",
+    "LowLevelConfig",
     "Mish",
     "Normalizer",
     "SubgoalDenoiser",
     "VPSchedule",
     "ensemble_forward",
     "functional_forward",
+    "make_low_level_networks",
     "mlp",
     "sinusoidal_embedding",
     "supports_ensemble",

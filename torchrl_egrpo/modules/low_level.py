@@ -73,7 +73,7 @@ def make_low_level_networks(
     pi_l and Q read ``goal_key``, the goal hindsight relabels; Q_g reads
     ``behavior_goal_key``, the subgoal in force when the step was collected,
     which :class:`~torchrl_egrpo.data.hindsight.HindsightReplayBuffer` keeps
-    (r_g was computed against it; see :class:`GuidedSACLoss`).
+    (r_g was computed against it; see :class:`~torchrl_egrpo.objectives.guided_sac.GuidedSACLoss`).
     The normalisers (fitted on the prior dataset, e.g. the offline stage's)
     are copied into each network, so each is self-contained in its state dict.
     """

@@ -223,12 +223,19 @@ class EnsembleSACLoss(SACLoss):
         the losses built on this one report more of it (Q_g's value, RIS's KL), so
         they combine the terms themselves (as torchrl's IQLLoss.forward does), from
         here. SAC v1 (a value network) and unreduced losses go through SACLoss's
-        own ``forward``, without the extra info.
+        own ``forward``; the losses that add terms of their own support neither.
         """
         if self._version == 1 or self.reduction == "none":
-            return super().forward(tensordict), {}
+            if type(self).forward is not EnsembleSACLoss.forward:
+                raise NotImplementedError(
+                    f"{type(self).__name__} supports SAC v2 (no value network) with a reduced loss; "
+                    f"got version {self._version}, reduction {self.reduction!r}"
+                )
+            return SACLoss.forward(self, tensordict), {}
         loss_qvalue, value_info = self.qvalue_v2_loss(tensordict)
         loss_actor, actor_info = self.actor_loss(tensordict)
+        if loss_actor.shape != loss_qvalue.shape:
+            raise RuntimeError(f"Losses shape mismatch: {loss_actor.shape} and {loss_qvalue.shape}")
         weights = self._maybe_get_priority_weight(tensordict)
         loss_alpha = self._reduce_loss(
             self._alpha_loss(log_prob=actor_info["log_prob"]), tensordict=tensordict, weights=weights
@@ -256,9 +263,12 @@ class EnsembleSACLoss(SACLoss):
     def param_groups(self, actor_lr: float, critic_lr: float) -> list[dict]:
         """Adam parameter groups: the actor at ``actor_lr``, the critics at ``critic_lr``, and a tuned
         temperature (``fixed_alpha=False``) at ``actor_lr``."""
+        critics = self.critic_parameters()
+        if self._version == 1:  # SAC v1's state-value network learns with the critics
+            critics += list(self.value_network_params.flatten_keys().values())
         groups = [
             {"params": list(self.actor_network_params.flatten_keys().values()), "lr": actor_lr},
-            {"params": self.critic_parameters(), "lr": critic_lr},
+            {"params": critics, "lr": critic_lr},
         ]
         if isinstance(self.log_alpha, nn.Parameter):
             groups.append({"params": [self.log_alpha], "lr": actor_lr})

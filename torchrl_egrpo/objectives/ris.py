@@ -177,7 +177,8 @@ class RISLoss(EnsembleSACLoss):
         subgoal_lr: float = 1e-4,
         **kwargs,
     ):
-        RISConfig(kl_coef=kl_coef, temperature=temperature, num_subgoals=num_subgoals, epsilon=epsilon)  # validates
+        settings = dict(kl_coef=kl_coef, temperature=temperature, num_subgoals=num_subgoals, epsilon=epsilon)
+        RISConfig(**settings, subgoal_lr=subgoal_lr)  # validates
         kwargs.setdefault("loss_function", "l2")
         super().__init__(
             actor_network, qvalue_network, alpha_init=kl_coef, fixed_alpha=True, delay_actor=True, **kwargs
@@ -292,7 +293,10 @@ class RISLoss(EnsembleSACLoss):
 
     def param_groups(self, actor_lr: float, critic_lr: float) -> list[dict]:
         """The actor and critics' groups, and pi_H at ``subgoal_lr`` (alpha is RIS's fixed KL weight)."""
-        return [*super().param_groups(actor_lr, critic_lr), {"params": list(self.subgoal_network.parameters()), "lr": self.subgoal_lr}]
+        return [
+            *super().param_groups(actor_lr, critic_lr),
+            {"params": list(self.subgoal_network.parameters()), "lr": self.subgoal_lr},
+        ]
 
 
 __all__ = ["LaplaceSubgoalNet", "RISConfig", "RISLoss"]
