@@ -5,7 +5,7 @@
 
 Runs ``egrpo-train`` in this process (the recipe's own code: env, collector,
 hindsight buffer, learner, evaluation, checkpoints) at the cpu preset with an
-untrained offline stage (``pretrain.updates=0``: the networks' sizes are the
+offline stage of one update (``pretrain.updates=1``: the networks' sizes are the
 preset's, their weights do not change the cost), timing each part of the loop.
 Then, on the same buffer and learner, the **update bound**: ``learner.update``
 on batches sampled from that buffer with no env at all, the same threads and
@@ -129,7 +129,7 @@ def main() -> None:
     root = Path(tempfile.mkdtemp(prefix="loop-throughput-"))
     overrides = [
         f"benchmark={args.benchmark}", f"algo={args.algo}", f"preset={args.preset}", "seed=0", "progress=false",
-        f"online.env_steps={args.env_steps}", "pretrain.updates=0", "pretrain.diagnose=false",
+        f"online.env_steps={args.env_steps}", "pretrain.updates=1", "pretrain.diagnose=false",
         f"run_dir={root / 'pretrain'}", f"train_dir={root / 'train'}",
         *([f"online.warmup_frames={args.warmup}"] if args.warmup is not None else []),
         *([f"dataset.num_steps={args.dataset_steps}"] if args.dataset_steps else []), *args.overrides,

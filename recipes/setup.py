@@ -17,7 +17,13 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from torchrl.envs import Compose, TransformedEnv
 
-from torchrl_egrpo.data.hindsight import FilledRowsStorage, HindsightReplayBuffer
+from torchrl_egrpo.data.hindsight import (
+    EpisodeWriter,
+    FilledRowsStorage,
+    HindsightReplayBuffer,
+    StepHindsightReplayBuffer,
+    StepWriter,
+)
 from torchrl_egrpo.data.prior import PriorTransitions
 from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, final_goal_policy, make_goal_env
 from torchrl_egrpo.envs.goal_env import BENCHMARK_FAMILIES, achieved_goal_dims, default_episode_steps
@@ -88,6 +94,10 @@ def check_online(o: DictConfig) -> None:
         )
     if not float(o.utd) > 0:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
+    if o.get("write") not in (None, "steps", "episodes"):
+        raise ValueError(f"online.write must be steps or episodes, got {o.write!r}")
+    if o.get("write") == "steps" and int(o.buffer_size) < int(o.frames_per_batch):
+        raise ValueError(f"online.buffer_size ({o.buffer_size}) must hold at least one batch ({o.frames_per_batch})")
 
 
 def check_config(cfg: DictConfig) -> None:
@@ -257,9 +267,22 @@ def make_learner(
 def make_buffer(
     online: DictConfig, hindsight: DictConfig, *, threshold: float, num_prior: int, generator: torch.Generator
 ) -> HindsightReplayBuffer:
-    """The hindsight replay buffer; its batches are the online part of each update batch."""
-    return HindsightReplayBuffer(
-        storage=FilledRowsStorage(int(online.buffer_size)),  # checkpoints hold only the filled rows
+    """The hindsight replay buffer; its batches are the online part of each update batch.
+
+    ``online.write``: ``steps`` (every collected batch is sampled from at once,
+    :class:`StepHindsightReplayBuffer`; its size rounded down to whole batches) or
+    ``episodes`` (null, the runs before it: a step waits for its episode's end,
+    :class:`EpisodeWriter`).
+    """
+    size, common = int(online.buffer_size), {}
+    if online.get("write") == "steps":
+        frames, num_envs = int(online.frames_per_batch), int(online.num_envs)
+        size = size // frames * frames
+        common = dict(num_envs=num_envs, steps=frames // num_envs)
+    cls = StepHindsightReplayBuffer if common else HindsightReplayBuffer
+    return cls(
+        **common,
+        storage=FilledRowsStorage(size),  # checkpoints hold only the filled rows
         batch_size=int(online.batch_size) - num_prior,
         threshold=float(threshold),
         her_ratio=float(hindsight.her_ratio),
@@ -298,3 +321,8 @@ def batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generato
         return batch
 
     return relabelled
+
+
+def make_writer(buffer: HindsightReplayBuffer):
+    """How collected batches reach ``buffer``: as they come, or one whole episode at a time (see :func:`make_buffer`)."""
+    return StepWriter(buffer) if isinstance(buffer, StepHindsightReplayBuffer) else EpisodeWriter(buffer)

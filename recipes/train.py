@@ -52,7 +52,6 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 
-from torchrl_egrpo.data.hindsight import EpisodeWriter
 from torchrl_egrpo.envs import find_subgoal_transform, make_goal_env
 from torchrl_egrpo.evaluation import euclidean, evaluate_success
 from torchrl_egrpo.learners.loop import OnlineLoop
@@ -69,6 +68,7 @@ from .setup import (
     make_buffer,
     make_env,
     make_learner,
+    make_writer,
     num_prior,
     stage_if_used,
 )
@@ -91,7 +91,7 @@ class TrainLoop(OnlineLoop):
             batch_size=int(o.batch_size), eval_every=int(o.eval_every), checkpoint_every=int(o.checkpoint_every),
             metrics_path=train_dir / METRICS, progress=bool(cfg.progress), desc="train",
         )  # fmt: skip
-        self.buffer, self.writer, self._sample = buffer, EpisodeWriter(buffer), sample
+        self.buffer, self.writer, self._sample = buffer, make_writer(buffer), sample
         self.eval_env, self.subgoal_transform, self.distance = eval_env, subgoal_transform, distance
         self.max_steps = episode_steps(o, cfg.benchmark.name, evaluation=True)
         self.rngs, self.logger, self.config, self.ckpt_path = rngs, logger, config, train_dir / CHECKPOINT

@@ -195,3 +195,71 @@ def test_checkpoint_holds_the_filled_rows_and_resumes_the_same_buffer(tmp_path):
     empty = buffer(0)
     empty.load_state_dict(buffer(0).state_dict())  # nothing written yet
     assert len(empty) == 0
+
+
+def _stream_batch(write: int, num_envs: int, steps: int, done_at: set) -> TensorDict:
+    """Write ``write`` of a [num_envs, steps] stream: step t of env e achieves the goal (e, t); done where asked."""
+    t = torch.arange(write * steps, (write + 1) * steps).expand(num_envs, steps)
+    env = torch.arange(num_envs).unsqueeze(-1).expand(num_envs, steps)
+    done = torch.tensor([[(e, int(s)) in done_at for s in row] for e, row in enumerate(t)]).unsqueeze(-1)
+    goal = torch.stack([env, t], -1).float()
+    return TensorDict(
+        {
+            "observation": goal.clone(),
+            "subgoal": torch.full_like(goal, -100.0),
+            "next": {
+                "achieved_goal": goal, "reward": torch.zeros(num_envs, steps, 1), "done": done,
+                "truncated": done.clone(), "terminated": torch.zeros_like(done),
+            },  # fmt: skip
+        },
+        batch_size=[num_envs, steps],
+    )
+
+
+@pytest.mark.parametrize("offsets", ["exponential", "future"])
+def test_streamed_steps_relabel_within_their_env_and_episode_up_to_the_last_written_step(offsets):
+    from torchrl_egrpo.data.hindsight import StepHindsightReplayBuffer
+
+    num_envs, steps, done_at = 3, 4, {(0, 5), (1, 2), (1, 9), (2, 13)}
+    rb = StepHindsightReplayBuffer(
+        storage=FilledRowsStorage(3 * num_envs * steps), batch_size=600, threshold=0.5, her_ratio=1.0,
+        offsets=offsets, offset_scale=3.0, zero_offset_prob=0.0, num_envs=num_envs, steps=steps,
+        generator=torch.Generator().manual_seed(0),
+    )  # fmt: skip
+    for write in range(5):  # 5 writes into 3 blocks: the storage wraps twice
+        rb.extend(_stream_batch(write, num_envs, steps, done_at))
+        last = (write + 1) * steps - 1
+        oldest = max(0, write - 2) * steps
+        batch = rb.sample()
+        env, t = batch["observation"].long().unbind(-1)
+        goal_env, goal_t = batch["subgoal"].long().unbind(-1)
+        assert (goal_env == env).all() and (goal_t >= t).all() and (goal_t <= last).all()
+        assert (t >= oldest).all()  # only rows still in the storage
+        for e, s, g in zip(env.tolist(), t.tolist(), goal_t.tolist()):  # never past the episode's end
+            assert not any((e, d) in done_at for d in range(s, g)), (e, s, g)
+        if write == 4:  # an unfinished episode reaches its last written step
+            assert ((goal_env == 0) & (goal_t == last)).any()
+    # before any episode ended, the first batch can already be sampled (nothing waits for an episode's end)
+    fresh = StepHindsightReplayBuffer(
+        storage=FilledRowsStorage(num_envs * steps), batch_size=8, threshold=0.5, num_envs=num_envs, steps=steps
+    )
+    fresh.extend(_stream_batch(0, num_envs, steps, set()))
+    assert len(fresh) == num_envs * steps and fresh.sample().shape == (8,)
+
+
+def test_streamed_buffer_refuses_other_shapes_and_marks_restarts():
+    from torchrl_egrpo.data.hindsight import StepHindsightReplayBuffer
+
+    with pytest.raises(ValueError, match="multiple of num_envs"):
+        StepHindsightReplayBuffer(storage=FilledRowsStorage(10), batch_size=2, threshold=0.5, num_envs=2, steps=3)
+    rb = StepHindsightReplayBuffer(storage=FilledRowsStorage(12), batch_size=4, threshold=0.5, num_envs=2, steps=3)
+    with pytest.raises(ValueError, match=r"\[num_envs, steps\] = \[2, 3\]"):
+        rb.extend(_stream_batch(0, 2, 4, set()))
+    rb.extend(_stream_batch(0, 2, 3, set()))
+    rb.end_episodes()  # a resume: each env's last step ends its episode
+    done = rb[:6]["next", "done"].reshape(2, 3)
+    assert done[:, -1].all() and not done[:, :-1].any()
+    state = rb.state_dict()
+    again = StepHindsightReplayBuffer(storage=FilledRowsStorage(12), batch_size=4, threshold=0.5, num_envs=2, steps=3)
+    again.load_state_dict(state)
+    assert again.writes == 1 and len(again) == 6

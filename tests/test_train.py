@@ -48,7 +48,9 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
         assert key in rows[-1], key
     assert 0.0 <= float(rows[-1]["success_rate"]) <= 1.0
     summary = json.loads((train / "summary.json").read_text())
-    assert summary["env_steps"] == 320 and summary["updates"] > 0 and "config" in summary
+    # UTD 1 from the end of the 80-step warm-up: the steps reach the buffer as they are collected
+    # (online.write=steps), not when their 100-step episodes end
+    assert summary["env_steps"] == 320 and summary["updates"] == 320 - 80 and "config" in summary
     assert (train / "learning_curve.png").stat().st_size > 5_000
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists()  # the offline stage ran first
 
@@ -65,7 +67,7 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     assert "Resuming" in second.stdout and "at 320 env steps (320 transitions" in second.stdout
     assert [int(r["env_steps"]) for r in _rows(train / "metrics.csv")] == [0, 320, 640]
     summary = json.loads((train / "summary.json").read_text())
-    assert summary["env_steps"] == 640 and summary["updates"] > 320 - 80
+    assert summary["env_steps"] == 640 and summary["updates"] == 640 - 80
 
 
 def _to_old_layout(train_dir, run_dir):
@@ -238,6 +240,10 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
     older = {**egrpo, "online": {k: v for k, v in egrpo["online"].items() if k != "eval_max_episode_steps"}}
     assert _changed(older, egrpo) == []
     assert _changed(older, _config("algo=egrpo", "online.eval_max_episode_steps=150")) == ["online"]
+    # runs written before online.write waited for whole episodes: "episodes" is them, "steps" is not
+    before_write = {**egrpo, "online": {k: v for k, v in egrpo["online"].items() if k != "write"}}
+    assert _changed(before_write, _config("algo=egrpo", "online.write=episodes")) == []
+    assert _changed(before_write, egrpo) == ["online"]
 
 
 def test_runs_on_another_map_name_their_maze():

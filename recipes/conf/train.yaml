@@ -20,6 +20,7 @@ online:
   utd: 1.0                    # updates per env step (official: 20 updates every 20 steps)
   batch_size: ${preset.online.batch_size}
   buffer_size: 1000000
+  write: steps                # steps: sampled from as collected | episodes (null; runs before 2026-12-17's second sitting): a step waits for its episode's end
   max_episode_steps: ${oc.select:preset.online.max_episode_steps,null}   # null: the env's own limit (umaze 300, medium 600, large 800)
   eval_max_episode_steps: ${oc.select:preset.online.eval_max_episode_steps,null}  # evaluation episodes' length (null: max_episode_steps'); e.g. shorter training episodes on ultra
   eval_every: ${preset.online.eval_every}         # env steps

@@ -29,8 +29,10 @@ HERReplayBuffer cannot do:
 
 HERReplayBuffer finds episodes as contiguous storage runs ending in ``done``;
 a collector over batched envs interleaves envs and cuts episodes at batch
-edges. :class:`EpisodeWriter` holds each env's steps until its episode ends
-and then writes the episode in one piece.
+edges. Two ways around it: :class:`EpisodeWriter` holds each env's steps
+until its episode ends and then writes the episode in one piece;
+:class:`StepHindsightReplayBuffer` writes every batch as it comes and finds
+each env's episodes from the batch layout (no step waits for its episode's end).
 
 Example:
     >>> rb = HindsightReplayBuffer(storage=LazyTensorStorage(100_000), batch_size=256,
@@ -179,8 +181,12 @@ class HindsightReplayBuffer(HERReplayBuffer):
         return ep_start, ep_end
 
     def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
-        n = her_idx.shape[0]
         span = (ep_ends - her_idx).clamp_min(0)  # steps left in the episode (ends unwrapped)
+        return (her_idx + self._draw_offsets(span)) % storage_len
+
+    def _draw_offsets(self, span: torch.Tensor) -> torch.Tensor:
+        """Future offsets, each at most its ``span`` (the steps left in its episode)."""
+        n = span.shape[0]
         if self.offsets == "exponential":
             u = torch.rand(n, generator=self.generator)
             offsets = torch.floor(-self.offset_scale * torch.log1p(-u)).long()  # Exponential(scale) by inverse CDF
@@ -190,7 +196,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
             # torch's global RNG, the draws HERReplayBuffer makes, so earlier runs keep their numbers
             u = torch.rand(n)
             offsets = (u * (span + 1)).long().minimum(span)
-        return (her_idx + offsets) % storage_len
+        return offsets
 
     def _sample(self, batch_size: int):
         data, info = super()._sample(batch_size)
@@ -202,6 +208,163 @@ class HindsightReplayBuffer(HERReplayBuffer):
             data.set(("next", "terminated"), success)
             data.set(("next", "done"), success | data.get(("next", "truncated"), torch.zeros_like(success)))
         return data, info
+
+
+class StepHindsightReplayBuffer(HindsightReplayBuffer):
+    """A :class:`HindsightReplayBuffer` that takes a batched collector's steps as they come.
+
+    :class:`EpisodeWriter` holds each env's steps until its episode ends, so with
+    long episodes (AntMaze: 700-1000 steps on 8 envs) nothing can be sampled for
+    thousands of env steps, and every step waits up to an episode. Here every
+    ``[num_envs, steps]`` batch is written at once (``extend``), env by env, and
+    the buffer knows the layout: row ``r`` is step ``r % steps`` of env
+    ``(r // steps) % num_envs`` in write ``r // (num_envs * steps)``, so each env's
+    steps form a stream in write order, and a hindsight goal is drawn from the
+    same env's stream, up to its episode's end or, for an unfinished episode, up
+    to the last step written. Offsets never cross an episode's end, the write
+    head, or the wrap of a full storage (the stream is ordered from its oldest
+    write).
+
+    Keyword Args:
+        num_envs, steps: the shape of every batch written (the collector's
+            ``[num_envs, frames_per_batch // num_envs]``).
+        Other keyword arguments: :class:`HindsightReplayBuffer`'s; the storage's size
+        must be a multiple of ``num_envs * steps``.
+
+    :meth:`end_episodes` marks each env's last written step as the end of a
+    (truncated) episode, as :meth:`EpisodeWriter.flush` does, e.g. when the
+    envs restart after a resume.
+    """
+
+    def __init__(self, *, num_envs: int, steps: int, **kwargs):
+        super().__init__(**kwargs)
+        if num_envs < 1 or steps < 1:
+            raise ValueError(f"num_envs and steps must be >= 1, got {num_envs}, {steps}")
+        self.num_envs, self.steps = int(num_envs), int(steps)
+        self.block = self.num_envs * self.steps  # rows per write
+        capacity = int(self._storage.max_size)
+        if capacity % self.block:
+            raise ValueError(
+                f"the storage's {capacity} rows must be a multiple of num_envs * steps = {self.block} "
+                f"(e.g. {capacity // self.block * self.block})"
+            )
+        self.num_blocks = capacity // self.block
+        self.stream_len = self.num_blocks * self.steps  # steps of one env the storage holds
+        self.writes = 0
+
+    def extend(self, tensordict: TensorDictBase, *args, **kwargs):
+        """Write one ``[num_envs, steps]`` batch (env by env)."""
+        if tuple(tensordict.shape) != (self.num_envs, self.steps):
+            raise ValueError(
+                f"StepHindsightReplayBuffer takes [num_envs, steps] = [{self.num_envs}, {self.steps}] batches, "
+                f"got {list(tensordict.shape)}"
+            )
+        out = super().extend(tensordict.detach().reshape(-1), *args, **kwargs)
+        self.writes += 1
+        return out
+
+    def add(self, data: TensorDictBase):
+        raise NotImplementedError("StepHindsightReplayBuffer takes whole [num_envs, steps] batches: use extend")
+
+    # ------------------------------------------------------------- layout
+    def _head_block(self) -> int:
+        """The oldest write's block (0 until the storage wraps)."""
+        return self.writes % self.num_blocks if self.writes > self.num_blocks else 0
+
+    def _env_and_position(self, rows: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(env, position in the env's stream from its oldest step) of storage rows."""
+        rows = rows.long()
+        block, within = rows // self.block, rows % self.block
+        age = (block - self._head_block()) % self.num_blocks
+        return within // self.steps, age * self.steps + within % self.steps
+
+    def _row(self, env: torch.Tensor, position: torch.Tensor) -> torch.Tensor:
+        block = (position // self.steps + self._head_block()) % self.num_blocks
+        return block * self.block + env * self.steps + position % self.steps
+
+    def _written_steps(self) -> int:
+        """Steps of each env in the storage."""
+        return min(self.writes, self.num_blocks) * self.steps
+
+    # --------------------------------------------------- episodes (HER's hooks)
+    def _get_episode_ends(self, storage) -> torch.Tensor:
+        """The episode ends as sorted keys ``env * stream_len + position``, then a sentinel past them all.
+
+        Rebuilt after every write.
+        """
+        key = (len(storage), self.writes)
+        if key != self._last_cache_key:
+            n = len(storage)
+            done = storage[:].get(self.end_key)[:n].reshape(-1).bool()
+            rows = done.nonzero(as_tuple=True)[0]
+            env, position = self._env_and_position(rows)
+            ends = torch.sort(env * self.stream_len + position).values
+            self._episode_ends_cache = torch.cat([ends, torch.tensor([self.num_envs * self.stream_len])])
+            self._last_cache_key = key
+        return self._episode_ends_cache
+
+    def _get_episode_range(self, idx, episode_ends):
+        """(position, episode end's position) in the env's stream; an unfinished episode ends at the last step written."""
+        env, position = self._env_and_position(torch.as_tensor(idx).to(episode_ends.device))
+        first = episode_ends[torch.searchsorted(episode_ends, env * self.stream_len + position)]
+        same_env = first < (env + 1) * self.stream_len
+        end = torch.where(same_env, first - env * self.stream_len, torch.full_like(position, self._written_steps() - 1))
+        return position, end
+
+    def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
+        env, position = self._env_and_position(torch.as_tensor(her_idx))
+        offsets = self._draw_offsets((ep_ends - position).clamp_min(0))
+        return self._row(env, position + offsets)
+
+    # ------------------------------------------------------------ episodes
+    def end_episodes(self) -> None:
+        """Mark each env's last written step ``truncated`` (and ``done``): the envs restart from here."""
+        if self.writes == 0:
+            return
+        envs = torch.arange(self.num_envs)
+        rows = self._row(envs, torch.full_like(envs, self._written_steps() - 1))
+        # in place on the storage's tensors: Storage.set would count the rows as new ones (its length grows)
+        data = self._storage._storage
+        for key in ("truncated", "done"):
+            if ("next", key) in data.keys(True):
+                data.get(("next", key))[rows] = True
+        self._last_cache_key = None
+
+    def state_dict(self) -> dict:
+        return {**super().state_dict(), "stream_writes": self.writes}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        state_dict = dict(state_dict)
+        self.writes = int(state_dict.pop("stream_writes"))
+        super().load_state_dict(state_dict)
+        self._last_cache_key = None
+
+
+class StepWriter:
+    """:class:`EpisodeWriter`'s interface for a :class:`StepHindsightReplayBuffer`: every batch is written at once.
+
+    ``flush`` ends each env's episode at its last written step (truncated); nothing is
+    pending, so its state is empty.
+    """
+
+    def __init__(self, buffer: StepHindsightReplayBuffer):
+        self.buffer = buffer
+
+    def extend(self, data: TensorDictBase) -> int:
+        self.buffer.extend(data)
+        return data.numel()
+
+    def flush(self) -> int:
+        self.buffer.end_episodes()
+        return 0
+
+    num_pending = 0
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, state: dict) -> None:
+        pass
 
 
 class EpisodeWriter:
@@ -272,4 +435,4 @@ class EpisodeWriter:
         self.episodes_written = int(state["episodes_written"])
 
 
-__all__ = ["EpisodeWriter", "FilledRowsStorage", "HindsightReplayBuffer"]
+__all__ = ["EpisodeWriter", "FilledRowsStorage", "HindsightReplayBuffer", "StepHindsightReplayBuffer", "StepWriter"]

@@ -7,6 +7,8 @@ from collections.abc import Mapping
 import torch
 from tensordict import TensorDictBase
 
+from torchrl_egrpo.learners.optim import adam
+
 
 class GCSLLearner:
     """Goal-conditioned supervised learning: maximise log pi(a | s, g) on hindsight-relabelled goals.
@@ -26,7 +28,7 @@ class GCSLLearner:
 
     def __init__(self, actor, lr: float = 3e-4, action_margin: float = 1e-3):
         self.actor = actor
-        self.optim = torch.optim.Adam(actor.parameters(), lr=lr)
+        self.optim = adam(actor.parameters(), lr=lr)
         spec = actor.spec["action"] if "action" in actor.spec.keys() else actor.spec
         low, high = spec.space.low, spec.space.high
         span = high - low

@@ -20,6 +20,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
 from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
+from torchrl_egrpo.learners.optim import adam
 from torchrl_egrpo.modules import DiffusionSubgoalPolicy, GoalValueNetwork, Normalizer, SubgoalDenoiser, VPSchedule
 from torchrl_egrpo.modules.networks import ObservationSelect
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
@@ -237,8 +238,8 @@ class OfflineStage:
             target_updater=target_updater,
             policy=policy,
             subgoal_loss=subgoal_loss,
-            value_optim=torch.optim.Adam(value_loss.parameters(), lr=value_cfg.lr),
-            policy_optim=torch.optim.Adam(policy.parameters(), lr=policy_cfg.lr),
+            value_optim=adam(value_loss.parameters(), lr=value_cfg.lr),
+            policy_optim=adam(policy.parameters(), lr=policy_cfg.lr),
             loss_generator=loss_generator,
             batch_size=batch_size,
         )

@@ -17,6 +17,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 
+from torchrl_egrpo.learners.optim import adam
 from torchrl_egrpo.modules.low_level import LowLevelConfig
 from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
@@ -66,7 +67,7 @@ class OnlineLearner:
         self.rnd = rnd
         if rnd is not None:
             groups.append({"params": list(rnd.predictor.parameters()), "lr": rnd_lr})
-        self.optim = torch.optim.Adam(groups)
+        self.optim = adam(groups)
         self.updates = 0
 
     @property

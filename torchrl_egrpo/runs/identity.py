@@ -23,8 +23,8 @@ _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
 _POLICY_QUERY_ONLY = ("num_samples",)
 # online settings that may change between sittings (the budget grows; evaluation / checkpoint cadence)
 _ONLINE_FREE = ("env_steps", "eval_every", "checkpoint_every")
-# online keys added later whose null is the behaviour of runs written before them (not part of their identity)
-_ONLINE_NULL_IS_OLD = ("eval_max_episode_steps",)
+# online keys added later, and the value that is the behaviour of runs written before them (null means that too)
+_ONLINE_OLD_VALUES = {"eval_max_episode_steps": None, "write": "episodes"}
 # Runs written before the baselines existed stored algo = {name: egrpo}: EGR-PO with these settings.
 LEGACY_EGRPO = {"prior": "observations", "goal": "subgoal", "guidance": True, "learner": "sac", "rnd_coef": 0.0,
                 "rnd_input": "next_state", "prior_ratio": 0.0}  # fmt: skip
@@ -82,7 +82,7 @@ def online_run_identity(config: dict) -> dict:
         "online": {
             k: v
             for k, v in (config.get("online") or {}).items()
-            if k not in _ONLINE_FREE and not (k in _ONLINE_NULL_IS_OLD and v is None)
+            if k not in _ONLINE_FREE and not (k in _ONLINE_OLD_VALUES and v in (None, _ONLINE_OLD_VALUES[k]))
         },
     }
     if algo.get("prior") != "none":
