@@ -208,8 +208,11 @@ def _stream_batch(write: int, num_envs: int, steps: int, done_at: set) -> Tensor
             "observation": goal.clone(),
             "subgoal": torch.full_like(goal, -100.0),
             "next": {
-                "achieved_goal": goal, "reward": torch.zeros(num_envs, steps, 1), "done": done,
-                "truncated": done.clone(), "terminated": torch.zeros_like(done),
+                "achieved_goal": goal,
+                "reward": torch.zeros(num_envs, steps, 1),
+                "done": done,
+                "truncated": done.clone(),
+                "terminated": torch.zeros_like(done),
             },  # fmt: skip
         },
         batch_size=[num_envs, steps],
