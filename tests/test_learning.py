@@ -9,14 +9,19 @@ preset=learn seed=<s> pretrain_seed=0``, one thread; success over 10 evaluation 
 ``benchmarks/results/learning_test/`` and tabled in BENCHMARKS.md, "Tests that fail when
 learning breaks"):
 
-- egrpo, seeds 0-3: 0.7 0.9 0.8 / 0.0 0.5 0.7 / 0.0 0.5 0.1 / 0.0 0.8 0.7, scores 0.85 / 0.60 /
-  0.30 / 0.75;
-- egrpo_no_subgoal (the final goal instead of pi_h's subgoals), three runs: scores 0.00-0.05;
-- Q_g on the relabelled goal (``algo.guide_goal=relabelled``), seed 0: 0.0 0.0 0.6, score 0.30.
+Measured again when the replay buffer began to take steps as they are collected
+(``online.write=steps``) and the learners moved to fused Adam (2026-12-17, issue 23):
 
-The threshold 0.25 is below every EGR-PO seed and above every no-subgoal run. The wrong-goal
-wiring learns later but scores inside EGR-PO's seed spread, so the unit tests in
-``test_guided_sac.py`` check that wiring directly.
+- egrpo, seeds 0-5: 0.1 0.3 0.2 / 1.0 0.6 0.9 / 0.0 0.5 0.2 / 0.9 0.7 0.8 / 0.0 0.0 0.9 /
+  0.7 0.3 0.7, scores 0.25 / 0.75 / 0.35 / 0.75 / 0.45 / 0.50;
+- egrpo_no_subgoal, seeds 0 and 1: scores 0.00 and 0.05 (0.0 0.0 0.0 / 0.4 0.1 0.0).
+
+The threshold 0.15 lies midway between the lowest EGR-PO seed (0.25, the test's seed 0) and the
+highest no-subgoal run (0.05): 0.10 of margin each way. Before that change (whole episodes,
+torch's default Adam) the same seeds scored 0.85 / 0.60 / 0.30 / 0.75 and the threshold was
+0.25 (BENCHMARKS.md, "Tests that fail when learning breaks"). Q_g on the relabelled goal
+(``algo.guide_goal=relabelled``) learned later but scored inside EGR-PO's seed spread, so the
+unit tests in ``test_guided_sac.py`` check that wiring directly.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import torch
 from conftest import run_app
 
 LEARN = ["benchmark=pointmaze_umaze", "preset=learn", "progress=false"]
-THRESHOLD = 0.25
+THRESHOLD = 0.15
 
 
 def _score(train_dir) -> float:
