@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -149,7 +150,8 @@ def main() -> None:
     if args.out:
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(result, indent=2))
-    os.environ.get("KEEP") or __import__("shutil").rmtree(root, ignore_errors=True)
+    if not os.environ.get("KEEP"):  # KEEP=1 leaves the run directories for a look
+        shutil.rmtree(root, ignore_errors=True)
 
 
 if __name__ == "__main__":

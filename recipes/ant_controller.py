@@ -142,9 +142,6 @@ class ControllerLoop(OnlineLoop):
         self.episodes["steps"] += int(data.get(("next", "step_count")).squeeze(-1)[done].sum())
         self.buffer.extend(data.reshape(-1))
 
-    def buffer_rows(self) -> int:
-        return len(self.buffer)
-
     def sample(self) -> TensorDictBase:
         return self.buffer.sample()
 

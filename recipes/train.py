@@ -103,9 +103,6 @@ class TrainLoop(OnlineLoop):
         self.episodes["success"] += int((done & data.get(("next", "success")).squeeze(-1)).sum())
         self.writer.extend(data)
 
-    def buffer_rows(self) -> int:
-        return len(self.buffer)
-
     def sample(self) -> TensorDictBase:
         return self._sample()
 

@@ -312,7 +312,8 @@ class StepHindsightReplayBuffer(HindsightReplayBuffer):
         return position, end
 
     def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
-        env, position = self._env_and_position(torch.as_tensor(her_idx))
+        # ep_starts: the positions _get_episode_range found for these rows (HER passes them on)
+        position, env = ep_starts, (torch.as_tensor(her_idx).long() % self.block) // self.steps
         offsets = self._draw_offsets((ep_ends - position).clamp_min(0))
         return self._row(env, position + offsets)
 

@@ -78,8 +78,8 @@ class OnlineLoop:
         raise NotImplementedError
 
     def buffer_rows(self) -> int:
-        """How many rows the replay buffer holds."""
-        raise NotImplementedError
+        """How many rows the replay buffer holds (``self.buffer``'s length, when the app sets one)."""
+        return len(self.buffer)
 
     def sample(self) -> TensorDictBase:
         """One update batch."""
