@@ -129,6 +129,8 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["algo=ris", "algo.rnd_coef=0.5"], "the ris learner needs algo.ris"),
         (["algo=ris", "algo.ris.num_subgoals=0"], "algo.ris.num_subgoals must be >= 1"),
         (["algo=egrpo", "algo.guide_goal=final"], "algo.guide_goal must be one of"),
+        (["online.write=chunks"], "online.write must be steps or episodes"),
+        (["online.buffer_size=20"], "must hold at least one batch"),
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, monkeypatch, args, message):
