@@ -60,14 +60,18 @@ def run_loop(overrides: list[str]) -> tuple[dict, object]:
             self.learner.update = _timed(self, "update", self.learner.update)
             for name in ("sample", "store", "evaluate", "checkpoint"):
                 setattr(self, name, _timed(self, name, getattr(self, name)))
+            # waiting for an evaluation worker's rows counts as evaluation
+            self.finished_rows = _timed(self, "evaluate", self.finished_rows)
             self.after_warmup = None  # (time, env steps, seconds so far) when updates start
             captured["loop"] = self
+
+        def pi_h_seconds(self) -> float:  # nan: pi_h runs in the collector's worker process
+            return self.subgoal_transform.query_seconds if self.subgoal_transform is not None else float("nan")
 
         def _step(self, data, updates_from, bar):
             super()._step(data, updates_from, bar)
             if self.after_warmup is None and self.learner.updates > 0:
-                self.after_warmup = (time.perf_counter(), self.env_steps, dict(self.seconds),
-                                     self.subgoal_transform.query_seconds)  # fmt: skip
+                self.after_warmup = (time.perf_counter(), self.env_steps, dict(self.seconds), self.pi_h_seconds())
 
     train.TrainLoop, original = TimedLoop, train.TrainLoop
     try:
@@ -84,8 +88,9 @@ def run_loop(overrides: list[str]) -> tuple[dict, object]:
     t_w, steps_w, seconds_w, pi_h_w = loop.after_warmup
     wall = t_end - t_w
     parts = {k: loop.seconds[k] - seconds_w[k] for k in PARTS}
-    pi_h = loop.subgoal_transform.query_seconds - pi_h_w
-    parts["collect"] = wall - sum(parts.values())  # env steps, pi_h, the collector's own work
+    pi_h = loop.pi_h_seconds() - pi_h_w
+    # env steps, pi_h, the collector's own work; with a multi-process collector, the wait for a worker's batch
+    parts["collect"] = wall - sum(parts.values())
     steps = loop.env_steps - steps_w
     result = {
         "env_steps": loop.env_steps,
@@ -97,6 +102,9 @@ def run_loop(overrides: list[str]) -> tuple[dict, object]:
         "share": {k: v / wall for k, v in parts.items()},
         "pi_h_share": pi_h / wall,
         "utd": float(cfg.online.utd),
+        "collector": str(cfg.online.collector),
+        "evaluation": str(cfg.online.evaluation),
+        "policy_lag": [r.get("policy_lag") for r in loop.rows[1:]],
     }
     return result, loop
 

@@ -55,6 +55,7 @@ def random_batch(n: int, g: torch.Generator) -> TensorDict:
         {
             "observation": r(n, 4),
             "subgoal": r(n, 2),
+            "behavior_subgoal": r(n, 2),  # the subgoal in force when the step was collected (Q_g's goal)
             "action": torch.rand(n, 2, generator=g) * 2 - 1,
             "next": {
                 "observation": r(n, 4),

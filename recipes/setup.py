@@ -11,10 +11,15 @@ final goal), whether the guiding critic is on (``algo.guidance``), the learner
 
 from __future__ import annotations
 
+import copy
+import time
+from collections.abc import Callable
+from functools import partial
+
 import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import Compose, TransformedEnv
 
 from torchrl_egrpo.data.hindsight import (
@@ -25,10 +30,19 @@ from torchrl_egrpo.data.hindsight import (
     StepWriter,
 )
 from torchrl_egrpo.data.prior import PriorTransitions
-from torchrl_egrpo.envs import ExplorationRewardTransform, SubgoalTransform, final_goal_policy, make_goal_env
+from torchrl_egrpo.envs import (
+    ExplorationRewardTransform,
+    SubgoalTransform,
+    final_goal_policy,
+    find_subgoal_transform,
+    make_goal_env,
+)
 from torchrl_egrpo.envs.goal_env import BENCHMARK_FAMILIES, achieved_goal_dims, default_episode_steps
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
+from torchrl_egrpo.evaluation import evaluate_success
+from torchrl_egrpo.evaluation.worker import EvaluationWorker
 from torchrl_egrpo.learners.gcsl import GCSLLearner
+from torchrl_egrpo.learners.loop import COLLECTORS
 from torchrl_egrpo.learners.offline import OfflineStage
 from torchrl_egrpo.learners.online import make_online_learner
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
@@ -94,6 +108,22 @@ def check_online(o: DictConfig) -> None:
         )
     if not float(o.utd) > 0:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
+    if o.get("collector", "sync") not in COLLECTORS:
+        raise ValueError(f"online.collector must be one of {', '.join(COLLECTORS)}, got {o.collector!r}")
+    workers = int(o.get("collector_workers", 1))
+    if workers < 1:
+        raise ValueError(f"online.collector_workers must be >= 1, got {o.collector_workers}")
+    if workers > 1 and o.collector != "multisync":
+        # async: the workers' batches arrive interleaved, and the buffer's per-env streams (or the
+        # episode writer's per-env episodes) cannot tell worker 0's env i from worker 1's
+        raise ValueError(f"online.collector_workers > 1 needs online.collector=multisync, got {o.collector!r}")
+    if int(o.frames_per_batch) % (workers * int(o.num_envs)):
+        raise ValueError(
+            f"online.frames_per_batch ({o.frames_per_batch}) must be a multiple of collector_workers x num_envs "
+            f"({workers} x {o.num_envs}): each worker collects an equal share"
+        )
+    if o.get("evaluation", "inline") not in ("inline", "worker"):
+        raise ValueError(f"online.evaluation must be inline or worker, got {o.evaluation!r}")
     if o.get("write") not in (None, "steps", "episodes"):
         raise ValueError(f"online.write must be steps or episodes, got {o.write!r}")
     if o.get("write") == "steps" and int(o.buffer_size) < int(o.frames_per_batch):
@@ -178,6 +208,68 @@ def make_env(
         evaluation=evaluation,
     )
     return TransformedEnv(env, Compose(*transforms))
+
+
+class Evaluation:
+    """egrpo-train's evaluation, in process (``env``) or beside training (``worker``); ``run(env, policy)`` is
+    one evaluation (:func:`evaluate_tasks`)."""
+
+    def __init__(self, env: TransformedEnv | None, worker: EvaluationWorker | None, run: Callable):
+        self.env, self.worker, self.run = env, worker, run
+
+    def start(self, actor, weights: TensorDictBase | None = None) -> tuple[dict, float] | None:
+        """Evaluate ``actor`` with ``weights`` (None: its own): ``(metrics, seconds)`` in process, None when
+        sent to the worker."""
+        if self.worker is not None:
+            self.worker.submit(weights if weights is not None else TensorDict.from_module(actor).data)
+            return None
+        if weights is not None:  # other weights than the actor's own (a resumed run's pending evaluation)
+            actor = copy.deepcopy(actor)
+            TensorDict.from_module(actor).data.update_(weights)
+        t0 = time.perf_counter()
+        return self.run(self.env, actor), time.perf_counter() - t0
+
+    def finished(self, wait: bool = False) -> list[tuple[dict, float]]:
+        """The worker's evaluations finished since the last call (all of them with ``wait``), in order."""
+        if self.worker is None:
+            return []
+        return [(metrics, seconds) for _, metrics, seconds in (self.worker.wait() if wait else self.worker.poll())]
+
+    def close(self) -> None:
+        if self.worker is not None:
+            self.worker.close()
+        if self.env is not None:
+            self.env.close(raise_if_closed=False)
+
+
+def evaluate_tasks(env, policy, *, max_steps: int, distance, seed: int) -> dict:
+    """One episode per evaluation task (:func:`~torchrl_egrpo.evaluation.evaluate_success`), from ``seed`` every time.
+
+    The env and pi_h's sampler restart from ``seed`` at each evaluation, so every
+    evaluation runs the same tasks with the same subgoal noise: a curve moves only
+    when the policy does, and an evaluation is a function of the weights alone,
+    wherever it runs (in process or in an :class:`~torchrl_egrpo.evaluation.worker.EvaluationWorker`).
+    """
+    env.set_seed(seed)
+    generator = getattr(find_subgoal_transform(env).policy, "generator", None)
+    if generator is not None:
+        generator.manual_seed(seed)
+    metrics, _ = evaluate_success(env, policy, max_steps, distance=distance)
+    return metrics
+
+
+def make_evaluation(cfg: DictConfig, stage: OfflineStage | None, *, seed: int, distance, actor) -> Evaluation:
+    """The evaluation env (``online.evaluation=inline``) or a worker process holding it and a copy of ``actor``
+    (``online.evaluation=worker``), on ``online.eval_episodes`` copies of the benchmark's evaluation tasks."""
+    max_steps = episode_steps(cfg.online, cfg.benchmark.name, evaluation=True)
+    make_eval_env = partial(
+        make_env, cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=int(cfg.online.eval_episodes), seed=seed,
+        max_episode_steps=max_steps, exploration_reward=False, evaluation=True,
+    )  # fmt: skip
+    run = partial(evaluate_tasks, max_steps=max_steps, distance=distance, seed=seed)
+    if cfg.online.get("evaluation", "inline") == "worker":
+        return Evaluation(None, EvaluationWorker(make_eval_env, actor, run), run)
+    return Evaluation(make_eval_env(), None, run)
 
 
 # ---------------------------------------------------------------- learner
@@ -276,7 +368,9 @@ def make_buffer(
     """
     size, common = int(online.buffer_size), {}
     if online.get("write") == "steps":
-        frames, num_envs = int(online.frames_per_batch), int(online.num_envs)
+        # a multi-sync collector's batch stacks its workers' envs: num_envs per worker
+        workers = int(online.get("collector_workers", 1)) if online.get("collector") == "multisync" else 1
+        frames, num_envs = int(online.frames_per_batch), int(online.num_envs) * workers
         size = size // frames * frames
         common = dict(num_envs=num_envs, steps=frames // num_envs)
     cls = StepHindsightReplayBuffer if common else HindsightReplayBuffer

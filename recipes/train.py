@@ -44,29 +44,32 @@ from __future__ import annotations
 import json
 import time
 import traceback
+from functools import partial
 from pathlib import Path
 from types import SimpleNamespace
 
 import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 
 from torchrl_egrpo.envs import find_subgoal_transform, make_goal_env
-from torchrl_egrpo.evaluation import euclidean, evaluate_success
+from torchrl_egrpo.evaluation import euclidean
 from torchrl_egrpo.learners.loop import OnlineLoop
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
-from torchrl_egrpo.runs.identity import algo_config, changed_settings, complete_summary
+from torchrl_egrpo.runs.identity import algo_config, check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
 from .setup import (
+    Evaluation,
     batch_sampler,
     check_config,
     episode_steps,
     load_prior,
     make_buffer,
     make_env,
+    make_evaluation,
     make_learner,
     make_writer,
     num_prior,
@@ -83,17 +86,18 @@ class TrainLoop(OnlineLoop):
     guiding coefficient c, wall time and the update metrics' means.
     """
 
-    def __init__(self, cfg: DictConfig, *, learner, buffer, sample, eval_env, subgoal_transform, distance, rngs,
+    def __init__(self, cfg: DictConfig, *, learner, buffer, sample, evaluation: Evaluation, subgoal_transform, rngs,
                  logger, config: dict, train_dir: Path):  # fmt: skip
         o = cfg.online
         super().__init__(
             learner, total=int(o.env_steps), frames_per_batch=int(o.frames_per_batch), utd=float(o.utd),
             batch_size=int(o.batch_size), eval_every=int(o.eval_every), checkpoint_every=int(o.checkpoint_every),
-            metrics_path=train_dir / METRICS, progress=bool(cfg.progress), desc="train",
+            metrics_path=train_dir / METRICS, progress=bool(cfg.progress), desc="train", collector=str(o.collector),
+            workers=int(o.collector_workers), backend=str(o.collector_backend),
         )  # fmt: skip
         self.buffer, self.writer, self._sample = buffer, make_writer(buffer), sample
-        self.eval_env, self.subgoal_transform, self.distance = eval_env, subgoal_transform, distance
-        self.max_steps = episode_steps(o, cfg.benchmark.name, evaluation=True)
+        self.evaluation, self.subgoal_transform = evaluation, subgoal_transform
+        self.pending = []  # evaluations running in the worker: their rows so far and weights
         self.rngs, self.logger, self.config, self.ckpt_path = rngs, logger, config, train_dir / CHECKPOINT
         self.episodes = {"n": 0, "success": 0}
 
@@ -106,36 +110,59 @@ class TrainLoop(OnlineLoop):
     def sample(self) -> TensorDictBase:
         return self._sample()
 
-    def evaluate(self) -> dict:
-        t0 = time.perf_counter()
-        m, _ = evaluate_success(self.eval_env, self.learner.actor, self.max_steps, distance=self.distance)
+    def evaluate(self) -> dict | None:
         row = {
             "env_steps": self.env_steps,
             "updates": self.learner.updates,
-            "success_rate": m["success_rate"],
-            "progress": m["progress"],
-            "eval_episode_steps": m["episode_steps"],
             "train_success_rate": self.episodes["success"] / max(self.episodes["n"], 1),
             "guide_coef": self.learner.guide_coef,
             "wall_time": self.wall_time(),
-            "eval_seconds": time.perf_counter() - t0,
+            **self.loop_metrics(),
             **self.means.pop(),
         }
         self.episodes.update(n=0, success=0)
+        return self.start_evaluation({"row": row, "weights": None})
+
+    def start_evaluation(self, item: dict) -> dict | None:
+        """The row of ``item`` (its start and its weights, None: the actor's own) now, or None while the
+        worker evaluates it."""
+        weights = item["weights"] if item["weights"] is not None else TensorDict.from_module(self.learner.actor).data
+        result = self.evaluation.start(self.learner.actor, None if item["weights"] is None else weights)
+        if result is None:
+            self.pending.append({"row": item["row"], "weights": weights.clone()})
+        return None if result is None else self.complete_row(item["row"], *result)
+
+    def finished_rows(self, wait: bool = False) -> list[dict]:
+        return [self.complete_row(self.pending.pop(0)["row"], *done) for done in self.evaluation.finished(wait)]
+
+    def pending_evaluations(self) -> int:
+        return len(self.pending)
+
+    def complete_row(self, row: dict, m: dict, seconds: float) -> dict:
+        """The row of an evaluation: its metrics after the step counts, the training metrics after them."""
+        first = {k: row.pop(k) for k in ("env_steps", "updates")}
+        row = {
+            **first,
+            "success_rate": m["success_rate"],
+            "progress": m["progress"],
+            "eval_episode_steps": m["episode_steps"],
+            **{k: row.pop(k) for k in ("train_success_rate", "guide_coef", "wall_time")},
+            "eval_seconds": seconds,
+            **row,
+        }
         for key, value in row.items():
             if key != "env_steps":
-                self.logger.log_scalar(key if "/" in key else f"eval/{key}", value, step=self.env_steps)
-        if self.t_loop is not None:  # pi_h's share of this sitting's collection time
-            row["subgoal_time_share"] = self.subgoal_transform.query_seconds / max(
-                time.perf_counter() - self.t_loop, 1e-9
-            )
+                self.logger.log_scalar(key if "/" in key else f"eval/{key}", value, step=int(row["env_steps"]))
+        if self.t_loop is not None and self.subgoal_transform is not None:  # pi_h's share of this sitting's time
+            row["subgoal_time_share"] = self.subgoal_transform.query_seconds / (time.perf_counter() - self.t_loop)
         return row
 
     def postfix(self, row: dict) -> dict:
         return {"success": f"{row['success_rate']:.2f}"}
 
     def collection_started(self) -> None:
-        self.subgoal_transform.query_seconds = 0.0  # pi_h's time from here on (the collector's first reset came before)
+        if self.subgoal_transform is not None:  # pi_h's time from here on (the collector's first reset came before)
+            self.subgoal_transform.query_seconds = 0.0
 
     def checkpoint(self) -> None:
         state = {
@@ -146,9 +173,14 @@ class TrainLoop(OnlineLoop):
             "wall_time": self.wall_time(),
             "rng": {"torch": torch.get_rng_state(), **{name: gen.get_state() for name, gen in self.rngs.items()}},
             "config": self.config,
+            "pending_evaluations": self.pending,  # evaluations still running in the worker: rows and weights
         }
         atomic_save(state, self.ckpt_path)
         write_metrics(self.metrics_path, self.rows)
+
+    def close(self) -> None:
+        """Close the evaluation env or stop the evaluation worker."""
+        self.evaluation.close()
 
     def resume(self, state: dict) -> None:
         """Continue from a checkpoint: learner, buffer, episode writer, RNG streams, counters and rows."""
@@ -162,6 +194,8 @@ class TrainLoop(OnlineLoop):
                 gen.set_state(state["rng"][name])
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)
+        for item in state.get("pending_evaluations", []):  # unfinished at the checkpoint: evaluated again
+            self.rows += [row for row in [self.start_evaluation(item)] if row is not None]
 
 
 def run(cfg: DictConfig) -> dict:
@@ -179,15 +213,11 @@ def run(cfg: DictConfig) -> dict:
 
     stage, layout = stage_if_used(cfg)
     torch.manual_seed(seed)
-    env = make_env(
-        cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=int(cfg.online.num_envs), seed=seed,
+    make_train_env = partial(
+        make_env, cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=int(cfg.online.num_envs), seed=seed,
         max_episode_steps=episode_steps(cfg.online, cfg.benchmark.name), exploration_reward=True,
     )  # fmt: skip
-    eval_env = make_env(
-        cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=int(cfg.online.eval_episodes), seed=seed + 10_000,
-        max_episode_steps=episode_steps(cfg.online, cfg.benchmark.name, evaluation=True), exploration_reward=False,
-        evaluation=True,
-    )  # fmt: skip
+    env = make_train_env()  # the specs; with collector=sync, the collector's env too
     prior_gen = torch.Generator().manual_seed(seed + 5)
     prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
     learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior)
@@ -199,19 +229,12 @@ def run(cfg: DictConfig) -> dict:
     rngs = {"buffer": buffer_gen, "prior": prior_gen}
     if stage is not None:
         rngs["policy"] = stage.policy.generator
-    if stage is not None and cfg.algo.goal == "subgoal":
-        rngs["eval_policy"] = find_subgoal_transform(eval_env).policy.generator
     guide_goal = cfg.algo.guide_goal if cfg.algo.guidance else "behavior"
     ckpt_path = train_dir / CHECKPOINT
     state = None
     if cfg.resume and ckpt_path.exists():
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
-        changed = changed_settings(state.get("config", {}), config)
-        if changed:
-            raise ValueError(
-                f"{train_dir} holds a run with a different {', '.join(changed)}; "
-                "pass another train_dir=... or resume=false to start over there"
-            )
+        check_same_online_run(train_dir, state.get("config", {}), config)
     # absolute directories, so load_run works from any working directory (e.g. a notebook's)
     saved = {
         **config,
@@ -219,21 +242,26 @@ def run(cfg: DictConfig) -> dict:
         "train_dir": str(train_dir.resolve()),
     }
     (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
+    # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
+    distance = layout.geodesic_distance if layout is not None else euclidean
+    sync = cfg.online.collector == "sync"  # else the collector's workers build their own envs
     loop = TrainLoop(
         cfg, learner=learner, buffer=buffer, sample=batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal),
-        eval_env=eval_env, subgoal_transform=find_subgoal_transform(env),
-        # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
-        distance=layout.geodesic_distance if layout is not None else euclidean,
-        rngs=rngs, logger=make_logger(cfg.logger, train_dir, config=config), config=config, train_dir=train_dir,
+        evaluation=make_evaluation(cfg, stage, seed=seed + 10_000, distance=distance, actor=learner.actor),
+        subgoal_transform=find_subgoal_transform(env) if sync else None, rngs=rngs,
+        logger=make_logger(cfg.logger, train_dir, config=config), config=config, train_dir=train_dir,
     )  # fmt: skip
     if state is not None:
         loop.resume(state)
         print(f"Resuming {train_dir} at {loop.env_steps} env steps ({len(buffer)} transitions in the buffer).")
+    if not sync:
+        env.close(raise_if_closed=False)
     warmup = int(cfg.online.warmup_frames)
-    loop.run(env, learner.actor, random_frames=max(0, warmup - loop.env_steps), updates_from=warmup)
+    loop.run(env if sync else make_train_env, learner.actor, random_frames=max(0, warmup - loop.env_steps),
+             updates_from=warmup)  # fmt: skip
     summary = write_summary(cfg, loop, stage is not None, train_dir)
     env.close(raise_if_closed=False)
-    eval_env.close(raise_if_closed=False)
+    loop.close()
     return summary
 
 

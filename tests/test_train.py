@@ -47,6 +47,7 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     for key in ("success_rate", "train/loss_qvalue", "train/loss_guide", "guide_coef", "subgoal_time_share"):
         assert key in rows[-1], key
     assert 0.0 <= float(rows[-1]["success_rate"]) <= 1.0
+    assert float(rows[-1]["policy_lag"]) == 0.0  # online.collector=sync: collected with the learner's own weights
     summary = json.loads((train / "summary.json").read_text())
     # UTD 1 from the end of the 80-step warm-up: the steps reach the buffer as they are collected
     # (online.write=steps), not when their 100-step episodes end
@@ -130,6 +131,10 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["algo=ris", "algo.ris.num_subgoals=0"], "algo.ris.num_subgoals must be >= 1"),
         (["algo=egrpo", "algo.guide_goal=final"], "algo.guide_goal must be one of"),
         (["online.write=chunks"], "online.write must be steps or episodes"),
+        (["online.collector=threads"], "online.collector must be one of sync, multisync, async"),
+        (["online.collector=async", "online.collector_workers=2"], "needs online.collector=multisync"),
+        (["online.collector=multisync", "online.collector_workers=3"], "multiple of collector_workers x num_envs"),
+        (["online.evaluation=thread"], "online.evaluation must be inline or worker"),
         (["online.buffer_size=20"], "must hold at least one batch"),
     ],
 )

@@ -20,10 +20,14 @@ online:
   utd: 1.0                    # updates per env step (official: 20 updates every 20 steps)
   batch_size: ${preset.online.batch_size}
   buffer_size: 1000000
+  collector: sync            # sync: collect in this process | multisync: in a worker process, waited for | async: a worker collects the next batch during the updates
+  collector_workers: 1        # multisync / async: worker processes, each with num_envs envs
+  collector_backend: process  # multisync / async: TorchRL's Collector backend (process | ray | rpc | distributed | submitit)
   write: steps                # steps: sampled from as collected | episodes (null; runs before 2026-12-17's second sitting): a step waits for its episode's end
   max_episode_steps: ${oc.select:preset.online.max_episode_steps,null}   # null: the env's own limit (umaze 300, medium 600, large 800)
   eval_max_episode_steps: ${oc.select:preset.online.eval_max_episode_steps,null}  # evaluation episodes' length (null: max_episode_steps'); e.g. shorter training episodes on ultra
   eval_every: ${preset.online.eval_every}         # env steps
+  evaluation: inline          # inline: in this process, training waits | worker: a worker process evaluates a copy of the weights while training goes on
   eval_episodes: ${preset.online.eval_episodes}
   checkpoint_every: ${preset.online.checkpoint_every}
 subgoal:

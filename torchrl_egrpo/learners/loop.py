@@ -9,6 +9,26 @@ to the replay buffer), :meth:`~OnlineLoop.sample` (draw an update batch),
 :meth:`~OnlineLoop.checkpoint`. ``egrpo-train`` (every algorithm) and
 ``egrpo-ant-controller`` both run it.
 
+Where collection runs is ``collector``, one of TorchRL's collectors:
+
+- ``"sync"``: :class:`~torchrl.collectors.Collector` in this process. The
+  learner waits for each batch; the policy is the learner's own, so no lag.
+- ``"multisync"``: :class:`~torchrl.collectors.MultiSyncCollector`, the envs in
+  ``workers`` worker processes. This process still waits for each batch, but
+  collection no longer shares its core with the updates.
+- ``"async"``: :class:`~torchrl.collectors.MultiAsyncCollector`. A worker collects the
+  next batch while this process trains on the last one, so the behaviour policy
+  lags the learner by about one batch of updates (measured as ``policy_lag``).
+
+The UTD is exact in every mode: each collected batch of ``frames_per_batch``
+env steps is followed by the same number of updates. Multi-process collectors
+receive the learner's weights after each batch's updates. ``backend``
+(``"process"`` by default) is passed to :class:`~torchrl.collectors.Collector`,
+so ``"ray"``, ``"rpc"``, ``"distributed"`` or ``"submitit"`` place the same
+workers on other machines with TorchRL's distributed collectors. TorchRL
+gives this process the threads the workers leave (``torch.set_num_threads(threads - workers)``,
+at least one).
+
 A resumed run sets ``env_steps``, ``rows`` and ``wall_before`` from its
 checkpoint before :meth:`~OnlineLoop.run`; the loop then collects only the
 remaining steps, and evaluates first only when no row was written yet.
@@ -17,13 +37,40 @@ remaining steps, and evaluates first only when no row was written yet.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from pathlib import Path
 
+import torch
 from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.collectors import Collector
+from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.runs.metrics import RunningMeans, write_metrics
+
+COLLECTORS = ("sync", "multisync", "async")
+POLICY_UPDATES = "policy_updates"
+
+
+class UpdateCount(TensorDictModuleBase):
+    """Writes the learner's update count at the last weight sync into each collected step (``policy_updates``).
+
+    The count is a buffer, so it travels to a collector's workers with the policy's
+    weights; the loop subtracts it from the learner's count to measure how many
+    updates the behaviour policy lags. (TorchRL's ``PolicyVersion`` transform does
+    this for its LLM stack and needs its LLM dependencies, hence this module.)
+    """
+
+    in_keys: list = []
+    out_keys = [POLICY_UPDATES]
+
+    def __init__(self):
+        super().__init__()
+        self.register_buffer("updates", torch.zeros((), dtype=torch.long))
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        return tensordict.set(POLICY_UPDATES, self.updates.expand(tensordict.shape).clone())
 
 
 def crossed(every: int, before: int, after: int) -> bool:
@@ -46,6 +93,9 @@ class OnlineLoop:
         eval_every, checkpoint_every: the cadence, in env steps (the last batch does both).
         metrics_path: where the rows go (``metrics.csv``), rewritten after every evaluation.
         progress: show a progress bar; ``desc`` is its label.
+        collector: ``"sync"``, ``"multisync"`` or ``"async"`` (above).
+        workers: collector processes (multi-process collectors; each runs the whole env factory).
+        backend: TorchRL's collector backend for the multi-process collectors.
     """
 
     def __init__(
@@ -61,7 +111,15 @@ class OnlineLoop:
         metrics_path: str | Path,
         progress: bool = True,
         desc: str = "train",
+        collector: str = "sync",
+        workers: int = 1,
+        backend: str = "process",
     ):
+        if collector not in COLLECTORS:
+            raise ValueError(f"collector must be one of {COLLECTORS}, got {collector!r}")
+        if int(workers) < 1:
+            raise ValueError(f"workers must be >= 1, got {workers}")
+        self.collector, self.workers, self.backend = collector, int(workers), backend
         self.learner = learner
         self.total, self.frames_per_batch, self.batch_size = int(total), int(frames_per_batch), int(batch_size)
         self.updates_per_batch = max(1, round(self.frames_per_batch * float(utd)))
@@ -69,6 +127,8 @@ class OnlineLoop:
         self.metrics_path, self.progress, self.desc = Path(metrics_path), progress, desc
         self.env_steps, self.rows, self.wall_before = 0, [], 0.0
         self.means = RunningMeans()
+        self.lags = RunningMeans()  # the behaviour policy's lag, in updates, per collected batch
+        self._bar = None  # the progress bar of run()
         self.t_start: float | None = None  # this sitting's start
         self.t_loop: float | None = None  # when its collection started
 
@@ -85,13 +145,23 @@ class OnlineLoop:
         """One update batch."""
         raise NotImplementedError
 
-    def evaluate(self) -> dict:
-        """One metrics row (``env_steps`` first); ``self.means.pop()`` gives the update metrics since the last one."""
+    def evaluate(self) -> dict | None:
+        """One metrics row (``env_steps`` first); ``self.means.pop()`` gives the update metrics since the last one.
+        None when the evaluation runs beside training: its row comes from :meth:`finished_rows`."""
         raise NotImplementedError
 
     def checkpoint(self) -> None:
         """Save everything a resume needs."""
         raise NotImplementedError
+
+    def finished_rows(self, wait: bool = False) -> list[dict]:
+        """Rows of evaluations that run beside training (:meth:`evaluate` returned None for them) and
+        finished since the last call; with ``wait``, all of them. In-process evaluation has none."""
+        return []
+
+    def pending_evaluations(self) -> int:
+        """How many evaluations run beside training and have not finished."""
+        return 0
 
     def postfix(self, row: dict) -> dict:
         """What the progress bar shows after an evaluation."""
@@ -105,35 +175,75 @@ class OnlineLoop:
         """Seconds spent on the run, over all its sittings (those before this one's :meth:`run`, before it starts)."""
         return self.wall_before + (time.perf_counter() - self.t_start if self.t_start is not None else 0.0)
 
-    def run(self, env, policy, *, random_frames: int, updates_from: int) -> None:
-        """Collect until ``total`` env steps: ``random_frames`` of uniform random actions first, no update
-        until past ``updates_from`` env steps (and ``batch_size`` rows in the buffer)."""
-        self.t_start = time.perf_counter()
-        if not self.rows:
-            self.rows.append(self.evaluate())  # the policy before any online step
-        remaining = self.total - self.env_steps
-        if remaining <= 0:
-            self.checkpoint()
-            return
-        collector = Collector(
-            env,
-            policy,
+    def loop_metrics(self) -> dict:
+        """The loop's own metrics since the last call: ``policy_lag``, the mean number of updates the
+        policy that collected a batch was behind the learner when the batch was stored (0 with ``"sync"``)."""
+        lag = self.lags.pop().get("train/policy_lag")
+        return {} if lag is None else {"policy_lag": lag}
+
+    def make_collector(self, env: EnvBase | Callable[[], EnvBase], policy, *, total_frames: int, random_frames: int):
+        """TorchRL's collector for ``self.collector`` (``env``: the env, or for the multi-process
+        collectors a picklable function that builds it in each worker)."""
+        kwargs = dict(
             frames_per_batch=self.frames_per_batch,
-            total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
+            total_frames=total_frames,
             init_random_frames=random_frames,
             auto_register_policy_transforms=False,  # the env's transforms are given with the env
         )
+        if self.collector == "sync":
+            return Collector(env if isinstance(env, EnvBase) else env(), policy, **kwargs)
+        if isinstance(env, EnvBase):
+            raise TypeError(f"collector={self.collector!r} builds its envs in worker processes: pass an env factory")
+        return Collector(
+            [env] * self.workers, TensorDictSequential(policy, self.update_count), backend=self.backend,
+            sync=self.collector == "multisync", **kwargs,
+        )  # fmt: skip
+
+    def run(self, env, policy, *, random_frames: int, updates_from: int) -> None:
+        """Collect until ``total`` env steps: ``random_frames`` of uniform random actions first, no update
+        until past ``updates_from`` env steps (and ``batch_size`` rows in the buffer).
+
+        ``env``: the env, or a picklable function that builds it (needed by the multi-process collectors)."""
+        self.t_start = time.perf_counter()
+        self._bar = None
+        if not self.rows and not self.pending_evaluations():
+            self._add_rows([self.evaluate()])  # the policy before any online step
+        remaining = self.total - self.env_steps
+        if remaining <= 0:
+            self._add_rows(self.finished_rows(wait=True))
+            self.checkpoint()
+            return
+        self.update_count = UpdateCount()
+        self.update_count.updates.fill_(self.learner.updates)
+        collector = self.make_collector(
+            env, policy, total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
+            random_frames=random_frames,
+        )  # fmt: skip
         self.collection_started()
         self.t_loop = time.perf_counter()
         bar = tqdm(total=self.total, initial=self.env_steps, desc=self.desc, unit="step", disable=not self.progress)
-        with bar:
-            for data in collector:
-                self._step(data.exclude("collector"), updates_from, bar)
-                if self.env_steps >= self.total:
-                    break
-        collector.shutdown()
+        self._bar = bar
+        try:
+            with bar:
+                for data in collector:
+                    self._step(data.exclude("collector"), updates_from, bar)
+                    if self.env_steps >= self.total:
+                        break
+                    if self.collector != "sync":  # the workers' policy: the learner's weights after this batch
+                        self.update_count.updates.fill_(self.learner.updates)
+                        collector.update_policy_weights_()
+        finally:
+            collector.shutdown()
 
     def _step(self, data: TensorDictBase, updates_from: int, bar) -> None:
+        if data.ndim == 3:  # a multi-sync collector stacks its workers' [num_envs, steps] batches
+            data = data.reshape(-1, data.shape[-1])
+        if POLICY_UPDATES in data.keys():
+            version = data.get(POLICY_UPDATES)
+            self.lags.add({"policy_lag": float(self.learner.updates - version.float().mean())})
+            data = data.exclude(POLICY_UPDATES)
+        elif self.collector == "sync":
+            self.lags.add({"policy_lag": 0.0})
         self.store(data)
         before = self.env_steps
         self.env_steps += data.numel()
@@ -142,12 +252,19 @@ class OnlineLoop:
             for _ in range(self.updates_per_batch):
                 self.means.add(self.learner.update(self.sample()))
         last = self.env_steps >= self.total
-        if crossed(self.eval_every, before, self.env_steps) or last:
-            self.rows.append(self.evaluate())
-            bar.set_postfix(self.postfix(self.rows[-1]))
-            write_metrics(self.metrics_path, self.rows)
+        rows = [self.evaluate()] if crossed(self.eval_every, before, self.env_steps) or last else []
+        self._add_rows(rows + self.finished_rows(wait=last))
         if crossed(self.checkpoint_every, before, self.env_steps) or last:
             self.checkpoint()
 
+    def _add_rows(self, rows: list) -> None:
+        rows = [row for row in rows if row is not None]  # None: an evaluation running beside training
+        if not rows:
+            return
+        self.rows = sorted(self.rows + rows, key=lambda row: float(row["env_steps"]))
+        if self._bar is not None:
+            self._bar.set_postfix(self.postfix(self.rows[-1]))
+        write_metrics(self.metrics_path, self.rows)
 
-__all__ = ["OnlineLoop", "crossed"]
+
+__all__ = ["COLLECTORS", "OnlineLoop", "UpdateCount", "crossed"]

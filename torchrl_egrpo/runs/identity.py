@@ -21,8 +21,17 @@ _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
 # Query settings that runs written before they had their own key stored in the policy section
 # (M, the pi_h samples per query, is now subgoal.num_samples): not part of the offline stage.
 _POLICY_QUERY_ONLY = ("num_samples",)
-# online settings that may change between sittings (the budget grows; evaluation / checkpoint cadence)
-_ONLINE_FREE = ("env_steps", "eval_every", "checkpoint_every")
+# online settings that may change between sittings (the budget grows; evaluation / checkpoint cadence;
+# where the envs are stepped: a run may continue in another collector mode, a comparison of modes takes a tag)
+_ONLINE_FREE = (
+    "env_steps",
+    "eval_every",
+    "checkpoint_every",
+    "collector",
+    "collector_workers",
+    "collector_backend",
+    "evaluation",
+)
 # online keys added later, and the value that is the behaviour of runs written before them (null means that too)
 _ONLINE_OLD_VALUES = {"eval_max_episode_steps": None, "write": "episodes"}
 # Runs written before the baselines existed stored algo = {name: egrpo}: EGR-PO with these settings.
@@ -116,6 +125,16 @@ def changed_settings(stored: dict, config: dict) -> list[str]:
     return [k for k in new if old.get(k) != new[k]]
 
 
+def check_same_online_run(train_dir: Path, stored: dict, config: dict) -> None:
+    """Raise if the checkpoint's config ``stored`` differs from ``config`` in what changes the run's results."""
+    changed = changed_settings(stored, config)
+    if changed:
+        raise ValueError(
+            f"{train_dir} holds a run with a different {', '.join(changed)}; "
+            "pass another train_dir=... or resume=false to start over there"
+        )
+
+
 def complete_summary(train_dir: Path, config: dict) -> dict | None:
     """summary.json of a finished run of this same config with at least ``online.env_steps``, else None.
 
@@ -134,6 +153,7 @@ __all__ = [
     "OFFLINE_IDENTITY",
     "algo_config",
     "changed_settings",
+    "check_same_online_run",
     "check_same_offline_run",
     "complete_summary",
     "online_run_identity",
