@@ -124,6 +124,7 @@ def main() -> None:
     parser.add_argument("--warmup", type=int, default=500)
     parser.add_argument("--ours-env-steps", type=int, default=10000, help="egrpo-train algo=sac env steps")
     parser.add_argument("--out", type=Path)
+    parser.add_argument("overrides", nargs="*", help="more egrpo-train overrides, e.g. online.collector=async")
     args = parser.parse_args()
     from loop_throughput import run_loop
 
@@ -135,10 +136,11 @@ def main() -> None:
     ours, loop = run_loop([
         f"benchmark={args.benchmark}", "algo=sac", "preset=cpu", "seed=0", "progress=false",
         f"online.env_steps={args.ours_env_steps}", f"run_dir={root / 'pretrain'}", f"train_dir={root / 'train'}",
+        *args.overrides,
     ])  # fmt: skip
     ours_rate = ours["env_steps_per_s"] * ours["utd"]  # updates/s of the loop after its warm-up
     result = {"plain": plain, "ours": ours, "ours_updates_per_s": ours_rate, "ratio": ours_rate / plain["updates_per_s"],
-              "threads": torch.get_num_threads()}  # fmt: skip
+              "threads": torch.get_num_threads(), "overrides": args.overrides}  # fmt: skip
     print(f"egrpo-train algo=sac: {ours_rate:.1f} updates/s; ours / plain = {result['ratio']:.2f}")
     if args.out:
         args.out.write_text(json.dumps(result, indent=2))

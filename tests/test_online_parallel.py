@@ -8,6 +8,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import torch
@@ -44,9 +45,7 @@ def test_async_loop_resumes_after_a_kill_and_keeps_the_utd(tmp_path, minari_root
                  "online.checkpoint_every=160", "online.eval_every=160")  # fmt: skip
     env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
     cmd = [sys.executable, "-m", "egrpo_recipes.train", *args]
-    # its own process group: the kill takes the collector and evaluation workers too, as a scheduler's would
-    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ckpt = tmp_path / "train" / "checkpoint.pt"
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
@@ -54,8 +53,14 @@ def test_async_loop_resumes_after_a_kill_and_keeps_the_utd(tmp_path, minari_root
             break
         time.sleep(0.5)
     assert proc.poll() is None, "the run ended before it could be killed"
-    os.killpg(proc.pid, signal.SIGKILL)
+    workers = _children(proc.pid)
+    assert len(workers) >= 2, workers  # the collector's and the evaluation's (and multiprocessing's tracker)
+    proc.send_signal(signal.SIGKILL)  # the app alone, as the out-of-memory killer would
     proc.wait()
+    deadline = time.time() + 30
+    while time.time() < deadline and any(_alive(pid) for pid in workers):
+        time.sleep(0.2)
+    assert not [pid for pid in workers if _alive(pid)], "a worker outlived its killed run"
     state = torch.load(ckpt, map_location="cpu", weights_only=False)
     saved, pending = state["env_steps"], state["pending_evaluations"]
     assert 0 < saved < 640
@@ -73,6 +78,27 @@ def test_async_loop_resumes_after_a_kill_and_keeps_the_utd(tmp_path, minari_root
     lag = float(rows[-1]["policy_lag"])
     assert 0 < lag <= 40, lag
     assert all(float(r["eval_seconds"]) > 0 for r in rows)
+
+
+def _children(pid: int) -> list[int]:
+    """The live child processes of ``pid`` (from /proc)."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return False
+    return state != "Z"  # a zombie has exited
 
 
 def _eval_setup():

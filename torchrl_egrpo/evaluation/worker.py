@@ -31,8 +31,11 @@ import torch.multiprocessing as mp
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data.utils import CloudpickleWrapper
 
+from torchrl_egrpo.runs.processes import die_with_parent
+
 
 def _serve(make_env, policy, evaluate, threads: int, requests, results) -> None:
+    die_with_parent()
     torch.set_num_threads(threads)
     env = make_env()
     params = TensorDict.from_module(policy).data

@@ -48,6 +48,7 @@ from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
 from torchrl_egrpo.runs.metrics import RunningMeans, write_metrics
+from torchrl_egrpo.runs.processes import die_with_parent
 
 COLLECTORS = ("sync", "multisync", "async")
 POLICY_UPDATES = "policy_updates"
@@ -196,7 +197,7 @@ class OnlineLoop:
             raise TypeError(f"collector={self.collector!r} builds its envs in worker processes: pass an env factory")
         return Collector(
             [env] * self.workers, TensorDictSequential(policy, self.update_count), backend=self.backend,
-            sync=self.collector == "multisync", **kwargs,
+            sync=self.collector == "multisync", init_fn=die_with_parent, **kwargs,
         )  # fmt: skip
 
     def run(self, env, policy, *, random_frames: int, updates_from: int) -> None:
