@@ -121,16 +121,17 @@ class TrainLoop(OnlineLoop):
             **self.means.pop(),
         }
         self.episodes.update(n=0, success=0)
-        return self.start_evaluation({"row": row, "weights": None})
+        return self.start_evaluation(row)
 
-    def start_evaluation(self, item: dict) -> dict | None:
-        """The row of ``item`` (its start and its weights, None: the actor's own) now, or None while the
-        worker evaluates it."""
-        weights = item["weights"] if item["weights"] is not None else TensorDict.from_module(self.learner.actor).data
-        result = self.evaluation.start(self.learner.actor, None if item["weights"] is None else weights)
-        if result is None:
-            self.pending.append({"row": item["row"], "weights": weights.clone()})
-        return None if result is None else self.complete_row(item["row"], *result)
+    def start_evaluation(self, row: dict, weights: TensorDictBase | None = None) -> dict | None:
+        """The completed ``row`` of an evaluation of ``weights`` (None: the actor's own) now, or None while
+        the worker evaluates a copy of them (kept in ``pending`` until its result comes)."""
+        result = self.evaluation.start(self.learner.actor, weights)
+        if result is not None:
+            return self.complete_row(row, *result)
+        snapshot = weights if weights is not None else TensorDict.from_module(self.learner.actor).data.clone()
+        self.pending.append({"row": row, "weights": snapshot})
+        return None
 
     def finished_rows(self, wait: bool = False) -> list[dict]:
         return [self.complete_row(self.pending.pop(0)["row"], *done) for done in self.evaluation.finished(wait)]
@@ -195,7 +196,7 @@ class TrainLoop(OnlineLoop):
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)
         for item in state.get("pending_evaluations", []):  # unfinished at the checkpoint: evaluated again
-            self.rows += [row for row in [self.start_evaluation(item)] if row is not None]
+            self.rows += [row for row in [self.start_evaluation(item["row"], item["weights"])] if row is not None]
 
 
 def run(cfg: DictConfig) -> dict:
