@@ -40,6 +40,7 @@ from torchrl_egrpo.learners.loop import OnlineLoop
 from torchrl_egrpo.learners.online import make_online_learner
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
@@ -70,6 +71,7 @@ def _check(cfg: DictConfig) -> None:
             raise ValueError(f"{key} must be >= 1, got {cfg[key]}")
     if int(cfg.warmup_frames) < 0 or float(cfg.utd) <= 0:
         raise ValueError(f"warmup_frames must be >= 0 and utd > 0, got {cfg.warmup_frames}, {cfg.utd}")
+    resolve_device(cfg.get("device", "cpu"))
 
 
 def relabel_transitions(transitions, stored_config: dict | None, cfg: DictConfig):
@@ -126,7 +128,7 @@ class ControllerLoop(OnlineLoop):
         super().__init__(
             learner, total=int(cfg.env_steps), frames_per_batch=int(cfg.frames_per_batch), utd=float(cfg.utd),
             batch_size=int(cfg.batch_size), eval_every=int(cfg.eval_every), checkpoint_every=int(cfg.eval_every),
-            metrics_path=run_dir / METRICS, progress=bool(cfg.progress), desc="ant controller",
+            metrics_path=run_dir / METRICS, progress=bool(cfg.progress), desc="ant controller", device=learner.device,
         )  # fmt: skip
         # the filled rows only in a checkpoint (FilledRowsStorage), not the whole preallocated buffer_size
         storage = FilledRowsStorage(int(cfg.buffer_size))
@@ -184,7 +186,7 @@ class ControllerLoop(OnlineLoop):
             "config": self.config,
         }
         atomic_save(learner_state, self.run_dir / LEARNER)  # small: what init_from continues from elsewhere
-        state = {**learner_state, "buffer": self.buffer.state_dict(), "rng": torch.get_rng_state()}
+        state = {**learner_state, "buffer": self.buffer.state_dict(), "rng": rng_state(self.device)}
         atomic_save(state, self.run_dir / CHECKPOINT)
         write_metrics(self.metrics_path, self.rows)
         plot_curves(self.rows, self.run_dir / "training_curve.png", CURVE_PANELS)
@@ -193,7 +195,8 @@ class ControllerLoop(OnlineLoop):
         """Continue from this run's checkpoint (its three formats; see :func:`load_buffer`)."""
         self.learner.load_state_dict(state["learner"])
         load_buffer(self.buffer, state, self.cfg)
-        torch.set_rng_state(state["rng"])
+        # checkpoints before the device setting held the CPU stream's state alone
+        set_rng_state(state["rng"] if isinstance(state["rng"], dict) else {"torch": state["rng"]}, self.device)
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)  # strings: rewritten as read
 
@@ -227,7 +230,10 @@ def run(cfg: DictConfig) -> dict:
     env = make_env(cfg)
     env.set_seed(int(cfg.seed))
     low_level = LowLevelConfig(**OmegaConf.to_container(cfg.low_level, resolve=True))
-    actor, qnet, _ = make_low_level_networks(ANT_OBS_DIM, 2, env.action_spec_unbatched, low_level, goal_key="target")
+    device = resolve_device(cfg.device)
+    actor, qnet, _ = make_low_level_networks(
+        ANT_OBS_DIM, 2, env.action_spec_unbatched.to(device), low_level, goal_key="target", device=device
+    )
     loop = ControllerLoop(cfg, make_online_learner(actor, qnet, None, low_level), low_level, config, run_dir)
     ckpt_path = run_dir / CHECKPOINT
     if ckpt_path.exists():

@@ -1,4 +1,5 @@
-"""The online stage's factories (``egrpo-train``): env, learner, replay buffer, prior data, and the config checks.
+"""The online stage's factories (``egrpo-train``): env, learner, replay buffer, prior data, the config checks,
+and :func:`load_run`, which builds a written run again from its directory (for notebooks and analysis).
 
 Each factory takes the config sections it reads (``make_buffer(cfg.online,
 cfg.hindsight, ...)``), as TorchRL's sota recipes do. An algo config
@@ -12,9 +13,12 @@ final goal), whether the guiding critic is on (``algo.guidance``), the learner
 from __future__ import annotations
 
 import copy
+import json
 import time
 from collections.abc import Callable
 from functools import partial
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import torch
@@ -49,6 +53,10 @@ from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_netwo
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.objectives.rnd import RNDBonus
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT
+from torchrl_egrpo.runs.device import resolve_device
+from torchrl_egrpo.runs.identity import algo_config
+from torchrl_egrpo.runs.metrics import METRICS, read_metrics
 
 from .stages import load_dataset, maze_layout, maze_map, offline_config, offline_stage
 
@@ -142,6 +150,7 @@ def check_config(cfg: DictConfig) -> None:
             f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r}; it knows {sorted(BENCHMARK_FAMILIES)}"
         )
     check_online(cfg.online)
+    resolve_device(cfg.get("device", "cpu"))  # cpu, cuda(:N) or auto, and one torch can use
     if int(cfg.subgoal.interval) < 1:  # before the offline stage runs (SubgoalTransform checks it too)
         raise ValueError(f"subgoal_interval must be >= 1, got {cfg.subgoal.interval}")
 
@@ -315,8 +324,9 @@ def make_learner(
     env,
     layout=None,
     prior: PriorTransitions | None = None,
+    device: torch.device | str = "cpu",
 ):
-    """The algo's low-level learner: an :class:`~torchrl_egrpo.learners.online.OnlineLearner`
+    """The algo's low-level learner on ``device``: an :class:`~torchrl_egrpo.learners.online.OnlineLearner`
     (SAC, + Q_g, + RND, or RIS) or a :class:`GCSLLearner`; normalisers fitted on the prior data it gets."""
     config = LowLevelConfig(**OmegaConf.to_container(low_level, resolve=True))
     obs_dim = env.observation_spec_unbatched["observation"].shape[-1]
@@ -331,9 +341,10 @@ def make_learner(
         obs_norm, goal_norm = Normalizer(obs_dim).fit(data[0]), Normalizer(goal_dim).fit(data[1])
     else:
         obs_norm, goal_norm = geometry_normalizers(benchmark.name, layout, obs_dim, goal_dim)
-    action_spec = env.action_spec_unbatched
+    device = torch.device(device)
+    action_spec = env.action_spec_unbatched.to(device)  # the actor's action bounds on its own device
     actor, qnet, guide = make_low_level_networks(
-        obs_dim, goal_dim, action_spec, config, obs_normalizer=obs_norm, goal_normalizer=goal_norm
+        obs_dim, goal_dim, action_spec, config, obs_normalizer=obs_norm, goal_normalizer=goal_norm, device=device
     )
     if algo.learner == "gcsl":
         return GCSLLearner(actor, lr=config.actor_lr)
@@ -341,7 +352,7 @@ def make_learner(
         ris = RISConfig(**OmegaConf.to_container(algo.ris, resolve=True))
         subgoal_net = LaplaceSubgoalNet(
             obs_dim, goal_dim, hidden=ris.hidden, depth=ris.depth, obs_normalizer=obs_norm, goal_normalizer=goal_norm
-        )
+        ).to(device)
         return make_online_learner(
             actor, qnet, None, config, subgoal_net=subgoal_net, ris=ris, goal_dims=achieved_goal_dims(benchmark.name)
         )
@@ -351,7 +362,7 @@ def make_learner(
             keys, dims, norms = [("next", "observation")], [obs_dim], [obs_norm]
         else:
             keys, dims, norms = ["observation", "action"], [obs_dim, action_spec.shape[-1]], [obs_norm, None]
-        rnd = RNDBonus(keys, dims, norms, coef=float(algo.rnd_coef))
+        rnd = RNDBonus(keys, dims, norms, coef=float(algo.rnd_coef)).to(device)
     return make_online_learner(actor, qnet, guide if algo.guidance else None, config, rnd=rnd)
 
 
@@ -420,3 +431,47 @@ def batch_sampler(buffer, prior: PriorTransitions | None, n_prior: int, generato
 def make_writer(buffer: HindsightReplayBuffer):
     """How collected batches reach ``buffer``: as they come, or one whole episode at a time (see :func:`make_buffer`)."""
     return StepWriter(buffer) if isinstance(buffer, StepHindsightReplayBuffer) else EpisodeWriter(buffer)
+
+
+# -------------------------------------------------------------- a run, again
+def load_run(train_dir: str | Path, device: str = "cpu") -> SimpleNamespace:
+    """A finished (or checkpointed) egrpo-train run, for notebooks and analysis.
+
+    Returns a namespace with ``cfg`` (the resolved config), ``stage`` (V and
+    pi_h), ``layout``, ``learner`` (pi_l and the critics, trained weights),
+    ``metrics`` (the rows of metrics.csv) and ``summary`` (summary.json, when
+    the run finished), plus ``make_env(num_envs)`` and ``max_episode_steps`` for rollouts; the networks on
+    ``device`` (the CPU by default, wherever the run trained). Runs written before ``subgoal.num_samples``
+    existed (M under ``policy``) load as they ran.
+    """
+    train_dir = Path(train_dir)
+    if not (train_dir / "config.yaml").exists():
+        raise FileNotFoundError(f"{train_dir} is not an egrpo-train run directory (no config.yaml)")
+    cfg = OmegaConf.load(train_dir / "config.yaml")
+    cfg.algo = algo_config(OmegaConf.to_container(cfg, resolve=True))  # a run from before the baselines: EGR-PO
+    cfg.device = str(resolve_device(device))
+    stage, layout = stage_if_used(cfg)
+    spec_env = make_goal_env(cfg.benchmark.name, maze_map=maze_map(cfg.benchmark))  # for the specs
+    learner = make_learner(  # its normalisers are then the checkpoint's
+        cfg.algo, cfg.low_level, cfg.benchmark, stage, spec_env, layout, device=torch.device(cfg.device)
+    )
+    spec_env.close()
+    state = torch.load(train_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+    learner.load_state_dict(state["learner"])
+    summary_path = train_dir / "summary.json"
+    eval_steps = episode_steps(cfg.online, cfg.benchmark.name, evaluation=True)
+
+    def make_eval_env(num_envs: int = 1, seed: int = 0):
+        return make_env(cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=num_envs, seed=seed,
+                        max_episode_steps=eval_steps, exploration_reward=False, evaluation=True)  # fmt: skip
+
+    return SimpleNamespace(
+        cfg=cfg,
+        stage=stage,
+        layout=layout,
+        learner=learner,
+        metrics=read_metrics(train_dir / METRICS, int(state["env_steps"])),
+        summary=json.loads(summary_path.read_text()) if summary_path.exists() else None,
+        make_env=make_eval_env,
+        max_episode_steps=eval_steps,
+    )

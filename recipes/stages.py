@@ -48,6 +48,7 @@ from torchrl_egrpo.evaluation.diagnostics import (
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT
+from torchrl_egrpo.runs.device import resolve_device
 from torchrl_egrpo.runs.identity import check_same_offline_run
 from torchrl_egrpo.runs.logger import make_logger
 
@@ -203,7 +204,8 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
 
 # ------------------------------------------------------------ offline stage
 def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
-    """V and pi_h on the dataset ``td``, from ``cfg.value``, ``cfg.policy``, ``cfg.pretrain`` and M (``cfg.subgoal.num_samples``)."""
+    """V and pi_h on the dataset ``td``, from ``cfg.value``, ``cfg.policy``, ``cfg.pretrain`` and M
+    (``cfg.subgoal.num_samples``), on ``cfg.device``."""
     return OfflineStage.build(
         td,
         ValueConfig(**OmegaConf.to_container(cfg.value, resolve=True)),
@@ -212,6 +214,7 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
         success_threshold=float(cfg.benchmark.goal_threshold),
         seed=int(cfg.seed),
         num_samples=int(cfg.subgoal.num_samples),
+        device=resolve_device(cfg.get("device", "cpu")),
     )
 
 
@@ -234,6 +237,7 @@ def train_offline_stage(cfg: DictConfig) -> dict:
     p = cfg.pretrain
     if int(p.updates) < 0 or int(p.log_every) < 1 or int(p.checkpoint_every) < 1:
         raise ValueError("pretrain.updates must be >= 0 and log_every, checkpoint_every >= 1")
+    resolve_device(cfg.get("device", "cpu"))  # a device torch cannot use fails here, before the dataset is loaded
     run_dir = Path(cfg.run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     td, layout = load_dataset(cfg)
@@ -285,17 +289,17 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
     if layout is None:
         data = stage.data
         result = goal_space_diagnostics(
-            stage.value_loss.estimate_value, stage.policy, data.observations, data.achieved_goals, n_pairs=n_pairs
+            stage.value, stage.policy, data.observations, data.achieved_goals, n_pairs=n_pairs
         )
         result["updates"] = stage.step
         (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
         return result
     at_rest = maze_observation_fn(stage.data.observations.shape[-1])  # PointMaze or AntMaze state
-    spear = value_spearman(stage.value_loss.estimate_value, layout, n_pairs=n_pairs, observation_fn=at_rest)
+    spear = value_spearman(stage.value, layout, n_pairs=n_pairs, observation_fn=at_rest)
     quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1), observation_fn=at_rest)
     result = {"value_spearman": spear["value_spearman"], **quality, "updates": stage.step}
     plot_offline_diagnostics(
-        stage.value_loss.estimate_value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,
+        stage.value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,
         observation_fn=at_rest,
     )  # fmt: skip
     (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))

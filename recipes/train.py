@@ -46,18 +46,18 @@ import time
 import traceback
 from functools import partial
 from pathlib import Path
-from types import SimpleNamespace
 
 import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
-from torchrl_egrpo.envs import find_subgoal_transform, make_goal_env
+from torchrl_egrpo.envs import find_subgoal_transform
 from torchrl_egrpo.evaluation import euclidean
 from torchrl_egrpo.learners.loop import OnlineLoop
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
-from torchrl_egrpo.runs.identity import algo_config, check_same_online_run, complete_summary
+from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
+from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
@@ -67,6 +67,7 @@ from .setup import (
     check_config,
     episode_steps,
     load_prior,
+    load_run,  # noqa: F401  (notebooks: from egrpo_recipes.train import load_run)
     make_buffer,
     make_env,
     make_evaluation,
@@ -75,7 +76,7 @@ from .setup import (
     num_prior,
     stage_if_used,
 )
-from .stages import maze_map, offline_config
+from .stages import offline_config
 
 
 class TrainLoop(OnlineLoop):
@@ -93,7 +94,7 @@ class TrainLoop(OnlineLoop):
             learner, total=int(o.env_steps), frames_per_batch=int(o.frames_per_batch), utd=float(o.utd),
             batch_size=int(o.batch_size), eval_every=int(o.eval_every), checkpoint_every=int(o.checkpoint_every),
             metrics_path=train_dir / METRICS, progress=bool(cfg.progress), desc="train", collector=str(o.collector),
-            workers=int(o.collector_workers), backend=str(o.collector_backend),
+            workers=int(o.collector_workers), backend=str(o.collector_backend), device=learner.device,
         )  # fmt: skip
         self.buffer, self.writer, self._sample = buffer, make_writer(buffer), sample
         self.evaluation, self.subgoal_transform = evaluation, subgoal_transform
@@ -172,7 +173,7 @@ class TrainLoop(OnlineLoop):
             "writer": self.writer.state_dict(),
             "env_steps": self.env_steps,
             "wall_time": self.wall_time(),
-            "rng": {"torch": torch.get_rng_state(), **{name: gen.get_state() for name, gen in self.rngs.items()}},
+            "rng": {**rng_state(self.device), **{name: gen.get_state() for name, gen in self.rngs.items()}},
             "config": self.config,
             "pending_evaluations": self.pending,  # evaluations still running in the worker: rows and weights
         }
@@ -189,7 +190,7 @@ class TrainLoop(OnlineLoop):
         self.buffer.load_state_dict(state["buffer"])
         self.writer.load_state_dict(state["writer"])
         self.writer.flush()  # the envs restart: unfinished episodes end here (truncated)
-        torch.set_rng_state(state["rng"]["torch"])
+        set_rng_state(state["rng"], self.device)
         for name, gen in self.rngs.items():
             if name in state["rng"]:  # runs from before the baselines have no "prior" stream
                 gen.set_state(state["rng"][name])
@@ -221,7 +222,9 @@ def run(cfg: DictConfig) -> dict:
     env = make_train_env()  # the specs; with collector=sync, the collector's env too
     prior_gen = torch.Generator().manual_seed(seed + 5)
     prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
-    learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior)
+    learner = make_learner(
+        cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior, device=resolve_device(cfg.device)
+    )
     n_prior = num_prior(cfg.online, cfg.algo)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
     buffer = make_buffer(
@@ -293,47 +296,6 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
         f"after {loop.env_steps} env steps ({wall / 60:.1f} min); curve: {train_dir / 'learning_curve.png'}"
     )
     return summary
-
-
-def load_run(train_dir: str | Path) -> SimpleNamespace:
-    """A finished (or checkpointed) egrpo-train run, for notebooks and analysis.
-
-    Returns a namespace with ``cfg`` (the resolved config), ``stage`` (V and
-    pi_h), ``layout``, ``learner`` (pi_l and the critics, trained weights),
-    ``metrics`` (the rows of metrics.csv) and ``summary`` (summary.json, when
-    the run finished), plus ``make_env(num_envs)`` and ``max_episode_steps`` for rollouts.
-    Runs written before ``subgoal.num_samples`` existed (M under ``policy``) load as they ran.
-    """
-    train_dir = Path(train_dir)
-    if not (train_dir / "config.yaml").exists():
-        raise FileNotFoundError(f"{train_dir} is not an egrpo-train run directory (no config.yaml)")
-    cfg = OmegaConf.load(train_dir / "config.yaml")
-    cfg.algo = algo_config(OmegaConf.to_container(cfg, resolve=True))  # a run from before the baselines: EGR-PO
-    stage, layout = stage_if_used(cfg)
-    spec_env = make_goal_env(cfg.benchmark.name, maze_map=maze_map(cfg.benchmark))  # for the specs
-    learner = make_learner(
-        cfg.algo, cfg.low_level, cfg.benchmark, stage, spec_env, layout
-    )  # normalisers: the checkpoint's
-    spec_env.close()
-    state = torch.load(train_dir / CHECKPOINT, map_location="cpu", weights_only=False)
-    learner.load_state_dict(state["learner"])
-    summary_path = train_dir / "summary.json"
-    eval_steps = episode_steps(cfg.online, cfg.benchmark.name, evaluation=True)
-
-    def make_eval_env(num_envs: int = 1, seed: int = 0):
-        return make_env(cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=num_envs, seed=seed,
-                        max_episode_steps=eval_steps, exploration_reward=False, evaluation=True)  # fmt: skip
-
-    return SimpleNamespace(
-        cfg=cfg,
-        stage=stage,
-        layout=layout,
-        learner=learner,
-        metrics=read_metrics(train_dir / METRICS, int(state["env_steps"])),
-        summary=json.loads(summary_path.read_text()) if summary_path.exists() else None,
-        make_env=make_eval_env,
-        max_episode_steps=eval_steps,
-    )
 
 
 @hydra.main(version_base="1.3", config_path="conf", config_name="train")

@@ -19,6 +19,9 @@ from tensordict import TensorDict
 
 _MINARI_ROOT = tempfile.mkdtemp(prefix="egrpo-test-minari-")
 os.environ["MINARI_DATASETS_PATH"] = _MINARI_ROOT
+# The apps' device=auto would pick a GPU where there is one: the suite's exact values are the CPU's.
+# EGRPO_DEVICE=cuda pytest runs the whole suite on a GPU.
+os.environ.setdefault("EGRPO_DEVICE", "cpu")
 
 
 @pytest.fixture(scope="session")

@@ -136,6 +136,7 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["online.collector=multisync", "online.collector_workers=3"], "multiple of collector_workers x num_envs"),
         (["online.evaluation=thread"], "online.evaluation must be inline or worker"),
         (["online.buffer_size=20"], "must hold at least one batch"),
+        (["device=tpu"], "device must be one of auto, cpu, cuda"),
     ],
 )
 def test_bad_config_gets_a_clear_error(tmp_path, minari_root, monkeypatch, args, message):

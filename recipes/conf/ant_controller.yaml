@@ -20,6 +20,7 @@ init_from: null               # a learner.pt to continue from when run_dir has n
 progress: true
 logger: csv                   # csv | tensorboard | wandb: the metrics rows, also under run_dir/logs (W&B offline unless WANDB_MODE=online)
 threads: 1                    # torch threads (2 cores: leave one to the env / another job)
+device: ${oc.env:EGRPO_DEVICE,auto}   # the learner's: auto (cuda when torch sees a GPU, else cpu) | cpu | cuda | cuda:N
 env:
   target_distance: [2.0, 8.0] # m, new targets around the ant
   target_radius: 0.5          # reached within (D4RL's AntMaze success radius)

@@ -10,6 +10,9 @@ run_benchmark: ${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maz
 run_dir: runs/pretrain/${run_benchmark}__${dataset.variant}__${preset.name}__seed${seed}
 resume: true                  # continue from run_dir/checkpoint.pt when it exists
 logger: csv                   # csv | tensorboard | wandb (pip extras [tensorboard], [wandb]; W&B runs offline unless WANDB_MODE=online)
+# where the networks train: auto (cuda when torch sees a GPU, else cpu) | cpu | cuda | cuda:N. Not part of the run's
+# identity: a run may resume on another device. EGRPO_DEVICE sets the default (the test suite sets cpu).
+device: ${oc.env:EGRPO_DEVICE,auto}
 pretrain:
   updates: ${preset.pretrain.updates}
   batch_size: ${preset.pretrain.batch_size}

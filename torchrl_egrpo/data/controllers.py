@@ -56,7 +56,8 @@ class AntController(nn.Module):
         """From the ``ProbabilisticActor`` of :func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`."""
         import copy
 
-        net = copy.deepcopy(actor.module[0].module)  # TensorDictModule(GaussianHead) -> GaussianHead
+        # TensorDictModule(GaussianHead) -> GaussianHead, on the CPU beside the env it drives
+        net = copy.deepcopy(actor.module[0].module).to("cpu")
         return cls(net.eval(), asdict(config) if not isinstance(config, dict) else config)
 
     def save(self, path: str | Path, **extra) -> Path:

@@ -31,6 +31,13 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import Transform
 
 
+def _parameter_device(fn, default: torch.device) -> torch.device:
+    """The device of ``fn``'s parameters (a module's), ``default`` for a plain function or one without any."""
+    parameters = getattr(fn, "parameters", None)
+    first = next(parameters(), None) if callable(parameters) else None
+    return first.device if first is not None else default
+
+
 def _reset_mask(tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase) -> torch.Tensor:
     """``[*batch]`` bool: which envs this reset call restarts (all when there is no ``_reset``)."""
     reset = tensordict.get("_reset", None) if tensordict is not None else None
@@ -187,16 +194,18 @@ class ExplorationRewardTransform(Transform):
     def guide_reward(
         self, observation: torch.Tensor, next_observation: torch.Tensor, subgoal: torch.Tensor
     ) -> torch.Tensor:
-        """``[*batch, 1]`` r_g for one transition batch (both V calls in one batch)."""
-        batch = observation.shape[:-1]
-        flat = lambda x: x.reshape(-1, x.shape[-1])  # noqa: E731
+        """``[*batch, 1]`` r_g for one transition batch (both V calls in one batch), on the inputs' device
+        (V may be on another: a CPU env with a CUDA V)."""
+        batch, back = observation.shape[:-1], observation.device
+        device = _parameter_device(self.value_fn, back)
+        flat = lambda x: x.reshape(-1, x.shape[-1]).to(device)  # noqa: E731
         obs = torch.cat([flat(next_observation), flat(observation)])
         goal = flat(subgoal).repeat(2, 1)
         if isinstance(self.value_fn, TensorDictModule):
             v = self.value_fn.module(obs, goal)
         else:
             v = self.value_fn(TensorDict({"observation": obs, "goal": goal}, batch_size=[obs.shape[0]]))
-        v = v.reshape(2, *batch)
+        v = v.reshape(2, *batch).to(back)
         return torch.tanh(self.eta * (v[0] - v[1])).unsqueeze(-1)
 
     def _reset(self, tensordict: TensorDictBase, tensordict_reset: TensorDictBase) -> TensorDictBase:

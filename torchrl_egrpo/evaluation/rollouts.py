@@ -73,10 +73,13 @@ def evaluate_success(
     and ``progress``: the mean of :func:`goal_progress` under ``distance``, nan
     when ``distance`` is None or the env has no goal keys) and the rollout
     ``[num_envs, max_steps]`` (only the first episode of each copy is
-    meaningful after its first ``done``).
+    meaningful after its first ``done``). A policy on another device than the env (a CUDA actor, a CPU
+    env) gets each step's data moved to it and its actions moved back.
     """
+    parameter = next(policy.parameters(), None) if isinstance(policy, torch.nn.Module) else None
+    cast = parameter is not None and parameter.device != (env.device or torch.device("cpu"))
     with set_exploration_type(exploration):
-        rollout = env.rollout(max_steps, policy, break_when_any_done=False, auto_cast_to_device=False)
+        rollout = env.rollout(max_steps, policy, break_when_any_done=False, auto_cast_to_device=cast)
     if rollout.ndim == 1:
         rollout = rollout.unsqueeze(0)
     done = rollout.get(("next", "done")).squeeze(-1)

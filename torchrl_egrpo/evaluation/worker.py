@@ -65,7 +65,7 @@ class EvaluationWorker:
 
     Args:
         make_env: builds the evaluation env, in the worker.
-        policy: a copy goes to the worker; :meth:`submit` replaces its weights.
+        policy: a CPU copy goes to the worker (whatever the learner's device); :meth:`submit` replaces its weights.
         evaluate: ``(env, policy) -> metrics`` (a dict), run in the worker.
         threads: torch threads of the worker.
 
@@ -77,7 +77,9 @@ class EvaluationWorker:
     def __init__(self, make_env: Callable, policy: torch.nn.Module, evaluate: Callable, *, threads: int = 1):
         ctx = mp.get_context("spawn")
         self._requests, self._results = ctx.Queue(), ctx.Queue()
-        policy = copy.deepcopy(policy)  # the learner's own parameters stay where they are (not in shared memory)
+        # the learner's own parameters stay where they are (not in shared memory); the copy acts on the CPU, beside
+        # the CPU env, and needs no CUDA context in the worker
+        policy = copy.deepcopy(policy).to("cpu")
         self._process = ctx.Process(
             target=_serve,
             args=(CloudpickleWrapper(make_env), policy, CloudpickleWrapper(evaluate), int(threads), self._requests,
@@ -89,7 +91,7 @@ class EvaluationWorker:
 
     def submit(self, weights: TensorDictBase, tag: Any = None) -> None:
         """Evaluate ``weights`` (``TensorDict.from_module(policy).data``); they are copied, so training may go on."""
-        self._requests.put((tag, weights.detach().clone()))
+        self._requests.put((tag, weights.detach().to("cpu").clone()))
         self.pending += 1
 
     def _receive(self, timeout: float | None) -> tuple[Any, dict, float]:

@@ -28,6 +28,7 @@ class GCSLLearner:
 
     def __init__(self, actor, lr: float = 3e-4, action_margin: float = 1e-3):
         self.actor = actor
+        self.device = next(actor.parameters()).device  # where the update batches go (the loop moves them)
         self.optim = adam(actor.parameters(), lr=lr)
         spec = actor.spec["action"] if "action" in actor.spec.keys() else actor.spec
         low, high = spec.space.low, spec.space.high

@@ -47,6 +47,7 @@ from torchrl.collectors import Collector
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
+from torchrl_egrpo.runs.device import to_device
 from torchrl_egrpo.runs.metrics import RunningMeans, write_metrics
 from torchrl_egrpo.runs.processes import die_with_parent
 
@@ -97,6 +98,9 @@ class OnlineLoop:
         collector: ``"sync"``, ``"multisync"`` or ``"async"`` (above).
         workers: collector processes (multi-process collectors; each runs the whole env factory).
         backend: TorchRL's collector backend for the multi-process collectors.
+        device: where the learner's networks are. Update batches are moved there after
+            :meth:`sample`; the collector runs the policy there and the envs and the
+            stored data on the CPU (TorchRL's ``policy_device`` / ``env_device`` / ``storing_device``).
     """
 
     def __init__(
@@ -115,12 +119,14 @@ class OnlineLoop:
         collector: str = "sync",
         workers: int = 1,
         backend: str = "process",
+        device: str | torch.device = "cpu",
     ):
         if collector not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {collector!r}")
         if int(workers) < 1:
             raise ValueError(f"workers must be >= 1, got {workers}")
         self.collector, self.workers, self.backend = collector, int(workers), backend
+        self.device = torch.device(device)
         self.learner = learner
         self.total, self.frames_per_batch, self.batch_size = int(total), int(frames_per_batch), int(batch_size)
         self.updates_per_batch = max(1, round(self.frames_per_batch * float(utd)))
@@ -191,6 +197,8 @@ class OnlineLoop:
             init_random_frames=random_frames,
             auto_register_policy_transforms=False,  # the env's transforms are given with the env
         )
+        if self.device.type != "cpu":  # the policy on the learner's device, the envs and their data on the CPU
+            kwargs.update(policy_device=self.device, env_device="cpu", storing_device="cpu")
         if self.collector == "sync":
             return Collector(env if isinstance(env, EnvBase) else env(), policy, **kwargs)
         if isinstance(env, EnvBase):
@@ -214,7 +222,7 @@ class OnlineLoop:
             self._add_rows(self.finished_rows(wait=True))
             self.checkpoint()
             return
-        self.update_count = UpdateCount()
+        self.update_count = UpdateCount().to(self.device)
         self.update_count.updates.fill_(self.learner.updates)
         collector = self.make_collector(
             env, policy, total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
@@ -251,7 +259,7 @@ class OnlineLoop:
         bar.update(data.numel())
         if self.env_steps > updates_from and self.buffer_rows() >= self.batch_size:
             for _ in range(self.updates_per_batch):
-                self.means.add(self.learner.update(self.sample()))
+                self.means.add(self.learner.update(to_device(self.sample(), self.device)))
         last = self.env_steps >= self.total
         rows = [self.evaluate()] if crossed(self.eval_every, before, self.env_steps) or last else []
         self._add_rows(rows + self.finished_rows(wait=last))

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
-from tensordict import TensorDict
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 
 from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
@@ -26,6 +26,7 @@ from torchrl_egrpo.modules.networks import ObservationSelect
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.device import rng_state, set_rng_state, to_device
 
 __all__ = ["ValueConfig", "PolicyConfig", "OfflineStage"]
 
@@ -121,8 +122,8 @@ def _obs_normalizer(data: GoalConditionedDataset, dims) -> Normalizer:
     return Normalizer(select.out_dim).fit(select(data.observations))
 
 
-def _value_loss(data: GoalConditionedDataset, cfg: ValueConfig, goal_norm: Normalizer) -> GoalValueLoss:
-    """V(s, g) and its expectile loss (paper Sec. 4.1, Eq. 3), the normalisers fitted on the data."""
+def _value_loss(data: GoalConditionedDataset, cfg: ValueConfig, goal_norm: Normalizer, device) -> GoalValueLoss:
+    """V(s, g) and its expectile loss (paper Sec. 4.1, Eq. 3) on ``device``, the normalisers fitted on the data."""
     value_net = TensorDictModule(
         GoalValueNetwork(
             data.observations.shape[-1],
@@ -137,10 +138,10 @@ def _value_loss(data: GoalConditionedDataset, cfg: ValueConfig, goal_norm: Norma
         ),
         in_keys=["observation", "goal"],
         out_keys=["state_value"],
-    )
+    ).to(device)  # before the loss takes its parameters
     return GoalValueLoss(
         value_net, expectile=cfg.expectile, gamma=cfg.gamma, deactivate_vmap=cfg.deactivate_vmap, ensemble=cfg.ensemble
-    )
+    ).to(device)
 
 
 def _subgoal_policy(
@@ -187,6 +188,8 @@ class OfflineStage:
     batch_size: int
     step: int = 0
     extra: dict = field(default_factory=dict)
+    device: torch.device = torch.device("cpu")
+    """Where the networks train; the dataset and the generators stay on the CPU, batches move across."""
 
     @classmethod
     def build(
@@ -199,8 +202,10 @@ class OfflineStage:
         success_threshold: float | None,
         seed: int,
         num_samples: int = 32,
+        device: torch.device | str = "cpu",
     ) -> OfflineStage:
-        """Fit normalisers on ``observations`` (the action-free dataset) and build everything.
+        """Fit normalisers on ``observations`` (the action-free dataset) and build everything, the networks,
+        losses and optimisers on ``device``.
 
         ``num_samples`` is M, the pi_h samples averaged per subgoal query (official: 32). It
         is not a training setting: the offline stage's updates do not depend on it, only its
@@ -219,10 +224,11 @@ class OfflineStage:
             generator=torch.Generator().manual_seed(seed),
         )
         goal_norm = Normalizer(data.achieved_goals.shape[-1]).fit(data.achieved_goals)
-        value_loss = _value_loss(data, value_cfg, goal_norm)
+        device = torch.device(device)
+        value_loss = _value_loss(data, value_cfg, goal_norm, device)
         target_updater = ForeachSoftUpdate(value_loss, tau=value_cfg.polyak)
         loss_generator = torch.Generator().manual_seed(seed + 1)
-        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2)
+        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2).to(device)
         subgoal_loss = SubgoalDiffusionLoss(
             policy,
             value_loss.estimate_value,
@@ -242,13 +248,14 @@ class OfflineStage:
             policy_optim=adam(policy.parameters(), lr=policy_cfg.lr),
             loss_generator=loss_generator,
             batch_size=batch_size,
+            device=device,
         )
 
     # ------------------------------------------------------------------ update
     def update(self) -> dict[str, float]:
         """One gradient step of V (then its Polyak target) and one of pi_h."""
-        value_batch = self.data.sample_value(self.batch_size)
-        high_batch = self.data.sample_high_level(self.batch_size)
+        value_batch = to_device(self.data.sample_value(self.batch_size), self.device)
+        high_batch = to_device(self.data.sample_high_level(self.batch_size), self.device)
         v = self.value_loss(value_batch)
         self.value_optim.zero_grad(set_to_none=True)
         v["loss_value"].backward()
@@ -267,6 +274,12 @@ class OfflineStage:
                 )
         return {k: float(val) for k, val in metrics.items()}
 
+    def value(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """V(s, g) of ``tensordict`` (``observation``, ``goal``) on any device, returned on the input's
+        (the diagnostics query a CUDA stage with CPU states)."""
+        back = tensordict.device or torch.device("cpu")
+        return self.value_loss.estimate_value(to_device(tensordict, self.device)).to(back)
+
     # ------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict:
         return {
@@ -276,7 +289,7 @@ class OfflineStage:
             "value_optim": self.value_optim.state_dict(),
             "policy_optim": self.policy_optim.state_dict(),
             "rng": {
-                "torch": torch.get_rng_state(),
+                **rng_state(self.device),
                 "sampler": self.data.generator.get_state(),
                 "loss": self.loss_generator.get_state(),
                 "policy": self.policy.generator.get_state(),
@@ -289,7 +302,7 @@ class OfflineStage:
         self.policy.load_state_dict(state["policy"])
         self.value_optim.load_state_dict(state["value_optim"])
         self.policy_optim.load_state_dict(state["policy_optim"])
-        torch.set_rng_state(state["rng"]["torch"])
+        set_rng_state(state["rng"], self.device)
         self.data.generator.set_state(state["rng"]["sampler"])
         self.loss_generator.set_state(state["rng"]["loss"])
         self.policy.generator.set_state(state["rng"]["policy"])

@@ -59,6 +59,7 @@ class OnlineLearner:
     ):
         self.loss = loss
         self.actor = loss.actor_network
+        self.device = next(self.actor.parameters()).device  # where the update batches go (the loop moves them)
         self.target_updater = ForeachSoftUpdate(loss, tau=polyak)
         if hasattr(loss, "param_groups"):
             groups = loss.param_groups(actor_lr, critic_lr)
@@ -135,8 +136,8 @@ def make_online_learner(
 ) -> OnlineLearner:
     """The learner of the networks given: SAC (``guide=None``), SAC + Q_g (a ``guide``), or RIS (a ``subgoal_net``).
 
-    The networks are :func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`';
-    RIS also needs its :class:`RISConfig` and the state dims that are the achieved goal.
+    The networks are :func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`', on one device
+    (the loss joins them there); RIS also needs its :class:`RISConfig` and the state dims that are the achieved goal.
     """
     common = dict(alpha_init=cfg.alpha, fixed_alpha=cfg.fixed_alpha, loss_function="l2", action_spec=actor.spec)
     if subgoal_net is not None:
@@ -167,6 +168,7 @@ def make_online_learner(
             guide_coef=cfg.guide_coef,
             **common,
         )
+    loss = loss.to(next(actor.parameters()).device)  # the loss's own buffers (e.g. Q_g's schedule) beside the networks
     loss.make_value_estimator(gamma=cfg.gamma)
     return OnlineLearner(
         loss, polyak=cfg.polyak, actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr, rnd=rnd, rnd_lr=rnd_lr

@@ -30,6 +30,7 @@ from tensordict.utils import NestedKey
 from torch import nn
 
 from torchrl_egrpo.modules.networks import Mish, ObservationSelect, mlp
+from torchrl_egrpo.modules.noise import randn
 from torchrl_egrpo.modules.normalization import Normalizer
 
 __all__ = ["VPSchedule", "sinusoidal_embedding", "SubgoalDenoiser", "DiffusionSubgoalPolicy"]
@@ -305,7 +306,7 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         n = self.schedule.num_steps
         shape = (*observation.shape[:-1], self.subgoal_dim)
         if noise is None:
-            noise = torch.randn((n + 1, *shape), generator=gen, device=observation.device)
+            noise = randn((n + 1, *shape), generator=gen, device=observation.device)
         # every row is at the same step: the condition once per chain, the time features and the
         # schedule's coefficients once per step (the same values as SubgoalDenoiser.forward / step)
         den = self.denoiser
@@ -330,13 +331,20 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         num_samples: int | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """``num_samples`` goal-space subgoals per input, ``[*batch, M, goal_dim]``."""
+        """``num_samples`` goal-space subgoals per input, ``[*batch, M, goal_dim]``.
+
+        The inputs may be on any device: the chain runs on the policy's, and the
+        subgoals come back on the observation's (a CPU env querying a CUDA pi_h)."""
         m = num_samples or self.num_samples
+        back, device = observation.device, self.target_normalizer.loc.device
+        if back != device:
+            observation, goal = observation.to(device), goal.to(device)
+            achieved_goal = achieved_goal.to(device) if achieved_goal is not None else None
         obs = observation.unsqueeze(-2).expand(*observation.shape[:-1], m, observation.shape[-1])
         g = goal.unsqueeze(-2).expand(*goal.shape[:-1], m, goal.shape[-1])
         x0 = self.sample_chain(obs, g, generator=generator)
         ag = achieved_goal.unsqueeze(-2) if achieved_goal is not None else None
-        return self.to_goal_space(x0, ag)
+        return self.to_goal_space(x0, ag).to(back)
 
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass
 
+import torch
 from tensordict.nn import TensorDictModule
 from torchrl.data import TensorSpec
 from torchrl.modules import ProbabilisticActor, TanhNormal
@@ -67,8 +68,9 @@ def make_low_level_networks(
     observation_key: str = "observation",
     goal_key: str = "subgoal",
     behavior_goal_key: str = "behavior_subgoal",
+    device: torch.device | str = "cpu",
 ) -> tuple[ProbabilisticActor, TensorDictModule, TensorDictModule]:
-    """pi_l(a | s, g) (tanh-Gaussian), Q(s, a, g) and Q_g(s, a, g_b).
+    """pi_l(a | s, g) (tanh-Gaussian), Q(s, a, g) and Q_g(s, a, g_b), on ``device``.
 
     pi_l and Q read ``goal_key``, the goal hindsight relabels; Q_g reads
     ``behavior_goal_key``, the subgoal in force when the step was collected,
@@ -76,6 +78,8 @@ def make_low_level_networks(
     (r_g was computed against it; see :class:`~torchrl_egrpo.objectives.guided_sac.GuidedSACLoss`).
     The normalisers (fitted on the prior dataset, e.g. the offline stage's)
     are copied into each network, so each is self-contained in its state dict.
+    The weights are initialised on the CPU and moved, so a seed gives the same
+    networks on every device; the action bounds are ``action_spec``'s, on its device.
     """
     action_dim = action_spec.shape[-1]
 
@@ -104,7 +108,7 @@ def make_low_level_networks(
         in_keys=[observation_key, "action", behavior_goal_key],
         out_keys=["guide_value"],
     )
-    return actor, qnet, guide
+    return actor.to(device), qnet.to(device), guide.to(device)
 
 
 __all__ = ["LowLevelConfig", "make_low_level_networks"]

@@ -11,6 +11,7 @@ from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
 from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy
+from torchrl_egrpo.modules.noise import randint, randn
 from torchrl_egrpo.objectives.value import require
 
 __all__ = ["SubgoalDiffusionLoss"]
@@ -139,8 +140,8 @@ class SubgoalDiffusionLoss(LossModule):
         x0 = pol.target(require(tensordict, k.subgoal, name), ag)
         batch = x0.shape[:-1]
         gen = self.generator
-        i = torch.randint(1, pol.schedule.num_steps + 1, batch, generator=gen, device=x0.device)
-        eps = torch.randn(x0.shape, generator=gen, device=x0.device)
+        i = randint(1, pol.schedule.num_steps + 1, batch, generator=gen, device=x0.device)
+        eps = randn(x0.shape, generator=gen, device=x0.device)
         eps_hat = pol.denoiser(pol.schedule.add_noise(x0, i, eps), i, obs, goal)
         per_sample = (eps - eps_hat).pow(2).mean(-1)
         bc = per_sample.mean()
