@@ -1,6 +1,7 @@
 """Replay cost against the number of stored rows: does the online loop slow down as its buffer grows?
 
     python benchmarks/buffer_scaling.py                 # 10k, 100k and 1M rows
+    python benchmarks/buffer_scaling.py --draw          # one draw against torchrl's HER draw, side by side
 
 Fills a :class:`StepHindsightReplayBuffer` (the cpu preset's layout: 8 envs x 20
 steps per write, episodes of 300 steps, PointMaze-sized rows with the keys
@@ -8,15 +9,23 @@ steps per write, episodes of 300 steps, PointMaze-sized rows with the keys
 the loop: one write, then the first sample after it (which rebuilds the
 episode-end cache over the whole storage) and 159 more samples of 256 rows
 (UTD 1). Prints milliseconds per write, per cache rebuild and per sample.
+
+``--draw``: milliseconds per 256-row draw at 20k rows (one thread), the buffer's own
+draw (``_sample``) against the draw it replaced (torchrl's ``HERReplayBuffer._sample``, which
+gathers every key of the goal-source rows, then the whole batch scored), in interleaved
+windows (``_timing.interleaved_samples``); the two give identical batches (tests/test_hindsight.py).
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
 import time
 
 import torch
+from _timing import interleaved_samples, window_ratios
 from tensordict import TensorDict
+from torchrl.data import HERReplayBuffer
 
 from torchrl_egrpo.data.hindsight import FilledRowsStorage, StepHindsightReplayBuffer
 
@@ -64,10 +73,45 @@ def measure(rows: int, samples: int = 160) -> dict:
             "sample_ms": 1e3 * (t3 - t2) / (samples - 1)}  # fmt: skip
 
 
+def her_draw(rb: StepHindsightReplayBuffer) -> TensorDict:
+    """The draw before 2026-12-17's fourth sitting: torchrl's HER draw, then every row scored against its goal."""
+    data, _ = HERReplayBuffer._sample(rb, rb._batch_size)
+    with data.unlock_():
+        goal = data.get(rb.goal_key)
+        data.set(("next", rb.goal_key), goal)
+        success = rb._success(data)
+        data.set(("next", "reward"), success.float() - 1.0)
+        data.set(("next", "terminated"), success)
+        data.set(("next", "done"), success | data.get(("next", "truncated")))
+    return data
+
+
+def compare_draws(rows: int = 20_000, n: int = 200, windows: int = 7) -> None:
+    torch.set_num_threads(1)
+    rb = StepHindsightReplayBuffer(
+        storage=FilledRowsStorage(1_000_000 // (ENVS * STEPS) * ENVS * STEPS), batch_size=256, threshold=0.5,
+        num_envs=ENVS, steps=STEPS, generator=torch.Generator().manual_seed(0),
+    )  # fmt: skip
+    for w in range(rows // (ENVS * STEPS)):
+        rb.extend(batch(w))
+    draws = {"her_draw": lambda: her_draw(rb), "draw": lambda: rb._sample(rb._batch_size), "sample": rb.sample}
+    samples = interleaved_samples(draws, n, windows)
+    ms = {k: 1e3 / statistics.median(v) for k, v in samples.items()}
+    ratio = window_ratios(samples, "her_draw")["draw"]
+    print(f"{len(rb)} rows, 256-row draws, 1 thread, {windows} interleaved windows of {n}:")
+    print(
+        f"  torchrl's HER draw {ms['her_draw']:.2f} ms, this buffer's draw {ms['draw']:.2f} ms ({ratio:.2f}x the draws/s)"
+    )
+    print(f"  sample() (the draw + ReplayBuffer.sample's own work, what the loop calls): {ms['sample']:.2f} ms")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--rows", type=int, nargs="+", default=[10_080, 100_160, 1_000_000])
+    parser.add_argument("--draw", action="store_true", help="the draw against torchrl's HER draw")
     args = parser.parse_args()
+    if args.draw:
+        return compare_draws()
     print(
         f"{'rows':>9} {'write ms':>9} {'1st sample ms':>14} {'sample ms':>10}   per collected batch (1 write + 160 samples)"
     )

@@ -266,3 +266,48 @@ def test_streamed_buffer_refuses_other_shapes_and_marks_restarts():
     again = StepHindsightReplayBuffer(storage=FilledRowsStorage(12), batch_size=4, threshold=0.5, num_envs=2, steps=3)
     again.load_state_dict(state)
     assert again.writes == 1 and len(again) == 6
+
+
+def _reference_sample(rb, batch_size):
+    """The draw as it was: torchrl's HERReplayBuffer._sample, then every row scored against its goal."""
+    from torchrl.data import HERReplayBuffer
+
+    data, info = HERReplayBuffer._sample(rb, batch_size)
+    with data.unlock_():
+        goal = data.get(rb.goal_key)
+        data.set(("next", rb.goal_key), goal)
+        success = rb._success(data)
+        data.set(("next", "reward"), success.float() - 1.0)
+        data.set(("next", "terminated"), success)
+        data.set(("next", "done"), success | data.get(("next", "truncated")))
+    return data
+
+
+@pytest.mark.parametrize("streamed", [False, True])
+@pytest.mark.parametrize("offsets", ["exponential", "future"])
+def test_the_one_gather_draw_is_herreplaybuffers_draw(streamed, offsets):
+    """The same rows, relabelled goals, rewards and dones as HERReplayBuffer's draw, from the same random draws."""
+    from torchrl_egrpo.data.hindsight import StepHindsightReplayBuffer
+
+    def filled():
+        common = dict(batch_size=64, threshold=0.5, her_ratio=0.8, offsets=offsets, offset_scale=3.0,
+                      generator=torch.Generator().manual_seed(1))  # fmt: skip
+        if streamed:
+            rb = StepHindsightReplayBuffer(storage=FilledRowsStorage(36), num_envs=3, steps=4, **common)
+            for write in range(4):  # wraps once
+                rb.extend(_stream_batch(write, 3, 4, {(0, 5), (1, 2), (2, 9)}))
+        else:
+            rb = HindsightReplayBuffer(storage=LazyTensorStorage(50), **common)
+            for td in _episodes([7, 12, 9, 15, 11]):  # 54 steps into 50 rows: wraps
+                rb.extend(td)
+        return rb
+
+    new, old = filled(), filled()
+    for draw in range(3):
+        torch.manual_seed(draw)
+        a = new.sample()
+        torch.manual_seed(draw)
+        b = _reference_sample(old, 64)
+        assert (a["next", "reward"] == 0).any()  # relabelled goals reached: the stored ones never are
+        for key in b.keys(True, True):
+            assert torch.equal(a.get(key), b.get(key)), (draw, key)

@@ -48,7 +48,7 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDictBase
 from tensordict.utils import NestedKey
-from torchrl.data import HERReplayBuffer, LazyTensorStorage
+from torchrl.data import HERReplayBuffer, LazyTensorStorage, TensorDictReplayBuffer
 
 
 class FilledRowsStorage(LazyTensorStorage):
@@ -199,9 +199,26 @@ class HindsightReplayBuffer(HERReplayBuffer):
         return offsets
 
     def _sample(self, batch_size: int):
-        data, info = super()._sample(batch_size)
+        """HER's draw (HERReplayBuffer._sample: the same rows, episodes, offsets and random draws), then
+        every row's reward and done against its goal.
+
+        Written out rather than calling HERReplayBuffer._sample: that gathers every key of the
+        goal-source rows (``storage.get(rows)``, ~30 leaves) to read one, and scores the relabelled
+        rows' reward, which is then scored again for the whole batch here. One gather of the
+        achieved goal and one scoring halve the draw (BENCHMARKS.md, "Where the sampling's time goes").
+        """
+        self._validate_storage_keys()
+        data, info = TensorDictReplayBuffer._sample(self, batch_size)  # the rows, as HER draws them
+        episode_ends = self._get_episode_ends(self._storage)
+        idx = info["index"][0] if isinstance(info["index"], tuple) else torch.as_tensor(info["index"])
+        n_her = int(idx.shape[0] * self.her_ratio)
         with data.unlock_():
             goal = data.get(self.goal_key)
+            if len(episode_ends) and n_her:
+                rows = idx[:n_her]
+                starts, ends = self._get_episode_range(rows, episode_ends)
+                source = self._sample_goal_indices(rows, starts, ends, len(self._storage))
+                goal[:n_her] = self._storage._storage.get(self.achieved_goal_key)[source.to(goal.device)]
             data.set(self._next_goal_key, goal)
             success = self._success(data)
             data.set(("next", "reward"), success.float() - 1.0)
