@@ -74,3 +74,23 @@ def test_evaluation_builds_no_graph():
     _, rollout = evaluate_success(env, policy, 5, distance=None)
     assert not rollout["action"].requires_grad and rollout["action"].grad_fn is None
     env.close()
+
+
+def test_the_evaluation_stops_once_every_first_episode_ended_with_torchrls_first_episodes():
+    """Three copies whose first episodes end at step 12 (their limit): the rollout stops there, not at
+    max_steps, and holds the same steps as TorchRL's full-length rollout from the same seeds."""
+    from torchrl_egrpo.envs.goal_env import make_goal_env
+    from torchrl_egrpo.evaluation import evaluate_success
+
+    env = make_goal_env("pointmaze_umaze", num_envs=3, seed=0, max_episode_steps=12)
+    env.set_seed(0)
+    torch.manual_seed(0)
+    metrics, rollout = evaluate_success(env, None, 40)
+    assert rollout.shape == (3, 12) and metrics["episode_steps"] == 12.0
+    env.set_seed(0)
+    torch.manual_seed(0)
+    full = env.rollout(40, None, break_when_any_done=False)
+    assert full.shape == (3, 40)
+    for key in (("next", "achieved_goal"), "action", ("next", "done"), ("next", "success")):
+        assert torch.equal(rollout.get(key), full.get(key)[:, :12]), key
+    env.close()

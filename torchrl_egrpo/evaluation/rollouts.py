@@ -54,6 +54,38 @@ def goal_progress(
     return torch.as_tensor(progress_from_distances(d0, d, reached.numpy()), dtype=torch.float32)
 
 
+def first_episodes(env: EnvBase, policy, max_steps: int) -> TensorDictBase:
+    """Step ``env``'s batched copies with ``policy`` (None: random actions) until each has ended its first
+    episode, or for ``max_steps``: the rollout ``[*batch, T]``, ``T <= max_steps``.
+
+    What :meth:`EnvBase.rollout` with ``break_when_any_done=False`` does (a copy that is done is
+    reset and goes on), but it stops once every copy is done at least once: an evaluation reads
+    only first episodes, and ``rollout`` would step every copy for ``max_steps`` however early
+    they all succeed. (TorchRL's ``break_when_all_done`` stops there too, but through partial
+    steps, which the goal envs' transforms do not take.) A policy on another device than the
+    env gets each step's data moved to it and its actions moved back.
+    """
+    parameter = next(policy.parameters(), None) if isinstance(policy, torch.nn.Module) else None
+    env_device = env.device or torch.device("cpu")
+    policy_device = parameter.device if parameter is not None and parameter.device != env_device else None
+    td = env.reset()
+    ended = torch.zeros(env.batch_size, dtype=torch.bool, device=env_device)
+    steps = []
+    for _ in range(max_steps):
+        if policy is None:
+            td = env.rand_action(td)
+        elif policy_device is not None:
+            td = td.update(policy(td.to(policy_device)).to(env_device))
+        else:
+            td = policy(td)
+        out, td = env.step_and_maybe_reset(td)
+        steps.append(out)
+        ended |= out.get(("next", "done")).reshape(env.batch_size)
+        if bool(ended.all()):
+            break
+    return torch.stack(steps, len(env.batch_size))
+
+
 @torch.no_grad()
 def evaluate_success(
     env: EnvBase,
@@ -72,14 +104,12 @@ def evaluate_success(
     metrics (``success_rate``, ``episode_steps`` mean, ``episodes``, per-episode ``successes``,
     and ``progress``: the mean of :func:`goal_progress` under ``distance``, nan
     when ``distance`` is None or the env has no goal keys) and the rollout
-    ``[num_envs, max_steps]`` (only the first episode of each copy is
-    meaningful after its first ``done``). A policy on another device than the env (a CUDA actor, a CPU
-    env) gets each step's data moved to it and its actions moved back.
+    ``[num_envs, T]`` of :func:`first_episodes`: it ends when every copy has ended its first
+    episode (or at ``max_steps``), and only the first episode of each copy is meaningful after
+    its first ``done``.
     """
-    parameter = next(policy.parameters(), None) if isinstance(policy, torch.nn.Module) else None
-    cast = parameter is not None and parameter.device != (env.device or torch.device("cpu"))
     with set_exploration_type(exploration):
-        rollout = env.rollout(max_steps, policy, break_when_any_done=False, auto_cast_to_device=cast)
+        rollout = first_episodes(env, policy, max_steps)
     if rollout.ndim == 1:
         rollout = rollout.unsqueeze(0)
     done = rollout.get(("next", "done")).squeeze(-1)
@@ -104,4 +134,4 @@ def evaluate_success(
     return metrics, rollout
 
 
-__all__ = ["evaluate_success", "goal_progress", "progress_from_distances", "euclidean"]
+__all__ = ["evaluate_success", "first_episodes", "goal_progress", "progress_from_distances", "euclidean"]
