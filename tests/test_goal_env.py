@@ -45,6 +45,20 @@ def test_batched_env_spreads_tasks_and_passes_specs():
     assert rollout["next", "truncated"][:, 19].all()  # the step limit applies
 
 
+def test_a_reseeded_env_runs_the_same_tasks_however_many_episodes_it_ran():
+    """An evaluation env is seeded again before each evaluation: its copies must start the same tasks,
+    not the next ones in their cycle (which advanced by every episode the last evaluation ran)."""
+    env = make_goal_env("pointmaze_medium", num_envs=3, seed=0)
+    env.set_seed(0)
+    first = env.reset()["desired_goal"].clone()
+    assert len({tuple(g) for g in first.round(decimals=3).tolist()}) == 3  # three tasks
+    for _ in range(4):  # more episodes, a different number than a cycle's length
+        env.reset()
+    env.set_seed(0)
+    torch.testing.assert_close(env.reset()["desired_goal"], first)
+    env.close()
+
+
 def test_unknown_benchmark_is_a_clear_error():
     with pytest.raises(ValueError, match="unknown benchmark 'pointmaze_spiral'"):
         make_goal_env("pointmaze_spiral")

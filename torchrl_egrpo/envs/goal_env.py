@@ -66,7 +66,9 @@ class MazeTaskWrapper(gym.Wrapper):
     on reset; this wrapper supplies them (and reports ``info["success"]`` as an array) so that a TorchRL wrapper (or a
     collector, which resets without options) always lands on a task.
     ``offset`` shifts which task a copy starts with, so batched copies spread
-    over several tasks.
+    over several tasks. A seeded reset (TorchRL's ``set_seed`` makes one) starts the cycle
+    again from ``offset``: an env seeded the same way runs the same tasks in the same order,
+    however many episodes it ran before (an evaluation env reseeded before each evaluation).
     """
 
     def __init__(self, env: gym.Env, tasks: Sequence[MazeTask], offset: int = 0):
@@ -74,10 +76,13 @@ class MazeTaskWrapper(gym.Wrapper):
         if not tasks:
             raise ValueError("MazeTaskWrapper needs at least one task")
         self.tasks = list(tasks)
-        self._next = int(offset)
+        self.offset = int(offset)
+        self._next = self.offset
 
     def reset(self, *, seed=None, options=None):
         options = dict(options or {})
+        if seed is not None:
+            self._next = self.offset
         if "reset_cell" not in options:
             task = self.tasks[self._next % len(self.tasks)]
             self._next += 1
