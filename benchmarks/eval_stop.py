@@ -41,12 +41,16 @@ def main() -> None:
     episodes, seed = int(run.cfg.online.eval_episodes), int(run.cfg.seed) + 10_000  # the recipe's evaluation seed
     env = run.make_env(num_envs=episodes, seed=seed)
     distance = run.layout.geodesic_distance if run.layout is not None else rollouts.euclidean
-    evaluate = lambda: evaluate_tasks(env, run.learner.actor, max_steps=run.max_episode_steps, distance=distance,
-                                      seed=seed)  # noqa: E731  # fmt: skip
+
+    def evaluate() -> dict:
+        return evaluate_tasks(env, run.learner.actor, max_steps=run.max_episode_steps, distance=distance, seed=seed)
+
     seconds, metrics = {"early stop": [], "full length": []}, {}
     for _ in range(args.rounds):
         for name in seconds:
-            patch = mock.patch.object(rollouts, "first_episodes", full_length) if name == "full length" else nullcontext()
+            patch = (
+                mock.patch.object(rollouts, "first_episodes", full_length) if name == "full length" else nullcontext()
+            )
             with patch:
                 t0 = time.perf_counter()
                 m = evaluate()
