@@ -254,8 +254,9 @@ class Evaluation:
 def evaluate_tasks(env, policy, *, max_steps: int, distance, seed: int) -> dict:
     """One episode per evaluation task (:func:`~torchrl_egrpo.evaluation.evaluate_success`), from ``seed`` every time.
 
-    The env and pi_h's sampler restart from ``seed`` at each evaluation, so every
-    evaluation runs the same tasks with the same subgoal noise: a curve moves only
+    The env (with each copy's task cycle, :class:`~torchrl_egrpo.envs.goal_env.MazeTaskWrapper`)
+    and pi_h's sampler restart from ``seed`` at each evaluation, so every evaluation runs the
+    same tasks with the same subgoal noise: a curve moves only
     when the policy does, and an evaluation is a function of the weights alone,
     wherever it runs (in process or in an :class:`~torchrl_egrpo.evaluation.worker.EvaluationWorker`).
     """
