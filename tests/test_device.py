@@ -98,3 +98,12 @@ def test_pretrain_and_train_on_cuda_then_the_run_loads_and_resumes_on_the_cpu(tm
     assert more.returncode == 0, more.stderr[-3000:]
     summary = json.loads((tmp_path / "train" / "summary.json").read_text())
     assert summary["env_steps"] == 320 and summary["updates"] == 320 - 80
+
+
+def test_the_exploration_reward_finds_its_value_networks_device_through_a_bound_method():
+    from torchrl_egrpo.envs.transforms import _parameter_device
+
+    net = torch.nn.Linear(2, 1).to("meta")
+    assert _parameter_device(net, torch.device("cpu")).type == "meta"
+    assert _parameter_device(net.forward, torch.device("cpu")).type == "meta"  # e.g. GoalValueLoss.estimate_value
+    assert _parameter_device(lambda td: td, torch.device("cpu")).type == "cpu"

@@ -218,7 +218,14 @@ class HindsightReplayBuffer(HERReplayBuffer):
                 rows = idx[:n_her]
                 starts, ends = self._get_episode_range(rows, episode_ends)
                 source = self._sample_goal_indices(rows, starts, ends, len(self._storage))
-                goal[:n_her] = self._storage._storage.get(self.achieved_goal_key)[source.to(goal.device)]
+                stored = getattr(self._storage, "_storage", None)  # a TensorStorage's TensorDict of rows
+                achieved = (
+                    stored.get(self.achieved_goal_key)[source.to(goal.device)]
+                    if stored is not None
+                    else self._storage.get(source).get(self.achieved_goal_key)  # another storage: HER's gather
+                )
+                goal[:n_her] = achieved
+            data.set(self.goal_key, goal)  # in place already, unless the batch is a lazy stack
             data.set(self._next_goal_key, goal)
             success = self._success(data)
             data.set(("next", "reward"), success.float() - 1.0)

@@ -32,8 +32,9 @@ from torchrl.envs import Transform
 
 
 def _parameter_device(fn, default: torch.device) -> torch.device:
-    """The device of ``fn``'s parameters (a module's), ``default`` for a plain function or one without any."""
-    parameters = getattr(fn, "parameters", None)
+    """The device of ``fn``'s parameters (a module's, or a bound method's module's), ``default`` for a plain
+    function or one without any."""
+    parameters = getattr(fn, "parameters", None) or getattr(getattr(fn, "__self__", None), "parameters", None)
     first = next(parameters(), None) if callable(parameters) else None
     return first.device if first is not None else default
 

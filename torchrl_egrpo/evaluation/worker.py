@@ -77,8 +77,9 @@ class EvaluationWorker:
     def __init__(self, make_env: Callable, policy: torch.nn.Module, evaluate: Callable, *, threads: int = 1):
         ctx = mp.get_context("spawn")
         self._requests, self._results = ctx.Queue(), ctx.Queue()
-        # the learner's own parameters stay where they are (not in shared memory); the copy acts on the CPU, beside
-        # the CPU env, and needs no CUDA context in the worker
+        # the learner's own parameters stay where they are (not in shared memory); the copy's weights act on the
+        # CPU, beside the CPU env. Its action bounds (distribution_kwargs, which .to() leaves) and a CUDA pi_h in
+        # make_env's offline stage still reach the worker as CUDA tensors: with device=cuda it opens a CUDA context.
         policy = copy.deepcopy(policy).to("cpu")
         self._process = ctx.Process(
             target=_serve,

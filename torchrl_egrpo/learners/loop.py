@@ -100,7 +100,7 @@ class OnlineLoop:
         backend: TorchRL's collector backend for the multi-process collectors.
         device: where the learner's networks are. Update batches are moved there after
             :meth:`sample`; the collector runs the policy there and the envs and the
-            stored data on the CPU (TorchRL's ``policy_device`` / ``env_device`` / ``storing_device``).
+            stored data on the CPU (TorchRL's ``policy_device`` / ``storing_device``; the env keeps its own).
     """
 
     def __init__(
@@ -198,7 +198,9 @@ class OnlineLoop:
             auto_register_policy_transforms=False,  # the env's transforms are given with the env
         )
         if self.device.type != "cpu":  # the policy on the learner's device, the envs and their data on the CPU
-            kwargs.update(policy_device=self.device, env_device="cpu", storing_device="cpu")
+            # no env_device: TorchRL would call env.to(...), which moves every transform's modules (pi_h, V)
+            # off their device; left out, it takes the env's own (CPU) device
+            kwargs.update(policy_device=self.device, storing_device="cpu")
         if self.collector == "sync":
             return Collector(env if isinstance(env, EnvBase) else env(), policy, **kwargs)
         if isinstance(env, EnvBase):
