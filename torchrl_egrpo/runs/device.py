@@ -24,9 +24,7 @@ DEVICES = ("auto", "cpu", "cuda")
 
 def resolve_device(name: str | torch.device) -> torch.device:
     """``auto`` -> ``cuda`` when available, else ``cpu``; ``cpu`` / ``cuda`` / ``cuda:N`` as given, checked."""
-    if isinstance(name, torch.device):
-        name = str(name)
-    name = str(name).strip().lower()
+    name = str(name).strip().lower()  # a torch.device too
     if name == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if name.split(":")[0] not in DEVICES[1:]:
