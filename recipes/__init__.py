@@ -2,7 +2,9 @@
 
 from omegaconf import OmegaConf
 
-from torchrl_egrpo.envs.goal_env import run_benchmark_name
+from torchrl_egrpo.envs.goal_env import map_setting, run_benchmark_name
 
 # run directories name the maze when it is not the benchmark's own (conf/pretrain.yaml, conf/train.yaml)
 OmegaConf.register_new_resolver("egrpo_run_benchmark", run_benchmark_name, replace=True)
+# a custom map's offline settings scale with its size (conf/benchmark/pointmaze_*.yaml, antmaze_*.yaml)
+OmegaConf.register_new_resolver("egrpo_for_map", map_setting, replace=True)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import csv
 import json
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -39,10 +40,12 @@ from torchrl_egrpo.envs.antmaze import make_antmaze_env
 from torchrl_egrpo.envs.goal_env import benchmark_layout, is_maze
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
 from torchrl_egrpo.evaluation.diagnostics import (
+    data_reach,
     format_by_distance,
     goal_space_diagnostics,
     maze_observation_fn,
     plot_offline_diagnostics,
+    quality_shortfalls,
     subgoal_quality,
     value_spearman,
 )
@@ -204,8 +207,8 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
 
 # ------------------------------------------------------------ offline stage
 def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
-    """V and pi_h on the dataset ``td``, from ``cfg.value``, ``cfg.policy``, ``cfg.pretrain`` and M
-    (``cfg.subgoal.num_samples``), on ``cfg.device``."""
+    """V and pi_h on the dataset ``td``, from ``cfg.value``, ``cfg.policy``, ``cfg.pretrain``, M
+    (``cfg.subgoal.num_samples``) and the subgoals' box (``cfg.subgoal.support``), on ``cfg.device``."""
     return OfflineStage.build(
         td,
         ValueConfig(**OmegaConf.to_container(cfg.value, resolve=True)),
@@ -214,6 +217,7 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
         success_threshold=float(cfg.benchmark.goal_threshold),
         seed=int(cfg.seed),
         num_samples=int(cfg.subgoal.num_samples),
+        support=cfg.subgoal.get("support"),  # absent in runs written before it: no clamp, as they ran
         device=resolve_device(cfg.get("device", "cpu")),
     )
 
@@ -273,14 +277,26 @@ def train_offline_stage(cfg: DictConfig) -> dict:
     return result
 
 
+class OfflineQualityWarning(UserWarning):
+    """The offline stage's diagnostics miss a quality target (``QUALITY_TARGETS``); the message names the knob."""
+
+
 def print_diagnostics(result: dict, run_dir: Path) -> None:
+    """The diagnostics in a few lines, then an :class:`OfflineQualityWarning` for each target they miss."""
     free = f", in free space {result['subgoal_free']:.1%}" if "subgoal_free" in result else ""
+    reach = (f", reachable {result['subgoal_reachable']:.1%} (within {result['subgoal_reach']:.2f} of s, "
+             "what the data covers in k steps)") if "subgoal_reachable" in result else ""  # fmt: skip
     print(
         f"Diagnostics ({run_dir}): value Spearman {result['value_spearman']:.3f}, "
-        f"subgoals closer to the goal {result['subgoal_closer']:.1%}{free}"
+        f"subgoals closer to the goal {result['subgoal_closer']:.1%}{free}{reach}"
     )
-    if result.get("subgoal_closer_by_distance"):
-        print(f"Subgoals closer, by maze distance (m): {format_by_distance(result['subgoal_closer_by_distance'])}")
+    bins = result.get("subgoal_closer_by_distance")
+    if bins:
+        print(f"Subgoals closer, by maze distance (m): {format_by_distance(bins)}")
+        if "reachable" in bins[0]:
+            print(f"Subgoals reachable, by maze distance (m): {format_by_distance(bins, 'reachable')}")
+    for line in quality_shortfalls(result):
+        warnings.warn(f"offline stage in {run_dir}: {line}", OfflineQualityWarning, stacklevel=2)
 
 
 def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: str) -> dict:
@@ -296,7 +312,9 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
         return result
     at_rest = maze_observation_fn(stage.data.observations.shape[-1])  # PointMaze or AntMaze state
     spear = value_spearman(stage.value, layout, n_pairs=n_pairs, observation_fn=at_rest)
-    quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1), observation_fn=at_rest)
+    data = stage.data
+    reach = data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, data.subgoal_steps)
+    quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1), observation_fn=at_rest, reach=reach)
     result = {"value_spearman": spear["value_spearman"], **quality, "updates": stage.step}
     plot_offline_diagnostics(
         stage.value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,

@@ -52,6 +52,9 @@ policy:                       # pi_h: paper Sec. 4.1, Eqs. 4-7 (schedule App. A.
 subgoal:
   num_samples: 32             # M, pi_h samples averaged per subgoal query (official 32; 1: one sample); the diagnostics'
                               # and the online stage's (egrpo-train sets its own); not part of the offline stage's identity
+  support: data               # data: every subgoal clamped to the box of the dataset's achieved goals (never off the map
+                              # or far outside the data); null: as the chain gives it (runs before 2026-12-19). A query
+                              # setting like M: not part of the offline stage's identity, part of an online run's
 
 hydra:
   run:

@@ -46,7 +46,7 @@ from torchrl_egrpo.envs.manipulation import (
     GoalTaskWrapper,
     make_manipulation_env,
 )
-from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask
+from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask, scaled_offline_defaults
 
 # benchmark name -> (maze name, gymnasium-robotics id, max episode steps); the
 # step limits are gymnasium-robotics' own for these maps (giant/ultra: OGBench's 1000).
@@ -178,6 +178,21 @@ def run_benchmark_name(benchmark: str, maze: str | None = None, maze_map=None) -
     return f"{benchmark}-{maze}"
 
 
+def map_setting(key: str, own, benchmark: str, maze_map=None):
+    """A maze benchmark's offline setting ``key``: its ``own`` value on its own map, else the value scaled
+    to ``maze_map``'s size (:func:`~torchrl_egrpo.envs.mazes.scaled_offline_defaults`). The resolver
+    ``egrpo_for_map`` of the benchmark configs: a custom map does not inherit the base benchmark's budget."""
+    if maze_map is None:
+        return own
+    from omegaconf import ListConfig, OmegaConf
+
+    rows = OmegaConf.to_container(maze_map) if isinstance(maze_map, ListConfig) else maze_map
+    defaults = scaled_offline_defaults(benchmark_layout(benchmark, rows))
+    if key not in defaults:
+        raise ValueError(f"no map-scaled default for {key!r}; known: {sorted(defaults)}")
+    return defaults[key]
+
+
 def make_goal_env(
     benchmark: str,
     *,
@@ -265,5 +280,6 @@ __all__ = [
     "benchmark_layout",
     "default_episode_steps",
     "make_goal_env",
+    "map_setting",
     "run_benchmark_name",
 ]

@@ -24,6 +24,7 @@ other ``maze_map`` works through ``MazeLayout(maze_map)``.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -288,6 +289,12 @@ class MazeLayout:
         i, j = np.unravel_index(np.argmax(self.cell_distance), self.cell_distance.shape)
         return MazeTask(self.free_cells[i], self.free_cells[j])
 
+    @property
+    def diameter(self) -> int:
+        """The longest shortest path between two free cells, in cells (umaze 6, medium 11, large 19, ultra 22,
+        giant 31)."""
+        return int(self.cell_distance.max())
+
     def dead_ends(self) -> list[tuple[int, int]]:
         return [c for i, c in enumerate(self.free_cells) if len(self.neighbours(i)) == 1]
 
@@ -340,3 +347,20 @@ class MazeLayout:
         d = self.cell_distance[:, path]  # (n_cells, len(path))
         nearest = len(path) - 1 - np.argmin(d[:, ::-1], axis=1)
         return nearest / max(len(path) - 1, 1)
+
+
+def scaled_offline_defaults(layout: MazeLayout) -> dict:
+    """Offline settings for a map of ``layout``'s size (its :attr:`~MazeLayout.diameter` D, in cells), for a
+    map that has none measured: the cpu preset's update budget and pi_h's subgoal mode.
+
+    Both follow the settings measured on the built-in mazes (BENCHMARKS.md, offline stage): the cpu
+    budget that met the quality targets grows as D^2 (umaze, D = 6: 5,000 updates; medium, D = 11:
+    20,000; large, D = 19: 60,000; about 165 D^2), and subgoals as offsets from the achieved goal
+    (``diff``) beat absolute ones from large's size on. So: ``165 D^2`` updates rounded up to
+    thousands (at least 5,000), and ``diff`` from D = 15.
+    """
+    d = layout.diameter
+    return {
+        "cpu_pretrain_updates": max(5000, math.ceil(165 * d * d / 1000) * 1000),
+        "subgoal_mode": "diff" if d >= 15 else "abs",
+    }

@@ -4,8 +4,11 @@
   (geodesic) distance over random free-space state/goal pairs. A good
   goal-conditioned value is monotone in the true distance-to-goal.
 * :func:`subgoal_quality` — how often pi_h's subgoal is geodesically closer to
-  g than s is (overall and by the pair's maze distance), and how often it lies
-  in free space (not inside a wall).
+  g than s is (overall and by the pair's maze distance), how often it lies
+  in free space (not inside a wall) and, given :func:`data_reach`, how often it
+  is *reachable*: within the maze distance the data covers in k steps of s. A
+  subgoal across a wall counts as closer whenever it lands nearer the goal; it
+  is not reachable.
 * :func:`subgoal_chain` and :func:`plot_offline_diagnostics` — the chain of
   subgoals from the evaluation start, over a heatmap of V(., g).
 """
@@ -25,8 +28,11 @@ __all__ = [
     "pointmaze_observation",
     "random_free_positions",
     "value_spearman",
+    "data_reach",
     "subgoal_quality",
     "format_by_distance",
+    "QUALITY_TARGETS",
+    "quality_shortfalls",
     "value_image",
     "subgoal_chain",
     "plot_offline_diagnostics",
@@ -90,6 +96,36 @@ def value_spearman(
     return {"value_spearman": float(rho), "n_pairs": n_pairs, "_v": v, "_dist": dist}
 
 
+def data_reach(
+    achieved_goals: torch.Tensor,
+    row_state: torch.Tensor,
+    row_final_state: torch.Tensor,
+    layout: MazeLayout,
+    subgoal_steps: int,
+    *,
+    quantile: float = 0.95,
+    n: int = 20_000,
+    seed: int = 0,
+) -> float:
+    """The maze distance the data covers in k steps: the ``quantile`` of d(s_t, s_{t+k}) over dataset states.
+
+    ``achieved_goals`` is the state table and ``row_state`` / ``row_final_state`` each row's state index and
+    its episode's last, as :class:`~torchrl_egrpo.data.goal_sampling.GoalConditionedDataset` holds them; only
+    rows with k steps left in their episode count (pi_h's trajectory targets are k steps ahead, paper
+    App. A.2). Positions inside walls (an ant's torso brushing one) are left out. Its own generator: the
+    dataset's random stream is not touched.
+    """
+    if not 0.0 < quantile <= 1.0:
+        raise ValueError(f"quantile must be in (0, 1], got {quantile}")
+    t = row_state[row_state + subgoal_steps <= row_final_state]
+    if t.numel() == 0:
+        raise ValueError(f"no episode in the data is longer than k = {subgoal_steps} steps")
+    t = t[torch.randint(t.numel(), (n,), generator=torch.Generator().manual_seed(seed))]
+    a, b = achieved_goals[t].numpy(), achieved_goals[t + subgoal_steps].numpy()
+    free = layout.is_free(a) & layout.is_free(b)
+    return float(np.quantile(layout.geodesic_distance(a[free], b[free]), quantile))
+
+
 @torch.no_grad()
 def subgoal_quality(
     policy,
@@ -99,8 +135,11 @@ def subgoal_quality(
     n_pairs: int = 2000,
     seed: int = 1,
     num_samples: int | None = None,
+    reach: float | None = None,
 ) -> dict:
-    """Fractions of subgoals closer to g than s (geodesically) and lying in free space."""
+    """Fractions of subgoals closer to g than s (geodesically), lying in free space and, with ``reach`` (the
+    maze distance the data covers in k steps, :func:`data_reach`), reachable from s: in free space and
+    within ``reach`` of s by maze distance. Overall and by the pair's maze distance d(s, g)."""
     s_xy, g_xy = _pairs(layout, n_pairs, seed)
     s = torch.as_tensor(s_xy, dtype=torch.float32)
     g = torch.as_tensor(g_xy, dtype=torch.float32)
@@ -108,9 +147,14 @@ def subgoal_quality(
     sub = sub.mean(-2).numpy()
     free = layout.is_free(sub)
     closer = np.zeros(n_pairs, dtype=bool)
+    reachable = np.zeros(n_pairs, dtype=bool)
     d_s = layout.geodesic_distance(s_xy, g_xy)
     if free.any():
         closer[free] = layout.geodesic_distance(sub[free], g_xy[free]) < d_s[free]
+        if reach is not None:
+            reachable[free] = layout.geodesic_distance(s_xy[free], sub[free]) <= reach
+    shares = {"closer": closer} if reach is None else {"closer": closer, "reachable": reachable,
+                                                        "reachable_closer": reachable & closer}  # fmt: skip
     # by the pair's maze distance (in cells): where V is flat (past its horizon) the AWR term has no
     # direction to give, and the far bins fall to chance or below (subgoals into walls)
     by_distance = []
@@ -123,24 +167,60 @@ def subgoal_quality(
                     "from": lo * layout.scaling,
                     "to": None if np.isinf(hi) else hi * layout.scaling,  # None: no upper edge (JSON has no inf)
                     "n": int(m.sum()),
-                    "closer": float(closer[m].mean()),
+                    **{name: float(v[m].mean()) for name, v in shares.items()},
                 }
             )
-    return {
-        "subgoal_closer": float(closer.mean()),
-        "subgoal_free": float(free.mean()),
-        "n_pairs": n_pairs,
-        "subgoal_closer_by_distance": by_distance,
-    }
+    out = {"subgoal_closer": float(closer.mean()), "subgoal_free": float(free.mean())}
+    if reach is not None:
+        out.update(subgoal_reach=reach, subgoal_reachable=float(reachable.mean()),
+                   subgoal_reachable_closer=float((reachable & closer).mean()))  # fmt: skip
+    return {**out, "n_pairs": n_pairs, "subgoal_closer_by_distance": by_distance}
 
 
-def format_by_distance(by_distance: list[dict]) -> str:
-    """``subgoal_closer_by_distance`` as one line: ``0-8: 99%, 8-16: 97%, ..., 48+: 62%``."""
+def format_by_distance(by_distance: list[dict], share: str = "closer") -> str:
+    """One share of ``subgoal_closer_by_distance`` (``closer``, ``reachable``, ``reachable_closer``) as one
+    line: ``0-8: 99%, 8-16: 97%, ..., 48+: 62%``."""
     parts = []
     for b in by_distance:
         span = f"{b['from']:g}+" if b["to"] is None else f"{b['from']:g}-{b['to']:g}"
-        parts.append(f"{span}: {b['closer']:.0%}")
+        parts.append(f"{span}: {b[share]:.0%}")
     return ", ".join(parts)
+
+
+QUALITY_TARGETS = {"value_spearman": 0.9, "subgoal_closer": 0.9, "subgoal_free": 0.95, "subgoal_reachable": 0.9}
+"""The offline stage's quality targets: value Spearman, and subgoals closer, in free space and reachable (overall;
+closer and reachable in every distance bin too)."""
+
+
+def quality_shortfalls(result: dict, targets: dict | None = None) -> list[str]:
+    """One line per quality target ``result`` (:func:`value_spearman` and :func:`subgoal_quality`'s numbers)
+    misses, each naming the setting to turn first; empty when all are met.
+
+    The knobs are the ones measured to move each number: the update budget and the value's learning
+    rate and target speed for its ranking, ``value.gamma`` for the far bins (V's horizon is about
+    1 / (1 - gamma) steps), and ``policy.mode=diff`` with more updates for subgoals outside free space.
+    """
+    targets = {**QUALITY_TARGETS, **(targets or {})}
+    out = []
+    rho = result.get("value_spearman")
+    if rho is not None and rho < targets["value_spearman"]:
+        out.append(f"value Spearman {rho:.3f} < {targets['value_spearman']}: raise pretrain.updates "
+                   "(or value.lr, value.polyak)")  # fmt: skip
+    bins = result.get("subgoal_closer_by_distance") or []
+    for share, key in (("closer", "subgoal_closer"), ("reachable", "subgoal_reachable")):
+        if key not in result:
+            continue
+        low = [b for b in bins if b.get(share, 1.0) < targets[key]]
+        if result[key] < targets[key] or low:
+            where = format_by_distance(low, share) if low else "overall"
+            only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
+            knob = "value.gamma (V is flat beyond its horizon) or pretrain.updates" if only_far else "pretrain.updates"
+            out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): raise {knob}")
+    free = result.get("subgoal_free")
+    if free is not None and free < targets["subgoal_free"]:
+        out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: policy.mode=diff, "
+                   "or raise pretrain.updates")  # fmt: skip
+    return out
 
 
 @torch.no_grad()

@@ -145,9 +145,18 @@ def _value_loss(data: GoalConditionedDataset, cfg: ValueConfig, goal_norm: Norma
 
 
 def _subgoal_policy(
-    data: GoalConditionedDataset, cfg: PolicyConfig, goal_norm: Normalizer, num_samples: int, seed: int
+    data: GoalConditionedDataset,
+    cfg: PolicyConfig,
+    goal_norm: Normalizer,
+    num_samples: int,
+    seed: int,
+    support: str | None = "data",
 ) -> DiffusionSubgoalPolicy:
-    """pi_h (paper Sec. 4.1, Eq. 4); its output normaliser fitted on subgoals drawn from the data."""
+    """pi_h (paper Sec. 4.1, Eq. 4); its output normaliser fitted on subgoals drawn from the data, its
+    subgoals clamped to the box of the data's achieved goals (``support="data"``) or not (``None``)."""
+    if support not in ("data", None):
+        raise ValueError(f"subgoal support must be 'data' or null (None), got {support!r}")
+    box = None if support is None else (data.achieved_goals.amin(0), data.achieved_goals.amax(0))
     probe = data.sample_high_level(min(20_000, 50 * data.num_rows))
     target = probe["subgoal"] - probe["achieved_goal"] if cfg.mode == "diff" else probe["subgoal"]
     obs_dim, goal_dim = data.observations.shape[-1], data.achieved_goals.shape[-1]
@@ -169,6 +178,7 @@ def _subgoal_policy(
         mode=cfg.mode,
         num_samples=num_samples,
         clip_denoised=cfg.clip_denoised,
+        support=box,
         generator=torch.Generator().manual_seed(seed),
     )
 
@@ -202,6 +212,7 @@ class OfflineStage:
         success_threshold: float | None,
         seed: int,
         num_samples: int = 32,
+        support: str | None = "data",
         device: torch.device | str = "cpu",
     ) -> OfflineStage:
         """Fit normalisers on ``observations`` (the action-free dataset) and build everything, the networks,
@@ -209,7 +220,9 @@ class OfflineStage:
 
         ``num_samples`` is M, the pi_h samples averaged per subgoal query (official: 32). It
         is not a training setting: the offline stage's updates do not depend on it, only its
-        queries (the diagnostics, the online stage's subgoals) do.
+        queries (the diagnostics, the online stage's subgoals) do. So is ``support``: ``"data"``
+        clamps every subgoal pi_h returns to the box of the dataset's achieved goals, ``None`` leaves
+        them as the chain gives them.
         """
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
@@ -228,7 +241,7 @@ class OfflineStage:
         value_loss = _value_loss(data, value_cfg, goal_norm, device)
         target_updater = ForeachSoftUpdate(value_loss, tau=value_cfg.polyak)
         loss_generator = torch.Generator().manual_seed(seed + 1)
-        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2).to(device)
+        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2, support).to(device)
         subgoal_loss = SubgoalDiffusionLoss(
             policy,
             value_loss.estimate_value,

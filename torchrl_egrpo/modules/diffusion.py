@@ -220,6 +220,11 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         num_samples: M, samples averaged per query.
         generator: the ``torch.Generator`` used when ``sample`` gets none.
         clip_denoised: clamp each predicted x0 to +-clip (normalised units); ``None`` disables.
+        support: ``(low, high)`` goal-space bounds every returned subgoal is clamped to, e.g. the
+            box of the dataset's achieved goals (so no subgoal leaves the region the data covers:
+            off the map, or far outside the normaliser's range, which ``clip_denoised`` alone
+            allows: 5 normalised units is several maze cells); ``None`` disables. Each sample is
+            clamped, so their mean lies in the box too.
         in_keys: (observation, goal[, achieved_goal]) keys; out_keys: (subgoal,).
 
     Example:
@@ -241,6 +246,7 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         num_samples: int = 32,
         generator: torch.Generator | None = None,
         clip_denoised: float | None = 5.0,
+        support: tuple[torch.Tensor, torch.Tensor] | None = None,
         in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] | None = None,
     ):
@@ -255,6 +261,19 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         self.in_keys = list(in_keys) if in_keys is not None else default_in
         self.out_keys = list(out_keys) if out_keys is not None else ["subgoal"]
         self.subgoal_dim = target_normalizer.loc.numel()
+        # not persistent: the box is the data's, rebuilt with the policy (checkpoints from before it load as they are)
+        low, high = (None, None) if support is None else (torch.as_tensor(b, dtype=torch.float32) for b in support)
+        if low is not None:
+            shape = torch.Size([self.subgoal_dim])
+            if low.shape != shape or high.shape != shape or (low > high).any():
+                raise ValueError(f"support must be (low, high) of shape ({self.subgoal_dim},) with low <= high")
+        self.register_buffer("support_low", low, persistent=False)
+        self.register_buffer("support_high", high, persistent=False)
+
+    @property
+    def support(self) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The goal-space box subgoals are clamped to, or ``None``."""
+        return None if self.support_low is None else (self.support_low, self.support_high)
 
     def with_generator(self, generator: torch.Generator) -> DiffusionSubgoalPolicy:
         """The same pi_h (shared networks, settings and keys) drawing from ``generator``.
@@ -270,16 +289,20 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             num_samples=self.num_samples,
             generator=generator,
             clip_denoised=self.clip_denoised,
+            support=self.support,
             in_keys=self.in_keys,
             out_keys=self.out_keys,
         )
 
     def to_goal_space(self, x0: torch.Tensor, achieved_goal: torch.Tensor | None) -> torch.Tensor:
+        """The goal-space subgoal of a normalised chain output, inside :attr:`support` when it is set."""
         g = self.target_normalizer.inverse(x0)
         if self.mode == "diff":
             if achieved_goal is None:
                 raise ValueError("mode='diff' needs the achieved goal of the current state")
             g = g + achieved_goal
+        if self.support_low is not None:
+            g = torch.clamp(g, self.support_low, self.support_high)
         return g
 
     def target(self, subgoal: torch.Tensor, achieved_goal: torch.Tensor | None) -> torch.Tensor:

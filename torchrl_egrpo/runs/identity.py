@@ -110,7 +110,11 @@ def online_run_identity(config: dict) -> dict:
     subgoal = config.get("subgoal") or {}
     ident["subgoal"] = {
         **(
-            {"interval": subgoal.get("interval"), "num_samples": subgoal.get("num_samples")}
+            {
+                "interval": subgoal.get("interval"),
+                "num_samples": subgoal.get("num_samples"),
+                "support": subgoal.get("support"),
+            }
             if algo.get("goal") == "subgoal"
             else {}
         ),

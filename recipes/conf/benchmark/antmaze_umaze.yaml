@@ -18,5 +18,8 @@ generator:                  # torchrl_egrpo.data.antmaze (D4RL's procedure)
   waypoint_jitter: 0.2
   controller: null          # null: the committed controller (torchrl_egrpo/assets/ant_controller.pt)
   end_on_flip: true         # an ant on its back ends its episode (false: kept to the end, as D4RL)
-cpu_pretrain_updates: 5000
+cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,5000,${benchmark.name},${benchmark.maze_map}}
 cpu_online_env_steps: 100000
+subgoal_mode: ${egrpo_for_map:subgoal_mode,abs,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
+# On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
+# (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).

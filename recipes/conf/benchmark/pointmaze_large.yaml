@@ -17,5 +17,7 @@ cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 2000
 # offline updates at the cpu preset (~35 min on 2 cores). Measured on seed 0 (BENCHMARKS.md):
 # abs / 20k: subgoals closer 82.0%, free 87.9%; diff / 20k: 86.6%, 92.7%; diff / 40k: 89.1%, 94.5%;
 # diff / 60k: 91.3%, 95.7% (targets 90% / 95%).
-subgoal_mode: diff
-cpu_pretrain_updates: 60000
+subgoal_mode: ${egrpo_for_map:subgoal_mode,diff,${benchmark.name},${benchmark.maze_map}}
+cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,60000,${benchmark.name},${benchmark.maze_map}}
+# On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
+# (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).

@@ -13,5 +13,8 @@ subgoal_steps: 25           # k (paper App. B: 25 on the mazes other than ultra)
 # in 4-6k updates (BENCHMARKS.md). null gives them the whole 4-d state.
 offline_obs_dims: [0, 1]
 # The cpu preset's offline budget here (the default is 20000): the 7-cell maze needs far fewer updates.
-cpu_pretrain_updates: 5000
+cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,5000,${benchmark.name},${benchmark.maze_map}}
 cpu_online_env_steps: 20000  # the cpu preset's online budget here (default 200000)
+subgoal_mode: ${egrpo_for_map:subgoal_mode,abs,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
+# On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
+# (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).

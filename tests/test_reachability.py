@@ -1,0 +1,276 @@
+"""Subgoals that are reachable, not only closer; subgoals inside the data's support; the quality warnings."""
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
+from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout
+from torchrl_egrpo.evaluation.diagnostics import (
+    antmaze_observation,
+    data_reach,
+    format_by_distance,
+    pointmaze_observation,
+    quality_shortfalls,
+    random_free_positions,
+    subgoal_quality,
+)
+from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
+
+
+def _transitions(episodes: list[np.ndarray], observation_fn=pointmaze_observation) -> TensorDict:
+    """Flat transitions of position trajectories (each ``[T + 1, 2]``), at rest at every position."""
+    obs, nobs, ag, nag, ep = [], [], [], [], []
+    for e, xy in enumerate(episodes):
+        xy = torch.as_tensor(xy, dtype=torch.float32)
+        ag.append(xy[:-1])
+        nag.append(xy[1:])
+        obs.append(observation_fn(xy[:-1]))
+        nobs.append(observation_fn(xy[1:]))
+        ep.append(torch.full((len(xy) - 1,), e))
+    n = sum(len(x) for x in ag)
+    done = torch.zeros(n, 1, dtype=torch.bool)
+    return TensorDict(
+        {
+            "observation": torch.cat(obs),
+            "achieved_goal": torch.cat(ag),
+            "episode": torch.cat(ep),
+            "next": {
+                "observation": torch.cat(nobs),
+                "achieved_goal": torch.cat(nag),
+                "terminated": done,
+                "truncated": done,
+                "done": done,
+            },
+        },
+        batch_size=[n],
+    )
+
+
+class NextCell:
+    """The oracle: the centre of the next cell on the shortest path (or the goal itself in its cell)."""
+
+    def __init__(self, layout):
+        self.layout = layout
+
+    def sample(self, obs, goal, ag=None, *, num_samples=None, generator=None):
+        layout = self.layout
+        c_s, c_g = layout.cell_ids(obs[:, :2].numpy()), layout.cell_ids(goal.numpy())
+        nxt = layout.centers[layout.next_hop[c_s, c_g]]
+        return torch.as_tensor(np.where((c_s == c_g)[:, None], goal.numpy(), nxt)).float().unsqueeze(-2)
+
+
+class JumpToGoal(NextCell):
+    """Proposes the goal itself: always closer, reachable only when the goal is near."""
+
+    def sample(self, obs, goal, ag=None, **kw):
+        return goal.unsqueeze(-2)
+
+
+def test_data_reach_is_the_distance_the_data_covers_in_k_steps():
+    layout = MazeLayout([[1] * 12, [1] + [0] * 10 + [1], [1] * 12], name="corridor")
+    x = np.linspace(-4.8, 4.8, 97)  # 0.1 per step along the corridor's row
+    back_and_forth = [np.stack([x, np.zeros_like(x)], -1), np.stack([x[::-1], np.zeros_like(x)], -1)]
+    data = GoalConditionedDataset(_transitions(back_and_forth), subgoal_steps=5)
+    reach = data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, 5)
+    assert reach == pytest.approx(0.5, abs=1e-4)
+    assert data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, 20) == pytest.approx(2.0, 1e-3)
+    with pytest.raises(ValueError, match="longer than k = 200"):
+        data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, 200)
+    with pytest.raises(ValueError, match="quantile"):
+        data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, 5, quantile=0.0)
+
+
+def test_reachability_on_an_oracle_and_on_a_policy_that_jumps_across_walls():
+    layout = MazeLayout.from_name("medium")
+    reach = 2.0 * layout.scaling  # the next cell's centre is at most ~1.5 cells away
+    q = subgoal_quality(NextCell(layout), layout, n_pairs=600, reach=reach)
+    assert q["subgoal_reach"] == reach and q["subgoal_reachable"] == 1.0
+    assert all(b["reachable"] == 1.0 and b["reachable_closer"] > 0.85 for b in q["subgoal_closer_by_distance"])
+
+    # the goal as subgoal: closer in every bin (it is the goal), reachable only where the goal is within reach
+    q = subgoal_quality(JumpToGoal(layout), layout, n_pairs=600, reach=reach)
+    bins = q["subgoal_closer_by_distance"]
+    assert q["subgoal_closer"] > 0.99 and all(b["closer"] > 0.99 for b in bins)
+    assert bins[0]["to"] <= reach and bins[0]["reachable"] == 1.0
+    far = [b for b in bins if b["from"] >= reach]
+    assert far and all(b["reachable"] == 0.0 and b["reachable_closer"] == 0.0 for b in far)
+    assert q["subgoal_reachable"] < 0.2
+    assert format_by_distance(bins, "reachable").startswith(f"0-{bins[0]['to']:g}: 100%")
+
+
+def test_a_subgoal_across_a_wall_is_closer_but_not_reachable():
+    layout = MazeLayout.from_name("umaze")  # (1, 1..3) over a wall (2, 1..2) over (3, 1..3), joined at (2, 3)
+    start, goal, across = layout.cell_center((3, 1)), layout.cell_center((1, 1)), layout.cell_center((1, 2))
+
+    class AcrossTheWall(NextCell):
+        def sample(self, obs, g, ag=None, **kw):
+            return torch.as_tensor(across).float().expand(obs.shape[0], 1, 2)
+
+    # every pair from the bottom-left to the top-left end: the straight line crosses the wall
+    s = torch.as_tensor(start).float().expand(50, 2)
+    sub = AcrossTheWall(layout).sample(pointmaze_observation(s), s)[:, 0].numpy()
+    d_sub = layout.geodesic_distance(sub, goal)
+    assert (d_sub < layout.geodesic_distance(start, goal)).all()  # closer to the goal ...
+    assert (layout.geodesic_distance(start, sub) > 4 * layout.scaling).all()  # ... but 5 cells of corridor away
+    assert np.linalg.norm(sub - start, axis=-1).max() < 2.5  # though 2.2 cells in a straight line
+    # over random pairs the same fixed subgoal is closer far more often than it is reachable
+    q = subgoal_quality(AcrossTheWall(layout), layout, n_pairs=300, reach=2.0)
+    assert q["subgoal_reachable_closer"] < q["subgoal_closer"] - 0.2
+
+
+def _stage_on(layout: MazeLayout, observation_fn, support="data", seed=0) -> OfflineStage:
+    rng = np.random.default_rng(seed)
+    walks = [random_free_positions(layout, 41, rng) for _ in range(6)]  # jumps, not walks: only the box matters
+    return OfflineStage.build(
+        _transitions(walks, observation_fn),
+        ValueConfig(hidden=16, depth=2),
+        PolicyConfig(hidden=16, depth=2, subgoal_steps=5, obs_dims=[0, 1]),
+        batch_size=32,
+        success_threshold=0.5,
+        seed=seed,
+        num_samples=4,
+        support=support,
+    )
+
+
+def _wild(stage: OfflineStage) -> None:
+    """Make the denoiser's output huge: unclamped, its subgoals leave the map."""
+    with torch.no_grad():
+        last = [m for m in stage.policy.denoiser.modules() if isinstance(m, torch.nn.Linear)][-1]
+        last.weight.mul_(300.0)
+        last.bias.fill_(-50.0)
+
+
+def _off_map(layout: MazeLayout, xy: np.ndarray) -> np.ndarray:
+    rc = layout.rowcol_of(xy)
+    return (rc[..., 0] < 0) | (rc[..., 0] >= layout.n_rows) | (rc[..., 1] < 0) | (rc[..., 1] >= layout.n_cols)
+
+
+@torch.no_grad()
+@pytest.mark.parametrize("maze", sorted(MAZE_MAPS))
+@pytest.mark.parametrize("family", ["pointmaze", "antmaze"])
+def test_no_subgoal_lies_outside_the_map_on_any_built_in_maze(maze, family):
+    scaling, observation_fn = (1.0, pointmaze_observation) if family == "pointmaze" else (4.0, antmaze_observation)
+    layout = MazeLayout.from_name(maze, scaling=scaling)
+    rng = np.random.default_rng(1)
+    s = torch.as_tensor(random_free_positions(layout, 300, rng)).float()
+    g = torch.as_tensor(random_free_positions(layout, 300, rng)).float()
+    g[:50] = 1e3  # goals far off the map too
+    for mode in ("abs", "diff"):
+        stage = _stage_on(layout, observation_fn)
+        stage.policy.mode = mode  # the same networks read either way; the clamp is after the offset
+        unclamped = _stage_on(layout, observation_fn, support=None)
+        for st in (stage, unclamped):
+            _wild(st)
+        sub = stage.policy.sample(observation_fn(s), g, s).numpy()
+        assert not _off_map(layout, sub).any()
+        low, high = stage.policy.support
+        ag = stage.data.achieved_goals
+        assert torch.equal(low, ag.amin(0)) and torch.equal(high, ag.amax(0))
+        assert (sub >= low.numpy()).all() and (sub <= high.numpy()).all()
+        assert _off_map(layout, unclamped.policy.sample(observation_fn(s), g, s).numpy()).any()  # the test can fail
+
+
+def test_the_support_is_rebuilt_with_the_policy_not_saved(tmp_path):
+    layout = MazeLayout.from_name("umaze")
+    stage = _stage_on(layout, pointmaze_observation)
+    assert not any("support" in k for k in stage.policy.state_dict())  # checkpoints from before it load as they are
+    stage.save(tmp_path)
+    again = _stage_on(layout, pointmaze_observation)
+    again.load(tmp_path)
+    assert torch.equal(again.policy.support[0], stage.policy.support[0])
+    assert torch.equal(stage.policy.with_generator(torch.Generator()).support[1], stage.policy.support[1])
+    with pytest.raises(ValueError, match="'data' or null"):
+        _stage_on(layout, pointmaze_observation, support="box")
+
+
+def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
+    bins = [
+        {"from": 0.0, "to": 2.0, "n": 10, "closer": 0.99, "reachable": 0.98},
+        {"from": 2.0, "to": 4.0, "n": 10, "closer": 0.95, "reachable": 0.93},
+        {"from": 4.0, "to": None, "n": 10, "closer": 0.70, "reachable": 0.50},
+    ]
+    good = {"value_spearman": 0.95, "subgoal_closer": 0.95, "subgoal_free": 0.99, "subgoal_reachable": 0.95}
+    met = [dict(b, closer=0.95, reachable=0.95) for b in bins]
+    assert quality_shortfalls({**good, "subgoal_closer_by_distance": met}) == []
+    lines = quality_shortfalls({**good, "subgoal_closer_by_distance": bins})
+    assert len(lines) == 2
+    assert lines[0].startswith("subgoals closer") and "4+: 70%" in lines[0] and "value.gamma" in lines[0]
+    assert lines[1].startswith("subgoals reachable") and "4+: 50%" in lines[1]
+    bad = {"value_spearman": 0.7, "subgoal_closer": 0.6, "subgoal_free": 0.8, "subgoal_closer_by_distance": []}
+    lines = quality_shortfalls(bad)
+    assert [line.split(" ")[0] for line in lines] == ["value", "subgoals", "subgoals"]
+    assert "pretrain.updates" in lines[0] and "overall" in lines[1] and "policy.mode=diff" in lines[2]
+    near_too = [dict(bins[0], closer=0.5), *bins[1:]]  # the nearest bin misses too: the budget, not gamma
+    line = quality_shortfalls({**good, "subgoal_closer_by_distance": near_too})[0]
+    assert "value.gamma" not in line and "pretrain.updates" in line
+    assert quality_shortfalls({"value_spearman": 0.85}, targets={"value_spearman": 0.8}) == []
+
+
+CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs
+
+
+def _pretrain_config(*overrides):
+    from hydra import compose, initialize_config_module
+    from omegaconf import OmegaConf
+
+    with initialize_config_module("egrpo_recipes.conf", version_base="1.3"):
+        return OmegaConf.to_container(compose("pretrain", overrides=["preset=cpu", *overrides]), resolve=True)
+
+
+def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
+    from torchrl_egrpo.envs.mazes import scaled_offline_defaults
+
+    sizes = {m: MazeLayout.from_name(m).diameter for m in MAZE_MAPS}
+    assert sizes == {"umaze": 6, "medium": 11, "large": 19, "ultra": 22, "giant": 31}
+    scaled = {m: scaled_offline_defaults(MazeLayout.from_name(m)) for m in MAZE_MAPS}
+    # the rule reproduces the measured budgets of the built-in maps it is fitted on
+    assert [scaled[m]["cpu_pretrain_updates"] for m in ("umaze", "medium", "large")] == [6000, 20000, 60000]
+    assert [scaled[m]["subgoal_mode"] for m in ("umaze", "medium", "large", "giant")] == ["abs", "abs", "diff", "diff"]
+
+    corridor = MazeLayout(CORRIDOR)
+    assert corridor.diameter == 32
+    own = _pretrain_config("benchmark=pointmaze_medium")
+    assert own["pretrain"]["updates"] == 20000 and own["policy"]["mode"] == "abs"  # the built-in map: its own
+    custom = _pretrain_config("benchmark=pointmaze_medium", "benchmark.maze=corridor", f"benchmark.maze_map={CORRIDOR}")
+    assert custom["pretrain"]["updates"] == 169000 == scaled_offline_defaults(corridor)["cpu_pretrain_updates"]
+    assert custom["policy"]["mode"] == "diff"
+    # the same map under AntMaze (4 m cells): the same cell diameter, the same settings
+    ant = _pretrain_config("benchmark=antmaze_umaze", "benchmark.maze=corridor", f"benchmark.maze_map={CORRIDOR}")
+    assert ant["pretrain"]["updates"] == 169000 and ant["policy"]["mode"] == "diff"
+    # what the user sets wins
+    mine = _pretrain_config(
+        "benchmark=pointmaze_medium", f"benchmark.maze_map={CORRIDOR}", "pretrain.updates=700", "policy.mode=abs"
+    )
+    assert mine["pretrain"]["updates"] == 700 and mine["policy"]["mode"] == "abs"
+    assert _pretrain_config("benchmark=pointmaze_large")["pretrain"]["updates"] == 60000  # unchanged built-ins
+    assert _pretrain_config("benchmark=antmaze_large")["pretrain"]["updates"] == 40000
+
+
+def test_print_diagnostics_warns_with_the_knob_when_targets_are_missed(tmp_path, capsys):
+    from egrpo_recipes.stages import OfflineQualityWarning, print_diagnostics
+
+    bins = [{"from": 0.0, "to": 2.0, "n": 5, "closer": 1.0, "reachable": 1.0},
+            {"from": 2.0, "to": None, "n": 5, "closer": 0.6, "reachable": 0.4}]  # fmt: skip
+    result = {"value_spearman": 0.95, "subgoal_closer": 0.8, "subgoal_free": 0.99, "subgoal_reach": 1.5,
+              "subgoal_reachable": 0.7, "subgoal_reachable_closer": 0.6, "subgoal_closer_by_distance": bins}  # fmt: skip
+    with pytest.warns(OfflineQualityWarning) as record:
+        print_diagnostics(result, tmp_path)
+    messages = [str(w.message) for w in record]
+    assert len(messages) == 2 and all(str(tmp_path) in m and "value.gamma" in m for m in messages)
+    out = capsys.readouterr().out
+    assert "reachable 70.0% (within 1.50 of s" in out
+    assert "Subgoals reachable, by maze distance (m): 0-2: 100%, 2+: 40%" in out
+
+
+def test_the_subgoal_support_is_part_of_an_online_runs_identity():
+    from torchrl_egrpo.runs.identity import changed_settings
+
+    algo = {"name": "egrpo", "goal": "subgoal", "prior": "observations"}
+    base = {**_pretrain_config("benchmark=pointmaze_umaze"), "algo": algo}  # the sections the identity reads
+    old = {**base, "subgoal": {k: v for k, v in base["subgoal"].items() if k != "support"}}
+    assert base["subgoal"]["support"] == "data"
+    assert changed_settings(old, base) == ["subgoal"]  # a run from before the clamp does not resume with it
+    assert changed_settings(old, {**base, "subgoal": {**base["subgoal"], "support": None}}) == []
