@@ -37,7 +37,7 @@ from torchrl_egrpo.data.datasets import (
 from torchrl_egrpo.data.manipulation import ManipulationDataConfig, generate_manipulation_episodes
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
 from torchrl_egrpo.envs.antmaze import make_antmaze_env
-from torchrl_egrpo.envs.goal_env import benchmark_layout, is_maze
+from torchrl_egrpo.envs.goal_env import achieved_goal_dims, benchmark_layout, is_maze
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
 from torchrl_egrpo.evaluation.diagnostics import (
     data_reach,
@@ -208,7 +208,8 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
 # ------------------------------------------------------------ offline stage
 def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
     """V and pi_h on the dataset ``td``, from ``cfg.value``, ``cfg.policy``, ``cfg.pretrain``, M
-    (``cfg.subgoal.num_samples``) and the subgoals' box (``cfg.subgoal.support``), on ``cfg.device``."""
+    (``cfg.subgoal.num_samples``), the subgoals' box (``cfg.subgoal.support``) and how a query's samples become
+    one (``cfg.subgoal.select``), on ``cfg.device``."""
     return OfflineStage.build(
         td,
         ValueConfig(**OmegaConf.to_container(cfg.value, resolve=True)),
@@ -218,6 +219,8 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
         seed=int(cfg.seed),
         num_samples=int(cfg.subgoal.num_samples),
         support=cfg.subgoal.get("support"),  # absent in runs written before it: no clamp, as they ran
+        select=cfg.subgoal.get("select", "mean"),
+        goal_dims=achieved_goal_dims(cfg.benchmark.name),
         device=resolve_device(cfg.get("device", "cpu")),
     )
 

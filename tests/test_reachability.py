@@ -274,3 +274,50 @@ def test_the_subgoal_support_is_part_of_an_online_runs_identity():
     assert base["subgoal"]["support"] == "data"
     assert changed_settings(old, base) == ["subgoal"]  # a run from before the clamp does not resume with it
     assert changed_settings(old, {**base, "subgoal": {**base["subgoal"], "support": None}}) == []
+
+
+def _tiny_policy(**kw):
+    from torchrl_egrpo.modules import DiffusionSubgoalPolicy, Normalizer, SubgoalDenoiser, VPSchedule
+
+    return DiffusionSubgoalPolicy(SubgoalDenoiser(2, 4, 2, hidden=8, depth=1), VPSchedule(3), Normalizer(2), **kw)
+
+
+def test_the_path_pick_takes_the_reachable_sample_on_the_shortest_path_not_a_detour_or_a_jump():
+    layout = MazeLayout(CORRIDOR)
+
+    def oracle_value(td):  # -maze distance: what a perfect V ranks by (-1000 in walls)
+        a, b = np.broadcast_arrays(td["observation"][..., :2].numpy(), td["goal"].numpy())
+        free = layout.is_free(a) & layout.is_free(b)
+        d = np.full(free.shape, 1e3)
+        d[free] = layout.geodesic_distance(a[free], b[free])
+        return -torch.as_tensor(d, dtype=torch.float32).unsqueeze(-1)
+
+    cell = lambda rc: torch.as_tensor(layout.cell_center(rc), dtype=torch.float32)  # noqa: E731
+    s, g = cell((1, 1)), cell((1, 9))
+    candidates = torch.stack([cell((2, 5)), cell((1, 20)), cell((1, 5)), cell((1, 2))])  # stub, far, on the way, near
+    policy = _tiny_policy(num_samples=4, select="path", value_fn=oracle_value, goal_dims=(0, 1))
+    pick = policy.shortest_path_sample(pointmaze_observation(s[None]), g[None], candidates[None])
+    assert torch.equal(pick[0], cell((1, 5))) or torch.equal(pick[0], cell((1, 2)))  # both on a shortest path
+    # a stub and a far jump only: the stub's detour (10 cells) beats the jump's (30)
+    pick = policy.shortest_path_sample(pointmaze_observation(s[None]), g[None], candidates[None, :2])
+    assert torch.equal(pick[0], cell((2, 5)))
+    # batched, and the same through subgoal() / forward(): one subgoal per input, one of the samples
+    obs = pointmaze_observation(s.expand(3, 2))
+    out = policy(TensorDict({"observation": obs, "goal": g.expand(3, 2)}, [3]))["subgoal"]
+    assert out.shape == (3, 2)
+    with torch.no_grad():
+        sub = policy.subgoal(obs, g.expand(3, 2), generator=torch.Generator().manual_seed(5))
+        samples = policy.sample(obs, g.expand(3, 2), generator=torch.Generator().manual_seed(5))
+    assert samples.shape == (3, 4, 2) and all((samples[i] == sub[i]).all(-1).any() for i in range(3))
+    with pytest.raises(ValueError, match="value_fn"):
+        _tiny_policy(select="path")
+    with pytest.raises(ValueError, match="'mean' or 'path'"):
+        _tiny_policy(select="best")
+
+
+def test_the_mean_pick_is_the_samples_mean_as_before():
+    policy = _tiny_policy(num_samples=5, generator=torch.Generator().manual_seed(0))
+    obs, g = torch.randn(6, 4), torch.randn(6, 2)
+    with torch.no_grad():
+        mean = policy.sample(obs, g, generator=torch.Generator().manual_seed(3)).mean(-2)
+    assert torch.equal(policy.subgoal(obs, g, generator=torch.Generator().manual_seed(3)), mean)

@@ -67,7 +67,8 @@ def random_free_positions(layout: MazeLayout, n: int, rng: np.random.Generator, 
     return layout.centers[cells] + rng.uniform(-jitter, jitter, size=(n, 2)) * layout.scaling
 
 
-DISTANCE_BINS_CELLS = (0, 2, 4, 6, 8, 12)  # edges of subgoal_quality's distance bins, in maze cells
+# edges of subgoal_quality's distance bins, in maze cells: up to the built-in mazes' diameters (large 19, giant 31)
+DISTANCE_BINS_CELLS = (0, 2, 4, 6, 8, 12, 16, 24)
 
 
 def _pairs(layout: MazeLayout, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -94,6 +95,14 @@ def value_spearman(
     v = value_fn(TensorDict({"observation": observation_fn(s), "goal": g}, [n_pairs])).reshape(-1).numpy()
     rho = spearmanr(-v, dist).statistic
     return {"value_spearman": float(rho), "n_pairs": n_pairs, "_v": v, "_dist": dist}
+
+
+def one_subgoal(policy, observation, goal, achieved_goal, **kw) -> torch.Tensor:
+    """pi_h's subgoal for each input as the online stage gets it (:meth:`DiffusionSubgoalPolicy.subgoal`: the
+    samples' mean, or its ``select`` pick); a policy with ``sample`` only gives its samples' mean."""
+    if hasattr(policy, "subgoal"):
+        return policy.subgoal(observation, goal, achieved_goal, **kw)
+    return policy.sample(observation, goal, achieved_goal, **kw).mean(-2)
 
 
 def data_reach(
@@ -143,8 +152,10 @@ def subgoal_quality(
     s_xy, g_xy = _pairs(layout, n_pairs, seed)
     s = torch.as_tensor(s_xy, dtype=torch.float32)
     g = torch.as_tensor(g_xy, dtype=torch.float32)
-    sub = policy.sample(observation_fn(s), g, s, num_samples=num_samples, generator=torch.Generator().manual_seed(seed))
-    sub = sub.mean(-2).numpy()
+    sub = one_subgoal(
+        policy, observation_fn(s), g, s, num_samples=num_samples, generator=torch.Generator().manual_seed(seed)
+    )
+    sub = sub.numpy()
     free = layout.is_free(sub)
     closer = np.zeros(n_pairs, dtype=bool)
     reachable = np.zeros(n_pairs, dtype=bool)
@@ -240,7 +251,7 @@ def subgoal_chain(
     g = torch.as_tensor(goal_xy, dtype=torch.float32).reshape(1, 2)
     chain = [xy[0].numpy()]
     for _ in range(max_hops):
-        xy = policy.sample(observation_fn(xy), g, xy, generator=gen).mean(-2)
+        xy = one_subgoal(policy, observation_fn(xy), g, xy, generator=gen)
         chain.append(xy[0].numpy())
         if torch.linalg.vector_norm(xy - g) < reach:
             break
@@ -348,7 +359,7 @@ def goal_space_diagnostics(
     dist = torch.linalg.vector_norm(ag - goal, dim=-1)
     v = value_fn(TensorDict({"observation": s, "goal": goal}, [n_pairs])).reshape(-1)
     half = max(n_pairs // 2, 1)
-    sub = policy.sample(s[:half], goal[:half], ag[:half], generator=torch.Generator().manual_seed(seed + 1)).mean(-2)
+    sub = one_subgoal(policy, s[:half], goal[:half], ag[:half], generator=torch.Generator().manual_seed(seed + 1))
     closer = torch.linalg.vector_norm(sub - goal[:half], dim=-1) < dist[:half]
     return {
         "value_spearman": float(spearmanr(-v.numpy(), dist.numpy()).statistic),

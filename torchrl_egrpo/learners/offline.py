@@ -151,6 +151,7 @@ def _subgoal_policy(
     num_samples: int,
     seed: int,
     support: str | None = "data",
+    **query,
 ) -> DiffusionSubgoalPolicy:
     """pi_h (paper Sec. 4.1, Eq. 4); its output normaliser fitted on subgoals drawn from the data, its
     subgoals clamped to the box of the data's achieved goals (``support="data"``) or not (``None``)."""
@@ -180,6 +181,7 @@ def _subgoal_policy(
         clip_denoised=cfg.clip_denoised,
         support=box,
         generator=torch.Generator().manual_seed(seed),
+        **query,
     )
 
 
@@ -213,6 +215,8 @@ class OfflineStage:
         seed: int,
         num_samples: int = 32,
         support: str | None = "data",
+        select: str = "mean",
+        goal_dims: tuple[int, ...] | None = None,
         device: torch.device | str = "cpu",
     ) -> OfflineStage:
         """Fit normalisers on ``observations`` (the action-free dataset) and build everything, the networks,
@@ -222,7 +226,9 @@ class OfflineStage:
         is not a training setting: the offline stage's updates do not depend on it, only its
         queries (the diagnostics, the online stage's subgoals) do. So is ``support``: ``"data"``
         clamps every subgoal pi_h returns to the box of the dataset's achieved goals, ``None`` leaves
-        them as the chain gives them.
+        them as the chain gives them. And ``select``: how a query's M samples become one subgoal,
+        their ``"mean"`` or the ``"path"`` pick by V (:class:`DiffusionSubgoalPolicy`; ``goal_dims``,
+        the observation entries that are the achieved goal, is what it needs besides V).
         """
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
@@ -241,7 +247,13 @@ class OfflineStage:
         value_loss = _value_loss(data, value_cfg, goal_norm, device)
         target_updater = ForeachSoftUpdate(value_loss, tau=value_cfg.polyak)
         loss_generator = torch.Generator().manual_seed(seed + 1)
-        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2, support).to(device)
+        query = {
+            "select": select,
+            "goal_dims": goal_dims,
+            "value_fn": value_loss.estimate_value if select == "path" else None,
+        }
+        policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2, support, **query)
+        policy = policy.to(device)
         subgoal_loss = SubgoalDiffusionLoss(
             policy,
             value_loss.estimate_value,

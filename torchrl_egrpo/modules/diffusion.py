@@ -21,10 +21,10 @@ weights and (for ``awr: x0``) back-propagation through the whole chain.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
 from torch import nn
@@ -225,6 +225,14 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             off the map, or far outside the normaliser's range, which ``clip_denoised`` alone
             allows: 5 normalised units is several maze cells); ``None`` disables. Each sample is
             clamped, so their mean lies in the box too.
+        select: how the M samples of a query become one subgoal: ``"mean"`` (official) or ``"path"``,
+            the sample on the shortest estimated path, argmax_j V(s, g_j) + V(s_j, g), where s_j is s
+            with its goal entries (``goal_dims``) set to g_j. V(s, g_j) is short-range, so it scores
+            whether g_j is reachable from s (a sample across a wall is far from s by V) even where
+            V(s_j, g) is flat, far from the goal.
+        value_fn: V, a TensorDict (``observation``, ``goal``) -> ``[..., 1]`` on the policy's device
+            (e.g. :meth:`~torchrl_egrpo.objectives.GoalValueLoss.estimate_value`); ``select="path"`` only.
+        goal_dims: the observation entries the achieved goal is (PointMaze: ``(0, 1)``); ``"path"`` only.
         in_keys: (observation, goal[, achieved_goal]) keys; out_keys: (subgoal,).
 
     Example:
@@ -247,6 +255,9 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         generator: torch.Generator | None = None,
         clip_denoised: float | None = 5.0,
         support: tuple[torch.Tensor, torch.Tensor] | None = None,
+        select: str = "mean",
+        value_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
+        goal_dims: Sequence[int] | None = None,
         in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] | None = None,
     ):
@@ -255,6 +266,12 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             raise ValueError(f"subgoal mode must be 'abs' or 'diff', got {mode!r}")
         if num_samples < 1:
             raise ValueError(f"num_samples must be >= 1, got {num_samples}")
+        if select not in ("mean", "path"):
+            raise ValueError(f"subgoal select must be 'mean' or 'path', got {select!r}")
+        if select == "path" and (value_fn is None or goal_dims is None):
+            raise ValueError("select='path' needs value_fn (V) and goal_dims (the observation's goal entries)")
+        self.select, self.goal_dims = select, None if goal_dims is None else list(goal_dims)
+        self.__dict__["value_fn"] = value_fn  # not a submodule: V belongs to its loss (and moves with it)
         self.denoiser, self.schedule, self.target_normalizer = denoiser, schedule, target_normalizer
         self.mode, self.num_samples, self.generator, self.clip_denoised = mode, num_samples, generator, clip_denoised
         default_in = ["observation", "goal"] + (["achieved_goal"] if mode == "diff" else [])
@@ -290,6 +307,9 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             generator=generator,
             clip_denoised=self.clip_denoised,
             support=self.support,
+            select=self.select,
+            value_fn=self.value_fn,
+            goal_dims=self.goal_dims,
             in_keys=self.in_keys,
             out_keys=self.out_keys,
         )
@@ -370,8 +390,38 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         return self.to_goal_space(x0, ag).to(back)
 
     @torch.no_grad()
+    def subgoal(
+        self,
+        observation: torch.Tensor,
+        goal: torch.Tensor,
+        achieved_goal: torch.Tensor | None = None,
+        *,
+        num_samples: int | None = None,
+        generator: torch.Generator | None = None,
+    ) -> torch.Tensor:
+        """One subgoal per input, ``[*batch, goal_dim]``: the M samples' mean or the ``"path"`` pick."""
+        samples = self.sample(observation, goal, achieved_goal, num_samples=num_samples, generator=generator)
+        if self.select == "mean":
+            return samples.mean(-2)
+        return self.shortest_path_sample(observation, goal, samples)
+
+    def shortest_path_sample(self, observation: torch.Tensor, goal: torch.Tensor, samples: torch.Tensor):
+        """The sample of ``samples`` (``[*batch, M, d]``) with the largest V(s, g_j) + V(s_j, g)."""
+        back, device = samples.device, self.target_normalizer.loc.device
+        obs = observation.to(device).unsqueeze(-2).expand(*samples.shape[:-1], observation.shape[-1])
+        g = goal.to(device).unsqueeze(-2).expand_as(samples)
+        cand = samples.to(device)
+        at_cand = obs.clone()
+        at_cand[..., self.goal_dims] = cand
+        batch = cand.shape[:-1]
+        to_cand = self.value_fn(TensorDict({"observation": obs, "goal": cand}, batch)).reshape(batch)
+        from_cand = self.value_fn(TensorDict({"observation": at_cand, "goal": g}, batch)).reshape(batch)
+        best = (to_cand + from_cand).argmax(-1, keepdim=True)  # [*batch, 1]
+        return cand.gather(-2, best.unsqueeze(-1).expand(*best.shape, cand.shape[-1])).squeeze(-2).to(back)
+
+    @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs, goal = tensordict.get(self.in_keys[0]), tensordict.get(self.in_keys[1])
         ag = tensordict.get(self.in_keys[2]) if self.mode == "diff" else None
-        tensordict.set(self.out_keys[0], self.sample(obs, goal, ag).mean(-2))
+        tensordict.set(self.out_keys[0], self.subgoal(obs, goal, ag))
         return tensordict

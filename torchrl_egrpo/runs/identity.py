@@ -114,6 +114,7 @@ def online_run_identity(config: dict) -> dict:
                 "interval": subgoal.get("interval"),
                 "num_samples": subgoal.get("num_samples"),
                 "support": subgoal.get("support"),
+                "select": subgoal.get("select", "mean"),
             }
             if algo.get("goal") == "subgoal"
             else {}
