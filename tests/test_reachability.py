@@ -265,7 +265,7 @@ def test_print_diagnostics_warns_with_the_knob_when_targets_are_missed(tmp_path,
     assert "Subgoals reachable, by maze distance (m): 0-2: 100%, 2+: 40%" in out
 
 
-def test_the_subgoal_support_is_part_of_an_online_runs_identity():
+def test_the_subgoal_support_and_select_are_part_of_an_online_runs_identity():
     from torchrl_egrpo.runs.identity import changed_settings
 
     algo = {"name": "egrpo", "goal": "subgoal", "prior": "observations"}
@@ -274,6 +274,7 @@ def test_the_subgoal_support_is_part_of_an_online_runs_identity():
     assert base["subgoal"]["support"] == "data"
     assert changed_settings(old, base) == ["subgoal"]  # a run from before the clamp does not resume with it
     assert changed_settings(old, {**base, "subgoal": {**base["subgoal"], "support": None}}) == []
+    assert changed_settings(base, {**base, "subgoal": {**base["subgoal"], "select": "path"}}) == ["subgoal"]
 
 
 def _tiny_policy(**kw):
