@@ -7,8 +7,9 @@ Loads each ``egrpo-pretrain`` run directory (its ``config.yaml`` and ``checkpoin
 Minari store, ``MINARI_DATASETS_PATH``) and measures, with the run's own maze and the same pairs for every
 setting: value Spearman against the maze distance, and pi_h's subgoals closer to the goal, in free space
 and reachable (within what the data covers in k steps of s) by the pair's maze distance, for each
-``subgoal.select`` given. Writes ``quality.json`` and ``quality.md`` (one table row per run and setting) to
-``--out`` and prints the table. The runs' own ``diagnostics.json`` are left as they are.
+``subgoal.select`` given. Writes ``quality.json``, ``quality.md`` (one table row per run and setting) and
+``quality.png`` (both shares against the distance) to ``--out`` and prints the table. The runs' own
+``diagnostics.json`` are left as they are.
 """
 
 from __future__ import annotations
@@ -76,6 +77,32 @@ def table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def plot(rows: list[dict], path: Path) -> None:
+    """Closer (solid) and reachable (dashed) against the pair's maze distance, one colour per run and setting."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=110, sharey=True)
+    for i, r in enumerate(rows):
+        bins = r["subgoal_closer_by_distance"]
+        x = [b["from"] if b["to"] is None else (b["from"] + b["to"]) / 2 for b in bins]
+        label = f"{r['run']} ({r['select']})"
+        axes[0].plot(x, [b["closer"] for b in bins], "-o", c=f"C{i}", ms=3, label=label)
+        axes[1].plot(x, [b["reachable"] for b in bins], "--o", c=f"C{i}", ms=3, label=label)
+    for ax, title in zip(axes, ("closer to the goal", "reachable (within the data's k-step reach)")):
+        ax.axhline(0.9, c="k", lw=0.6, ls=":")
+        ax.set_xlabel("maze distance d(s, g) (bin centre; last bin: its start)")
+        ax.set_title(f"subgoals {title}")
+        ax.set_ylim(0, 1.02)
+    axes[0].set_ylabel("share of pairs")
+    axes[1].legend(fontsize=6, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", type=Path, nargs="+")
@@ -90,6 +117,7 @@ def main() -> None:
         args.out.mkdir(parents=True, exist_ok=True)
         (args.out / "quality.json").write_text(json.dumps(rows, indent=2))
         (args.out / "quality.md").write_text(text + "\n")
+        plot(rows, args.out / "quality.png")
 
 
 if __name__ == "__main__":

@@ -26,7 +26,7 @@ value:                        # V(s, g): paper Sec. 4.1, Eq. 3 (goals App. A.2, 
   act: gelu
   goal_rep_dim: null          # e.g. 10: length-normalised goal representation (paper appendix)
   obs_dims: ${benchmark.offline_obs_dims}   # observation entries V sees (null: the whole state)
-  gamma: 0.99
+  gamma: ${preset.pretrain.value_gamma}   # paper 0.99 (the cpu preset: a benchmark may set its own, cpu_value_gamma)
   expectile: 0.7
   polyak: ${preset.pretrain.value_polyak}   # paper 0.005
   lr: ${preset.pretrain.value_lr}           # paper 3e-4

@@ -15,6 +15,7 @@ pretrain:                   # a few minutes on 2 cores
   # and a larger value learning rate; both measured on pointmaze_medium (BENCHMARKS.md).
   value_polyak: 0.05
   value_lr: 1.0e-3
+  value_gamma: ${oc.select:benchmark.cpu_value_gamma,0.99}   # a benchmark may set its own (cpu_value_gamma); paper 0.99
 online:                     # egrpo-train: minutes on 2 cores (a benchmark may set its own env-step budget)
   env_steps: ${oc.select:benchmark.cpu_online_env_steps,200000}
   num_envs: 8

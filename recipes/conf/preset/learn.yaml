@@ -14,6 +14,7 @@ pretrain:
   policy_depth: 2
   value_polyak: 0.05        # the cpu preset's: V must cross the maze within few updates
   value_lr: 1.0e-3
+  value_gamma: 0.99
 online:
   env_steps: 3000
   num_envs: 4

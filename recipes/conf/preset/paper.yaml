@@ -13,6 +13,7 @@ pretrain:                   # paper / official sizes (GPU-scale)
   policy_depth: 3
   value_polyak: 0.005
   value_lr: 3.0e-4
+  value_gamma: 0.99
 online:                     # official code sizes
   env_steps: 1000000
   num_envs: 8

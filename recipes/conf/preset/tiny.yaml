@@ -13,6 +13,7 @@ pretrain:
   policy_depth: 2
   value_polyak: 0.005
   value_lr: 3.0e-4
+  value_gamma: 0.99
 online:                     # egrpo-train (seconds)
   env_steps: 640
   num_envs: 2
