@@ -21,7 +21,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig
 
-from .stages import build_offline_stage, diagnose, load_dataset, train_offline_stage
+from .stages import build_offline_stage, diagnose, load_dataset, print_diagnostics, train_offline_stage
 
 
 def run(cfg: DictConfig) -> dict:
@@ -37,6 +37,8 @@ def run_diagnose(cfg: DictConfig) -> dict:
     stage.load(run_dir)
     result = diagnose(stage, layout, run_dir, int(cfg.pretrain.diag_pairs), cfg.dataset.id)
     print(json.dumps(result, indent=2))
+    if layout is not None:
+        print_diagnostics(result, run_dir)  # the summary lines and a warning for each target missed
     return result
 
 

@@ -321,7 +321,7 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
     result = {"value_spearman": spear["value_spearman"], **quality, "updates": stage.step}
     plot_offline_diagnostics(
         stage.value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,
-        observation_fn=at_rest,
+        observation_fn=at_rest, quality=quality,
     )  # fmt: skip
     (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
     return result

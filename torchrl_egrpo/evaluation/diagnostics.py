@@ -295,8 +295,10 @@ def plot_offline_diagnostics(
     path: str | Path,
     title: str = "",
     observation_fn: Callable[[torch.Tensor], torch.Tensor] = pointmaze_observation,
+    quality: dict | None = None,
 ) -> Path:
-    """Three panels: -V vs geodesic distance, V(., g_eval) heatmap with the subgoal chain, and the maze."""
+    """-V against the geodesic distance, V(., g_eval) as a heatmap with the subgoal chain over the maze and,
+    given :func:`subgoal_quality`'s result, the subgoals' shares (closer, reachable) by distance."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -306,7 +308,8 @@ def plot_offline_diagnostics(
 
     task = layout.eval_tasks[0]
     start, goal = layout.cell_center(task.start), layout.cell_center(task.goal)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), dpi=110)
+    bins = (quality or {}).get("subgoal_closer_by_distance") or []
+    fig, axes = plt.subplots(1, 3 if bins else 2, figsize=(16 if bins else 11, 4.5), dpi=110)
     ax = axes[0]
     ax.scatter(spearman["_dist"], -spearman["_v"], s=2, alpha=0.3)
     ax.set_xlabel("geodesic distance d(s, g)")
@@ -323,12 +326,30 @@ def plot_offline_diagnostics(
     ax.scatter(*goal, marker="*", s=160, c="tab:orange", edgecolors="k", zorder=5, label="eval goal")
     ax.legend(loc="upper right", fontsize=6)
     ax.set_title("V(., g) and pi_h's subgoal chain")
+    if bins:
+        _plot_quality_by_distance(axes[2], bins)
     fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def _plot_quality_by_distance(ax, bins: list[dict]) -> None:
+    """The subgoals' shares per distance bin (closer, and reachable when measured) against the 90% target."""
+    x = np.arange(len(bins))
+    shares = [k for k in ("closer", "reachable", "reachable_closer") if k in bins[0]]
+    width = 0.8 / len(shares)
+    for i, key in enumerate(shares):
+        ax.bar(x + (i - (len(shares) - 1) / 2) * width, [b[key] for b in bins], width, label=key.replace("_", " and "))
+    ax.axhline(0.9, c="k", lw=0.7, ls=":")
+    ax.set_xticks(x, [f"{b['from']:g}+" if b["to"] is None else f"{b['from']:g}-{b['to']:g}" for b in bins])
+    ax.set_xlabel("maze distance d(s, g)")
+    ax.set_ylim(0, 1.2)
+    ax.set_yticks(np.linspace(0, 1, 6))
+    ax.set_title("pi_h's subgoals by distance (target 90%)")
+    ax.legend(loc="upper center", ncol=len(shares), fontsize=7)
 
 
 @torch.no_grad()
