@@ -51,6 +51,7 @@ def measure(run_dir: Path, selects: list[str], n_pairs: int) -> list[dict]:
                 "gamma": float(cfg.value.gamma),
                 "mode": str(cfg.policy.mode),
                 "select": select,
+                "support": cfg.subgoal.support,
                 "value_spearman": spear["value_spearman"],
                 **quality,
             }

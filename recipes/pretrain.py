@@ -19,7 +19,9 @@ import json
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
+
+from torchrl_egrpo.runs.identity import check_same_offline_run
 
 from .stages import build_offline_stage, diagnose, load_dataset, print_diagnostics, train_offline_stage
 
@@ -34,7 +36,10 @@ def run_diagnose(cfg: DictConfig) -> dict:
     run_dir = Path(cfg.run_dir)
     td, layout = load_dataset(cfg)
     stage = build_offline_stage(cfg, td)
-    stage.load(run_dir)
+    state = stage.load(run_dir)
+    # the same settings as the run's (a default that changed since, e.g. a custom map's subgoal mode, would
+    # load the same weights into another pi_h and diagnose that)
+    check_same_offline_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
     result = diagnose(stage, layout, run_dir, int(cfg.pretrain.diag_pairs), cfg.dataset.id)
     print(json.dumps(result, indent=2))
     if layout is not None:

@@ -220,7 +220,7 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
         num_samples=int(cfg.subgoal.num_samples),
         support=cfg.subgoal.get("support"),  # absent in runs written before it: no clamp, as they ran
         select=cfg.subgoal.get("select", "mean"),
-        goal_dims=achieved_goal_dims(cfg.benchmark.name),
+        goal_dims=achieved_goal_dims(cfg.benchmark.name) if cfg.subgoal.get("select") == "path" else None,
         device=resolve_device(cfg.get("device", "cpu")),
     )
 
@@ -298,7 +298,7 @@ def print_diagnostics(result: dict, run_dir: Path) -> None:
         print(f"Subgoals closer, by maze distance (m): {format_by_distance(bins)}")
         if "reachable" in bins[0]:
             print(f"Subgoals reachable, by maze distance (m): {format_by_distance(bins, 'reachable')}")
-    for line in quality_shortfalls(result):
+    for line in quality_shortfalls(result) if "subgoal_closer_by_distance" in result else []:  # maze targets
         warnings.warn(f"offline stage in {run_dir}: {line}", OfflineQualityWarning, stacklevel=2)
 
 

@@ -160,16 +160,18 @@ def test_no_subgoal_lies_outside_the_map_on_any_built_in_maze(maze, family):
     g[:50] = 1e3  # goals far off the map too
     for mode in ("abs", "diff"):
         stage = _stage_on(layout, observation_fn)
-        stage.policy.mode = mode  # the same networks read either way; the clamp is after the offset
         unclamped = _stage_on(layout, observation_fn, support=None)
         for st in (stage, unclamped):
+            st.policy.mode = mode  # the same networks read either way; the clamp is after the offset
             _wild(st)
         sub = stage.policy.sample(observation_fn(s), g, s).numpy()
-        assert not _off_map(layout, sub).any()
+        assert not _off_map(layout, sub[50:]).any()
         low, high = stage.policy.support
         ag = stage.data.achieved_goals
         assert torch.equal(low, ag.amin(0)) and torch.equal(high, ag.amax(0))
-        assert (sub >= low.numpy()).all() and (sub <= high.numpy()).all()
+        # inside the data's box, widened to hold each query's goal (the 50 goals off the map may be proposed)
+        query = g.numpy()[:, None]
+        assert (sub >= np.minimum(low.numpy(), query)).all() and (sub <= np.maximum(high.numpy(), query)).all()
         assert _off_map(layout, unclamped.policy.sample(observation_fn(s), g, s).numpy()).any()  # the test can fail
 
 
@@ -286,19 +288,31 @@ def _tiny_policy(**kw):
 def test_the_path_pick_takes_the_reachable_sample_on_the_shortest_path_not_a_detour_or_a_jump():
     layout = MazeLayout(CORRIDOR)
 
-    def oracle_value(td):  # -maze distance: what a perfect V ranks by (-1000 in walls)
+    gamma, steps_per_cell = 0.99, 10  # V as a discounted -1 per step, 10 steps per cell (far past the horizon)
+
+    def oracle_value(td):  # what a perfect V would be: -(1 - gamma^d) / (1 - gamma), d steps by the maze
         a, b = np.broadcast_arrays(td["observation"][..., :2].numpy(), td["goal"].numpy())
         free = layout.is_free(a) & layout.is_free(b)
         d = np.full(free.shape, 1e3)
         d[free] = layout.geodesic_distance(a[free], b[free])
-        return -torch.as_tensor(d, dtype=torch.float32).unsqueeze(-1)
+        v = -(1 - gamma ** (steps_per_cell * d)) / (1 - gamma)
+        return torch.as_tensor(v, dtype=torch.float32).unsqueeze(-1)
 
     cell = lambda rc: torch.as_tensor(layout.cell_center(rc), dtype=torch.float32)  # noqa: E731
     s, g = cell((1, 1)), cell((1, 9))
-    candidates = torch.stack([cell((2, 5)), cell((1, 20)), cell((1, 5)), cell((1, 2))])  # stub, far, on the way, near
-    policy = _tiny_policy(num_samples=4, select="path", value_fn=oracle_value, goal_dims=(0, 1))
+    # a stub, a far jump, a step back (off the map's end: the start itself), on the way, a little on the way
+    candidates = torch.stack([cell((2, 5)), cell((1, 20)), cell((1, 1)), cell((1, 5)), cell((1, 2))])
+    policy = _tiny_policy(num_samples=5, select="path", value_fn=oracle_value, goal_dims=(0, 1), gamma=gamma)
+    v_start = oracle_value(TensorDict({"observation": pointmaze_observation(s[None]), "goal": g[None]}, [1]))
+    assert policy.steps(v_start).item() == pytest.approx(80, rel=1e-3)  # V back to steps: 8 cells of 10
     pick = policy.shortest_path_sample(pointmaze_observation(s[None]), g[None], candidates[None])
-    assert torch.equal(pick[0], cell((1, 5))) or torch.equal(pick[0], cell((1, 2)))  # both on a shortest path
+    # (1, 5), (1, 2) and the start are all on a shortest way: the tie goes to the one nearest the goal. A sum
+    # of the V themselves would pick the start (for a fixed total, it is largest at the ends)
+    assert torch.equal(pick[0], cell((1, 5)))
+    v_sum = oracle_value(TensorDict({"observation": pointmaze_observation(s).expand(5, 4), "goal": candidates}, [5]))
+    at = pointmaze_observation(candidates)
+    v_sum = v_sum + oracle_value(TensorDict({"observation": at, "goal": g.expand(5, 2)}, [5]))
+    assert v_sum.argmax() == 2  # the start: why the pick adds steps, not values
     # a stub and a far jump only: the stub's detour (10 cells) beats the jump's (30)
     pick = policy.shortest_path_sample(pointmaze_observation(s[None]), g[None], candidates[None, :2])
     assert torch.equal(pick[0], cell((2, 5)))
@@ -309,11 +323,13 @@ def test_the_path_pick_takes_the_reachable_sample_on_the_shortest_path_not_a_det
     with torch.no_grad():
         sub = policy.subgoal(obs, g.expand(3, 2), generator=torch.Generator().manual_seed(5))
         samples = policy.sample(obs, g.expand(3, 2), generator=torch.Generator().manual_seed(5))
-    assert samples.shape == (3, 4, 2) and all((samples[i] == sub[i]).all(-1).any() for i in range(3))
+    assert samples.shape == (3, 5, 2) and all((samples[i] == sub[i]).all(-1).any() for i in range(3))
     with pytest.raises(ValueError, match="value_fn"):
         _tiny_policy(select="path")
     with pytest.raises(ValueError, match="'mean' or 'path'"):
         _tiny_policy(select="best")
+    with pytest.raises(ValueError, match="gamma"):
+        _tiny_policy(select="path", value_fn=oracle_value, goal_dims=(0, 1), gamma=1.0)
 
 
 def test_the_mean_pick_is_the_samples_mean_as_before():

@@ -132,6 +132,8 @@ def data_reach(
     t = t[torch.randint(t.numel(), (n,), generator=torch.Generator().manual_seed(seed))]
     a, b = achieved_goals[t].numpy(), achieved_goals[t + subgoal_steps].numpy()
     free = layout.is_free(a) & layout.is_free(b)
+    if not free.any():
+        raise ValueError(f"no dataset state of maze {layout.name!r} lies in free space: is it this maze's data?")
     return float(np.quantile(layout.geodesic_distance(a[free], b[free]), quantile))
 
 
@@ -368,8 +370,8 @@ def goal_space_diagnostics(
     achieved. ``value_spearman``: Spearman rho between -V(s, g) and
     ``||achieved_goal(s) - g||``, the distance the task's success is measured
     in (exact for a free gripper, FetchReach; a lower bound of the effort for
-    moving an object). ``subgoal_closer``: the share of pi_h's subgoals (mean
-    of its samples) closer to g than ``achieved_goal(s)`` is.
+    moving an object). ``subgoal_closer``: the share of pi_h's subgoals (as the
+    online stage gets them, :func:`one_subgoal`) closer to g than ``achieved_goal(s)`` is.
     """
     from scipy.stats import spearmanr
 

@@ -250,7 +250,8 @@ class OfflineStage:
         query = {
             "select": select,
             "goal_dims": goal_dims,
-            "value_fn": value_loss.estimate_value if select == "path" else None,
+            "gamma": value_cfg.gamma,
+            "value_fn": value_loss.estimate_value if select == "path" else None,  # the live V, trained with pi_h
         }
         policy = _subgoal_policy(data, policy_cfg, copy.deepcopy(goal_norm), num_samples, seed + 2, support, **query)
         policy = policy.to(device)

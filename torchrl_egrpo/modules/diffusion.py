@@ -208,7 +208,8 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
     the absolute subgoal (``mode="abs"``) or its offset from the achieved goal
     of ``s`` (``mode="diff"``, official maze2d ``pred_goal=diff``; reads
     ``achieved_goal``). Online, the subgoal is the mean of ``num_samples``
-    samples (official: 32) or one sample (``num_samples=1``).
+    samples (official: 32), one sample (``num_samples=1``) or, with
+    ``select="path"``, the sample V puts on the shortest way (:meth:`subgoal`).
 
     Args:
         denoiser: a :class:`SubgoalDenoiser`.
@@ -223,16 +224,22 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         support: ``(low, high)`` goal-space bounds every returned subgoal is clamped to, e.g. the
             box of the dataset's achieved goals (so no subgoal leaves the region the data covers:
             off the map, or far outside the normaliser's range, which ``clip_denoised`` alone
-            allows: 5 normalised units is several maze cells); ``None`` disables. Each sample is
-            clamped, so their mean lies in the box too.
+            allows: 5 normalised units is several maze cells); ``None`` disables. The box is
+            widened to hold the query's goal (a task goal the data never reached stays
+            proposable). Each sample is clamped, so their mean lies in the box too.
         select: how the M samples of a query become one subgoal: ``"mean"`` (official) or ``"path"``,
-            the sample on the shortest estimated path, argmax_j V(s, g_j) + V(s_j, g), where s_j is s
-            with its goal entries (``goal_dims``) set to g_j. V(s, g_j) is short-range, so it scores
-            whether g_j is reachable from s (a sample across a wall is far from s by V) even where
-            V(s_j, g) is flat, far from the goal.
+            the sample on the shortest estimated way, argmin_j d(s, g_j) + d(s_j, g), where s_j is s
+            with its goal entries (``goal_dims``) set to g_j and d the steps V implies: V is the
+            discounted return of -1 per step, V = -(1 - gamma^d) / (1 - gamma), so
+            d = log(1 + (1 - gamma) V) / log(gamma). (Summing the V themselves would not add the
+            path lengths: for a fixed total it is largest at the ends, and favours samples that
+            do not move.) d(s, g_j) is short-range, so it scores whether g_j is reachable from s
+            (a sample across a wall is far from s by V) even where V(s_j, g) is flat.
         value_fn: V, a TensorDict (``observation``, ``goal``) -> ``[..., 1]`` on the policy's device
-            (e.g. :meth:`~torchrl_egrpo.objectives.GoalValueLoss.estimate_value`); ``select="path"`` only.
+            (e.g. :meth:`~torchrl_egrpo.objectives.GoalValueLoss.estimate_value`, live weights: a
+            pickled policy carries its loss along); ``select="path"`` only.
         goal_dims: the observation entries the achieved goal is (PointMaze: ``(0, 1)``); ``"path"`` only.
+        gamma: V's discount (``"path"`` only; default 0.99).
         in_keys: (observation, goal[, achieved_goal]) keys; out_keys: (subgoal,).
 
     Example:
@@ -258,6 +265,7 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         select: str = "mean",
         value_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
         goal_dims: Sequence[int] | None = None,
+        gamma: float = 0.99,
         in_keys: Sequence[NestedKey] | None = None,
         out_keys: Sequence[NestedKey] | None = None,
     ):
@@ -270,7 +278,9 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             raise ValueError(f"subgoal select must be 'mean' or 'path', got {select!r}")
         if select == "path" and (value_fn is None or goal_dims is None):
             raise ValueError("select='path' needs value_fn (V) and goal_dims (the observation's goal entries)")
-        self.select, self.goal_dims = select, None if goal_dims is None else list(goal_dims)
+        if not 0.0 < gamma < 1.0:
+            raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+        self.select, self.goal_dims, self.gamma = select, None if goal_dims is None else list(goal_dims), float(gamma)
         self.__dict__["value_fn"] = value_fn  # not a submodule: V belongs to its loss (and moves with it)
         self.denoiser, self.schedule, self.target_normalizer = denoiser, schedule, target_normalizer
         self.mode, self.num_samples, self.generator, self.clip_denoised = mode, num_samples, generator, clip_denoised
@@ -310,19 +320,18 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             select=self.select,
             value_fn=self.value_fn,
             goal_dims=self.goal_dims,
+            gamma=self.gamma,
             in_keys=self.in_keys,
             out_keys=self.out_keys,
         )
 
     def to_goal_space(self, x0: torch.Tensor, achieved_goal: torch.Tensor | None) -> torch.Tensor:
-        """The goal-space subgoal of a normalised chain output, inside :attr:`support` when it is set."""
+        """The goal-space subgoal of a normalised chain output (before the :attr:`support` clamp)."""
         g = self.target_normalizer.inverse(x0)
         if self.mode == "diff":
             if achieved_goal is None:
                 raise ValueError("mode='diff' needs the achieved goal of the current state")
             g = g + achieved_goal
-        if self.support_low is not None:
-            g = torch.clamp(g, self.support_low, self.support_high)
         return g
 
     def target(self, subgoal: torch.Tensor, achieved_goal: torch.Tensor | None) -> torch.Tensor:
@@ -387,7 +396,11 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         g = goal.unsqueeze(-2).expand(*goal.shape[:-1], m, goal.shape[-1])
         x0 = self.sample_chain(obs, g, generator=generator)
         ag = achieved_goal.unsqueeze(-2) if achieved_goal is not None else None
-        return self.to_goal_space(x0, ag).to(back)
+        sub = self.to_goal_space(x0, ag)
+        if self.support_low is not None:  # the data's box, widened to hold the query's goal
+            query = goal.unsqueeze(-2)
+            sub = torch.clamp(sub, torch.minimum(self.support_low, query), torch.maximum(self.support_high, query))
+        return sub.to(back)
 
     @torch.no_grad()
     def subgoal(
@@ -405,8 +418,15 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             return samples.mean(-2)
         return self.shortest_path_sample(observation, goal, samples)
 
+    def steps(self, value: torch.Tensor) -> torch.Tensor:
+        """The steps to the goal a discounted V implies, d = log(1 + (1 - gamma) V) / log(gamma); a V past
+        the horizon's bound -1 / (1 - gamma) counts as 1e4 steps."""
+        inside = (1.0 + (1.0 - self.gamma) * value).clamp_min(self.gamma**1e4)
+        return torch.log(inside) / math.log(self.gamma)
+
     def shortest_path_sample(self, observation: torch.Tensor, goal: torch.Tensor, samples: torch.Tensor):
-        """The sample of ``samples`` (``[*batch, M, d]``) with the largest V(s, g_j) + V(s_j, g)."""
+        """The sample of ``samples`` (``[*batch, M, d]``) with the fewest steps d(s, g_j) + d(s_j, g) by V;
+        ties (e.g. several samples on a shortest way) go to the one nearer the goal."""
         back, device = samples.device, self.target_normalizer.loc.device
         obs = observation.to(device).unsqueeze(-2).expand(*samples.shape[:-1], observation.shape[-1])
         g = goal.to(device).unsqueeze(-2).expand_as(samples)
@@ -416,7 +436,10 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         batch = cand.shape[:-1]
         to_cand = self.value_fn(TensorDict({"observation": obs, "goal": cand}, batch)).reshape(batch)
         from_cand = self.value_fn(TensorDict({"observation": at_cand, "goal": g}, batch)).reshape(batch)
-        best = (to_cand + from_cand).argmax(-1, keepdim=True)  # [*batch, 1]
+        from_steps = self.steps(from_cand)
+        total = self.steps(to_cand) + from_steps
+        # the shortest way, then the one nearest the goal: a tie-break of 1e-3 steps per step left
+        best = (total + 1e-3 * from_steps).argmin(-1, keepdim=True)  # [*batch, 1]
         return cand.gather(-2, best.unsqueeze(-1).expand(*best.shape, cand.shape[-1])).squeeze(-2).to(back)
 
     @torch.no_grad()
