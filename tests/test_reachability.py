@@ -190,9 +190,9 @@ def test_the_support_is_rebuilt_with_the_policy_not_saved(tmp_path):
 
 def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     bins = [
-        {"from": 0.0, "to": 2.0, "n": 10, "closer": 0.99, "reachable": 0.98},
-        {"from": 2.0, "to": 4.0, "n": 10, "closer": 0.95, "reachable": 0.93},
-        {"from": 4.0, "to": None, "n": 10, "closer": 0.70, "reachable": 0.50},
+        {"from": 0.0, "to": 2.0, "n": 100, "closer": 0.99, "reachable": 0.98},
+        {"from": 2.0, "to": 4.0, "n": 100, "closer": 0.95, "reachable": 0.93},
+        {"from": 4.0, "to": None, "n": 100, "closer": 0.70, "reachable": 0.50},
     ]
     good = {"value_spearman": 0.95, "subgoal_closer": 0.95, "subgoal_free": 0.99, "subgoal_reachable": 0.95}
     met = [dict(b, closer=0.95, reachable=0.95) for b in bins]
@@ -209,6 +209,8 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     line = quality_shortfalls({**good, "subgoal_closer_by_distance": near_too})[0]
     assert "value.gamma" not in line and "pretrain.updates" in line
     assert quality_shortfalls({"value_spearman": 0.85}, targets={"value_spearman": 0.8}) == []
+    few = [dict(b, n=10) for b in bins]  # too few pairs in every bin to judge one: the overall shares only
+    assert quality_shortfalls({**good, "subgoal_closer_by_distance": few}) == []
 
 
 CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs
@@ -254,8 +256,8 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
 def test_print_diagnostics_warns_with_the_knob_when_targets_are_missed(tmp_path, capsys):
     from egrpo_recipes.stages import OfflineQualityWarning, print_diagnostics
 
-    bins = [{"from": 0.0, "to": 2.0, "n": 5, "closer": 1.0, "reachable": 1.0},
-            {"from": 2.0, "to": None, "n": 5, "closer": 0.6, "reachable": 0.4}]  # fmt: skip
+    bins = [{"from": 0.0, "to": 2.0, "n": 100, "closer": 1.0, "reachable": 1.0},
+            {"from": 2.0, "to": None, "n": 100, "closer": 0.6, "reachable": 0.4}]  # fmt: skip
     result = {"value_spearman": 0.95, "subgoal_closer": 0.8, "subgoal_free": 0.99, "subgoal_reach": 1.5,
               "subgoal_reachable": 0.7, "subgoal_reachable_closer": 0.6, "subgoal_closer_by_distance": bins}  # fmt: skip
     with pytest.warns(OfflineQualityWarning) as record:

@@ -357,7 +357,9 @@ def scaled_offline_defaults(layout: MazeLayout) -> dict:
     budget that met the quality targets grows as D^2 (umaze, D = 6: 5,000 updates; medium, D = 11:
     20,000; large, D = 19: 60,000; about 165 D^2), and subgoals as offsets from the achieved goal
     (``diff``) beat absolute ones from large's size on. So: ``165 D^2`` updates rounded up to
-    thousands (at least 5,000), and ``diff`` from D = 15.
+    thousands (at least 5,000; umaze's rule value is 6,000), and ``diff`` from D = 15. Fitted on
+    PointMaze; a custom AntMaze map gets the same (its built-in maps took fewer updates, large 40k
+    in ``abs``, and ``diff`` is not measured there).
     """
     d = layout.diameter
     return {

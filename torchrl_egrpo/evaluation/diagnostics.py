@@ -205,13 +205,14 @@ QUALITY_TARGETS = {"value_spearman": 0.9, "subgoal_closer": 0.9, "subgoal_free":
 closer and reachable in every distance bin too)."""
 
 
-def quality_shortfalls(result: dict, targets: dict | None = None) -> list[str]:
+def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int = 30) -> list[str]:
     """One line per quality target ``result`` (:func:`value_spearman` and :func:`subgoal_quality`'s numbers)
     misses, each naming the setting to turn first; empty when all are met.
 
     The knobs are the ones measured to move each number: the update budget and the value's learning
     rate and target speed for its ranking, ``value.gamma`` for the far bins (V's horizon is about
     1 / (1 - gamma) steps), and ``policy.mode=diff`` with more updates for subgoals outside free space.
+    Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise).
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
     out = []
@@ -223,7 +224,7 @@ def quality_shortfalls(result: dict, targets: dict | None = None) -> list[str]:
     for share, key in (("closer", "subgoal_closer"), ("reachable", "subgoal_reachable")):
         if key not in result:
             continue
-        low = [b for b in bins if b.get(share, 1.0) < targets[key]]
+        low = [b for b in bins if b.get(share, 1.0) < targets[key] and b["n"] >= min_pairs]
         if result[key] < targets[key] or low:
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
