@@ -164,15 +164,15 @@ def test_no_subgoal_lies_outside_the_map_on_any_built_in_maze(maze, family):
         for st in (stage, unclamped):
             st.policy.mode = mode  # the same networks read either way; the clamp is after the offset
             _wild(st)
-        sub = stage.policy.sample(observation_fn(s), g, s).numpy()
+        sub = stage.policy.subgoal(observation_fn(s), g, s).numpy()
         assert not _off_map(layout, sub[50:]).any()
         low, high = stage.policy.support
         ag = stage.data.achieved_goals
         assert torch.equal(low, ag.amin(0)) and torch.equal(high, ag.amax(0))
         # inside the data's box, widened to hold each query's goal (the 50 goals off the map may be proposed)
-        query = g.numpy()[:, None]
+        query = g.numpy()
         assert (sub >= np.minimum(low.numpy(), query)).all() and (sub <= np.maximum(high.numpy(), query)).all()
-        assert _off_map(layout, unclamped.policy.sample(observation_fn(s), g, s).numpy()).any()  # the test can fail
+        assert _off_map(layout, unclamped.policy.subgoal(observation_fn(s), g, s).numpy()).any()  # the test can fail
 
 
 def test_the_support_is_rebuilt_with_the_policy_not_saved(tmp_path):

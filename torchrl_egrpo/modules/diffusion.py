@@ -221,12 +221,16 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         num_samples: M, samples averaged per query.
         generator: the ``torch.Generator`` used when ``sample`` gets none.
         clip_denoised: clamp each predicted x0 to +-clip (normalised units); ``None`` disables.
-        support: ``(low, high)`` goal-space bounds every returned subgoal is clamped to, e.g. the
-            box of the dataset's achieved goals (so no subgoal leaves the region the data covers:
-            off the map, or far outside the normaliser's range, which ``clip_denoised`` alone
-            allows: 5 normalised units is several maze cells); ``None`` disables. The box is
-            widened to hold the query's goal (a task goal the data never reached stays
-            proposable). Each sample is clamped, so their mean lies in the box too.
+        support: ``(low, high)`` goal-space bounds the subgoal (:meth:`subgoal`, what ``forward``
+            writes) is clamped to, e.g. the box of the dataset's achieved goals (so no subgoal
+            leaves the region the data covers: off the map, or far outside the normaliser's range,
+            which ``clip_denoised`` alone allows: 5 normalised units is several maze cells);
+            ``None`` disables. The box is widened to hold the query's goal (a task goal the data
+            never reached stays proposable). The subgoal is clamped, not each sample: a sample
+            outside moves the mean as it did, and the clamp acts only when the mean (or the pick)
+            itself lies outside. (Clamping each sample first would pull the samples of a barely
+            trained pi_h to the box's corners, and their mean to its centre.) :meth:`sample`
+            returns the chain's samples as they are.
         select: how the M samples of a query become one subgoal: ``"mean"`` (official) or ``"path"``,
             the sample on the shortest estimated way, argmin_j d(s, g_j) + d(s_j, g), where s_j is s
             with its goal entries (``goal_dims``) set to g_j and d the steps V implies: V is the
@@ -396,11 +400,7 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         g = goal.unsqueeze(-2).expand(*goal.shape[:-1], m, goal.shape[-1])
         x0 = self.sample_chain(obs, g, generator=generator)
         ag = achieved_goal.unsqueeze(-2) if achieved_goal is not None else None
-        sub = self.to_goal_space(x0, ag)
-        if self.support_low is not None:  # the data's box, widened to hold the query's goal
-            query = goal.unsqueeze(-2)
-            sub = torch.clamp(sub, torch.minimum(self.support_low, query), torch.maximum(self.support_high, query))
-        return sub.to(back)
+        return self.to_goal_space(x0, ag).to(back)
 
     @torch.no_grad()
     def subgoal(
@@ -414,9 +414,17 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
     ) -> torch.Tensor:
         """One subgoal per input, ``[*batch, goal_dim]``: the M samples' mean or the ``"path"`` pick."""
         samples = self.sample(observation, goal, achieved_goal, num_samples=num_samples, generator=generator)
-        if self.select == "mean":
-            return samples.mean(-2)
-        return self.shortest_path_sample(observation, goal, samples)
+        sub = samples.mean(-2) if self.select == "mean" else self.shortest_path_sample(observation, goal, samples)
+        return self.clamp_to_support(sub, goal)
+
+    def clamp_to_support(self, subgoal: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        """``subgoal`` inside :attr:`support`, widened to hold ``goal`` (a task goal the data never reached
+        stays proposable); as it is without a support."""
+        if self.support_low is None:
+            return subgoal
+        low, high = self.support_low.to(subgoal.device), self.support_high.to(subgoal.device)
+        goal = goal.to(subgoal.device)
+        return torch.clamp(subgoal, torch.minimum(low, goal), torch.maximum(high, goal))
 
     def steps(self, value: torch.Tensor) -> torch.Tensor:
         """The steps to the goal a discounted V implies, d = log(1 + (1 - gamma) V) / log(gamma); a V past
