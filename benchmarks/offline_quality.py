@@ -29,8 +29,8 @@ def measure(run_dir: Path, selects: list[str], n_pairs: int) -> list[dict]:
     td, layout = load_dataset(cfg)
     if layout is None:
         raise ValueError(f"{run_dir}: not a maze benchmark")
-    rows = []
-    for select in selects:
+    rows, spear, reach = [], None, None
+    for select in selects:  # select is a construction setting of pi_h: a stage per setting, the same weights
         with open_dict(cfg):
             cfg.subgoal.select = select
             cfg.subgoal.support = cfg.subgoal.get("support", "data")
@@ -38,9 +38,10 @@ def measure(run_dir: Path, selects: list[str], n_pairs: int) -> list[dict]:
         stage = build_offline_stage(cfg, td)
         stage.load(run_dir)
         at_rest = maze_observation_fn(stage.data.observations.shape[-1])
-        data = stage.data
-        reach = data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, data.subgoal_steps)
-        spear = value_spearman(stage.value, layout, n_pairs=n_pairs, observation_fn=at_rest)
+        if spear is None:  # V and the data's reach do not depend on the query setting
+            data = stage.data
+            reach = data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, data.subgoal_steps)
+            spear = value_spearman(stage.value, layout, n_pairs=n_pairs, observation_fn=at_rest)
         quality = subgoal_quality(stage.policy, layout, n_pairs=n_pairs // 2, observation_fn=at_rest, reach=reach)
         rows.append(
             {

@@ -55,8 +55,8 @@ subgoal:
   support: data               # data: every subgoal clamped to the box of the dataset's achieved goals (never off the map
                               # or far outside the data); null: as the chain gives it (runs before 2026-12-19). A query
                               # setting like M: not part of the offline stage's identity, part of an online run's
-  select: mean                # how M samples become one subgoal: mean (official) | path (the sample with the largest
-                              # V(s, g_j) + V(g_j, g): reachable by V from s, and on the way); a query setting too
+  select: mean                # how M samples become one subgoal: mean (official) | path (the sample with the fewest
+                              # steps d(s, g_j) + d(g_j, g) that V implies: reachable from s, and on the way); a query setting too
 
 hydra:
   run:
