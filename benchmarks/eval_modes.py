@@ -10,6 +10,11 @@ training) twice: with deterministic actions and with the stochastic policy that
 collected the training episodes. A gap between the two says whether a low
 evaluation is the mean action's fault or the policy's. Writes a CSV (one row per
 run and mode) and prints a table with 95% bootstrap CIs over episodes.
+
+On a maze it also says which tasks fail: episode ``i`` runs task ``i mod n`` (each batched
+copy starts its own cycle of the benchmark's ``n`` evaluation tasks), so the CSV has
+``task<j>`` columns (success on task ``j``) and a second table gives each task's start and
+goal cells, its maze distance, and its success over the runs.
 """
 
 from __future__ import annotations
@@ -30,8 +35,17 @@ from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci
 MODES = {"deterministic": ExplorationType.DETERMINISTIC, "stochastic": ExplorationType.RANDOM}
 
 
+def by_task(successes: np.ndarray, n_tasks: int) -> dict[str, float]:
+    """Success per evaluation task: episode ``i`` ran task ``i mod n_tasks`` (nan: no episode of it)."""
+    return {
+        f"task{j}": float(successes[j::n_tasks].mean()) if len(successes[j::n_tasks]) else float("nan")
+        for j in range(n_tasks)
+    }
+
+
 def evaluate_run(path: Path, episodes: int, seed: int) -> list[dict]:
     run = load_run(path)
+    tasks = list(run.layout.eval_tasks) if run.layout is not None else []
     rows = []
     for name, mode in MODES.items():
         torch.manual_seed(seed)
@@ -51,9 +65,21 @@ def evaluate_run(path: Path, episodes: int, seed: int) -> list[dict]:
                 "success_rate": float(ok.mean()),
                 "ci_low": low,
                 "ci_high": high,
+                **(by_task(ok, len(tasks)) if tasks else {}),
             }
         )
     return rows
+
+
+def print_tasks(rows: list[dict], layout) -> None:
+    """Markdown: each evaluation task's cells, maze distance and success (deterministic, mean over runs)."""
+    det = [r for r in rows if r["mode"] == "deterministic"]
+    print("\n| task | start -> goal (row, col) | maze distance (cells) | success, deterministic (mean over runs) |")
+    print("| --- | --- | --- | --- |")
+    for j, task in enumerate(layout.eval_tasks):
+        cells = len(layout.shortest_path(task.start, task.goal)) - 1
+        share = np.nanmean([r[f"task{j}"] for r in det])
+        print(f"| {j} | {task.start} -> {task.goal} | {cells} | {share:.2f} |")
 
 
 def main(argv=None) -> list[dict]:
@@ -70,9 +96,10 @@ def main(argv=None) -> list[dict]:
     rows = []
     for path in tqdm(args.runs, desc="runs"):
         rows += evaluate_run(path, args.episodes, args.seed)
+    fields = list(dict.fromkeys(k for r in rows for k in r))  # runs of several mazes: the union of task columns
     args.out.parent.mkdir(parents=True, exist_ok=True)
     with open(args.out, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(f, fieldnames=fields)
         writer.writeheader()
         writer.writerows(rows)
     print("| run | env steps | deterministic [95% CI] | stochastic [95% CI] |")
@@ -80,6 +107,9 @@ def main(argv=None) -> list[dict]:
     for det, sto in zip(rows[::2], rows[1::2], strict=True):
         cell = lambda r: f"{r['success_rate']:.2f} [{r['ci_low']:.2f}, {r['ci_high']:.2f}]"  # noqa: E731
         print(f"| {det['run']} | {det['env_steps']:,} | {cell(det)} | {cell(sto)} |")
+    layout = load_run(args.runs[0]).layout
+    if layout is not None and len({r["run"].split("__")[0] for r in rows}) == 1:  # one maze: its tasks
+        print_tasks(rows, layout)
     print(f"wrote {args.out}")
     return rows
 

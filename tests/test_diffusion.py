@@ -6,7 +6,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 
 from torchrl_egrpo.modules import DiffusionSubgoalPolicy, GoalValueNetwork, Normalizer, SubgoalDenoiser, VPSchedule
-from torchrl_egrpo.modules.diffusion import sinusoidal_embedding
+from torchrl_egrpo.modules.diffusion import sinusoidal_embedding, value_to_steps
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
 
 
@@ -163,6 +163,42 @@ def test_awr_weights_and_eps_variant():
     assert out["adv_mean"].item() == pytest.approx(10.0)
     with pytest.raises(ValueError, match="awr"):
         SubgoalDiffusionLoss(policy, None, alpha=0.0, awr="log")
+
+
+def test_value_to_steps_inverts_the_discounted_return():
+    for gamma in (0.99, 0.999):
+        d = torch.tensor([0.0, 1.0, 25.0, 400.0])
+        v = -(1 - gamma**d) / (1 - gamma)
+        assert torch.allclose(value_to_steps(v, gamma), d, rtol=1e-3, atol=1e-3)
+    # at or past the horizon's bound -1 / (1 - gamma): max_steps; a positive V: 0 steps
+    capped = value_to_steps(torch.tensor([-100.0, -150.0, 0.5]), 0.99, max_steps=500)
+    assert capped[:2].tolist() == pytest.approx([500.0, 500.0], rel=1e-4) and capped[2].item() == 0.0
+    with pytest.raises(ValueError, match="gamma"):
+        value_to_steps(torch.zeros(1), 1.0)
+
+
+def test_advantage_in_steps_does_not_flatten_far_from_the_goal():
+    """The same 25 steps gained, near the goal (40 -> 15 steps) and far from it (400 -> 375): in V's units
+    the far gain is gamma^375 as large; in steps it is 25 both times."""
+    gamma = 0.99
+    policy = _policy()
+    steps_now = torch.tensor([40.0, 400.0])
+    value_of = lambda d: -(1 - gamma**d) / (1 - gamma)  # noqa: E731
+    # V reads the steps to the goal from the observation's first entry
+    value_fn = lambda td: value_of(td["observation"][:, :1])  # noqa: E731
+    batch = _hl_batch(2)
+    batch["observation"] = torch.stack([steps_now, torch.zeros(2), torch.zeros(2), torch.zeros(2)], -1)
+    batch["subgoal_observation"] = batch["observation"].clone()
+    batch["subgoal_observation"][:, 0] -= 25.0
+    in_value = SubgoalDiffusionLoss(policy, value_fn, gamma=gamma).advantage(batch)
+    in_steps = SubgoalDiffusionLoss(policy, value_fn, advantage="steps", gamma=gamma).advantage(batch)
+    assert in_value.tolist() == pytest.approx(
+        [value_of(15.0) - value_of(40.0), value_of(375.0) - value_of(400.0)], rel=1e-4
+    )
+    assert in_value[1] < 0.05 * in_value[0]  # flattened far away
+    assert in_steps.tolist() == pytest.approx([25.0, 25.0], rel=1e-3)
+    with pytest.raises(ValueError, match="advantage"):
+        SubgoalDiffusionLoss(policy, value_fn, advantage="rank")
 
 
 def test_step_coefficients_are_kept_and_recomputed_after_a_load():

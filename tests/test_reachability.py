@@ -1,5 +1,7 @@
 """Subgoals that are reachable, not only closer; subgoals inside the data's support; the quality warnings."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import torch
@@ -279,6 +281,21 @@ def test_the_subgoal_support_and_select_are_part_of_an_online_runs_identity():
     assert changed_settings(old, base) == ["subgoal"]  # a run from before the clamp does not resume with it
     assert changed_settings(old, {**base, "subgoal": {**base["subgoal"], "support": None}}) == []
     assert changed_settings(base, {**base, "subgoal": {**base["subgoal"], "select": "path"}}) == ["subgoal"]
+
+
+def test_the_advantage_units_are_part_of_the_offline_stage_and_old_stages_still_match():
+    from torchrl_egrpo.runs.identity import changed_settings, check_same_offline_run
+
+    algo = {"name": "egrpo", "goal": "subgoal", "prior": "observations"}
+    base = {**_pretrain_config("benchmark=pointmaze_umaze"), "algo": algo}
+    assert base["policy"]["advantage"] == "value"
+    old = {**base, "policy": {k: v for k, v in base["policy"].items() if k != "advantage"}}  # before the key
+    check_same_offline_run(Path("old"), old, base)  # a stage from before it continues
+    assert changed_settings(old, base) == []
+    steps = {**base, "policy": {**base["policy"], "advantage": "steps"}}
+    with pytest.raises(ValueError, match="different policy"):
+        check_same_offline_run(Path("old"), old, steps)
+    assert changed_settings(old, steps) == ["offline"]
 
 
 def _tiny_policy(**kw):

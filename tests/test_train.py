@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 import torch
 from conftest import run_app
@@ -356,6 +357,16 @@ def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     assert log.count("training it first") == 1, log[-3000:]
 
 
+def test_eval_modes_groups_episodes_by_task():
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    import eval_modes
+
+    # episode i runs task i mod 3: tasks 0, 1, 2, 0, 1, 2, 0
+    shares = eval_modes.by_task(np.array([1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]), 3)
+    assert shares == {"task0": pytest.approx(2 / 3), "task1": 0.0, "task2": 0.5}
+    assert np.isnan(eval_modes.by_task(np.array([1.0]), 2)["task1"])  # a task with no episode
+
+
 @pytest.mark.slow  # ~40 s
 def test_eval_modes_reevaluates_a_finished_run_both_ways(tmp_path, minari_root):
     out = _run(tmp_path, minari_root, "online.env_steps=320")
@@ -368,6 +379,7 @@ def test_eval_modes_reevaluates_a_finished_run_both_ways(tmp_path, minari_root):
     for r in rows:
         assert r["episodes"] == 6 and r["env_steps"] == 320
         assert 0.0 <= r["ci_low"] <= r["success_rate"] <= r["ci_high"] <= 1.0
+        assert r["task0"] == r["success_rate"]  # UMaze has one evaluation task
     assert len(_rows(tmp_path / "modes.csv")) == 2
     with pytest.raises(SystemExit):
         eval_modes.main([str(tmp_path / "train"), "--episodes", "0"])

@@ -44,6 +44,8 @@ policy:                       # pi_h: paper Sec. 4.1, Eqs. 4-7 (schedule App. A.
   beta: 1.0
   awr: x0                     # x0 (official: AWR on full-chain samples) | eps (ELBO surrogate)
   max_weight: 100.0
+  advantage: value             # AWR's advantage: value (paper Eq. 14: V(s_sub, g) - V(s, g)) | steps (the steps nearer
+                              # the goal that V implies; a discounted V's advantage flattens far from the goal)
   mode: ${oc.select:benchmark.subgoal_mode,abs}   # abs | diff (official maze2d: subgoal as offset from achieved_goal); a benchmark may set its own
   clip_denoised: 5.0          # clamp predicted x0 (normalised units); null disables
   obs_dims: ${benchmark.offline_obs_dims}   # observation entries pi_h sees (null: the whole state)

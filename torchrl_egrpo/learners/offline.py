@@ -99,6 +99,10 @@ class PolicyConfig:
     denoising loss) (``policy.awr``)."""
     max_weight: float = 100.0
     """Upper clip of the AWR weight exp(beta * A) (100; ``policy.max_weight``)."""
+    advantage: str = "value"
+    """The units of AWR's advantage A: ``value`` (paper App. A.3, Eq. 14: V(s_sub, g) - V(s, g)) or ``steps``
+    (the steps nearer the goal V implies, which a discounted V's flattening far from the goal does not shrink;
+    ``policy.advantage``)."""
     mode: str = "abs"
     """What the chain predicts: ``abs``, the subgoal, or ``diff``, its offset from achieved_goal(s) (official maze2d:
     ``pred_goal=diff``) (``policy.mode``, from ``benchmark.subgoal_mode``, default abs)."""
@@ -262,6 +266,8 @@ class OfflineStage:
             beta=policy_cfg.beta,
             awr=policy_cfg.awr,
             max_weight=policy_cfg.max_weight,
+            advantage=policy_cfg.advantage,
+            gamma=value_cfg.gamma,
             generator=loss_generator,
         )
         return cls(

@@ -1,4 +1,10 @@
-from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, SubgoalDenoiser, VPSchedule, sinusoidal_embedding
+from torchrl_egrpo.modules.diffusion import (
+    DiffusionSubgoalPolicy,
+    SubgoalDenoiser,
+    VPSchedule,
+    sinusoidal_embedding,
+    value_to_steps,
+)
 from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.modules.networks import (
@@ -28,4 +34,5 @@ __all__ = [
     "mlp",
     "sinusoidal_embedding",
     "supports_ensemble",
+    "value_to_steps",
 ]

@@ -33,7 +33,7 @@ from torchrl_egrpo.modules.networks import Mish, ObservationSelect, mlp
 from torchrl_egrpo.modules.noise import randn
 from torchrl_egrpo.modules.normalization import Normalizer
 
-__all__ = ["VPSchedule", "sinusoidal_embedding", "SubgoalDenoiser", "DiffusionSubgoalPolicy"]
+__all__ = ["VPSchedule", "sinusoidal_embedding", "SubgoalDenoiser", "DiffusionSubgoalPolicy", "value_to_steps"]
 
 
 class VPSchedule(nn.Module):
@@ -199,6 +199,18 @@ class SubgoalDenoiser(nn.Module):
     def denoise(self, x_i: torch.Tensor, time_features: torch.Tensor, condition: torch.Tensor) -> torch.Tensor:
         """eps_phi from the parts :meth:`forward` computes (a reverse chain computes the condition once)."""
         return self.net(torch.cat([x_i, time_features, condition], dim=-1))
+
+
+def value_to_steps(value: torch.Tensor, gamma: float, max_steps: float = 1e4) -> torch.Tensor:
+    """The steps to the goal a discounted V implies: V is the return of -1 per step until the goal,
+    V = -(1 - gamma^d) / (1 - gamma), so d = log(1 + (1 - gamma) V) / log(gamma).
+
+    A V at or past the horizon's bound -1 / (1 - gamma) counts as ``max_steps``.
+    """
+    if not 0.0 < gamma < 1.0:
+        raise ValueError(f"gamma must be in (0, 1), got {gamma}")
+    inside = (1.0 + (1.0 - gamma) * value).clamp(min=gamma**max_steps, max=1.0)
+    return torch.log(inside) / math.log(gamma)
 
 
 class DiffusionSubgoalPolicy(TensorDictModuleBase):
@@ -427,10 +439,8 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         return torch.clamp(subgoal, torch.minimum(low, goal), torch.maximum(high, goal))
 
     def steps(self, value: torch.Tensor) -> torch.Tensor:
-        """The steps to the goal a discounted V implies, d = log(1 + (1 - gamma) V) / log(gamma); a V past
-        the horizon's bound -1 / (1 - gamma) counts as 1e4 steps."""
-        inside = (1.0 + (1.0 - self.gamma) * value).clamp_min(self.gamma**1e4)
-        return torch.log(inside) / math.log(self.gamma)
+        """The steps to the goal V implies (:func:`value_to_steps` with V's ``gamma``)."""
+        return value_to_steps(value, self.gamma)
 
     def shortest_path_sample(self, observation: torch.Tensor, goal: torch.Tensor, samples: torch.Tensor):
         """The sample of ``samples`` (``[*batch, M, d]``) with the fewest steps d(s, g_j) + d(s_j, g) by V;

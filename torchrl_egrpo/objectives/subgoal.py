@@ -10,13 +10,14 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.utils import NestedKey
 from torchrl.objectives import LossModule
 
-from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy
+from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, value_to_steps
 from torchrl_egrpo.modules.noise import randint, randn
 from torchrl_egrpo.objectives.value import require
 
 __all__ = ["SubgoalDiffusionLoss"]
 
 AWR_VARIANTS = ("x0", "eps")
+ADVANTAGES = ("value", "steps")
 
 
 class SubgoalDiffusionLoss(LossModule):
@@ -34,6 +35,14 @@ class SubgoalDiffusionLoss(LossModule):
     * ``awr="eps"``: :math:`J_{AWR} = \mathbb{E}\, w \cdot` (the per-sample denoising loss), i.e. log pi
       approximated by the negative ELBO surrogate.
 
+    The advantage is in V's units (``advantage="value"``, paper Eq. 14) or in steps
+    (``advantage="steps"``): :math:`A = d(s, g) - d(s_{sub}, g)`, the steps to the goal that
+    V implies, :math:`d = \log(1 + (1-\gamma) V) / \log\gamma` (V is the discounted return of -1
+    per step). Both agree near the goal, where V is about minus the steps; far from it a
+    discounted V flattens (by :math:`\gamma^d`), and so does its advantage, so the weights there
+    fall back to 1 and pi_h to behaviour cloning. In steps, a subgoal 25 steps nearer the goal
+    weighs as much far from it as near it (and so does V's error there).
+
     ``x_0`` is the subgoal in the policy's normalised target space. The
     advantage comes from ``value_fn`` under ``torch.no_grad()`` (typically
     :meth:`GoalValueLoss.estimate_value`, the mean of the twin heads), so no
@@ -49,6 +58,8 @@ class SubgoalDiffusionLoss(LossModule):
         beta: AWR inverse temperature (1.0).
         awr: ``"x0"`` or ``"eps"``.
         max_weight: weight clip (100).
+        advantage: ``"value"`` (paper) or ``"steps"``.
+        gamma: V's discount (``advantage="steps"`` only).
         generator: ``torch.Generator`` for diffusion steps and noise.
 
     Example:
@@ -87,10 +98,16 @@ class SubgoalDiffusionLoss(LossModule):
         beta: float = 1.0,
         awr: str = "x0",
         max_weight: float = 100.0,
+        advantage: str = "value",
+        gamma: float = 0.99,
         generator: torch.Generator | None = None,
     ):
         if awr not in AWR_VARIANTS:
             raise ValueError(f"awr must be one of {AWR_VARIANTS}, got {awr!r}")
+        if advantage not in ADVANTAGES:
+            raise ValueError(f"advantage must be one of {ADVANTAGES}, got {advantage!r}")
+        if not 0.0 < gamma < 1.0:
+            raise ValueError(f"gamma must be in (0, 1), got {gamma}")
         if alpha < 0 or beta < 0 or max_weight <= 0:
             raise ValueError(f"need alpha >= 0, beta >= 0, max_weight > 0; got {alpha}, {beta}, {max_weight}")
         if alpha > 0 and value_fn is None:
@@ -100,6 +117,7 @@ class SubgoalDiffusionLoss(LossModule):
         # A plain attribute, not a submodule: V is frozen here and must not appear in loss.parameters().
         self.__dict__["value_fn"] = value_fn
         self.alpha, self.beta, self.awr, self.max_weight = alpha, beta, awr, max_weight
+        self.advantage_units, self.gamma = advantage, float(gamma)
         self.generator = generator
 
     def _forward_value_estimator_keys(self, **kwargs) -> None:
@@ -117,7 +135,7 @@ class SubgoalDiffusionLoss(LossModule):
 
     @torch.no_grad()
     def advantage(self, tensordict: TensorDictBase) -> torch.Tensor:
-        """A = V(s_sub, g) - V(s, g), ``[B]``."""
+        """A = V(s_sub, g) - V(s, g), or d(s, g) - d(s_sub, g) in steps, ``[B]``."""
         k = self.tensor_keys
         name = "SubgoalDiffusionLoss"
         goal = require(tensordict, k.goal, name)
@@ -125,6 +143,8 @@ class SubgoalDiffusionLoss(LossModule):
         obs = torch.cat([require(tensordict, k.subgoal_observation, name), require(tensordict, k.observation, name)])
         n = goal.shape[0]
         v = self._value(TensorDict({"observation": obs, "goal": torch.cat([goal, goal])}, [2 * n])).reshape(2 * n)
+        if self.advantage_units == "steps":
+            v = -value_to_steps(v, self.gamma)
         return (v[:n] - v[n:]).reshape(tensordict.batch_size)
 
     def _value(self, td: TensorDictBase) -> torch.Tensor:

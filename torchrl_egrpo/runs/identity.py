@@ -21,6 +21,8 @@ _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
 # Query settings that runs written before they had their own key stored in the policy section
 # (M, the pi_h samples per query, is now subgoal.num_samples): not part of the offline stage.
 _POLICY_QUERY_ONLY = ("num_samples",)
+# policy keys added later, and the value that is the behaviour of stages written before them
+_POLICY_OLD_VALUES = {"advantage": "value"}
 # online settings that may change between sittings (the budget grows; evaluation / checkpoint cadence;
 # where the envs are stepped: a run may continue in another collector mode, a comparison of modes takes a tag)
 _ONLINE_FREE = (
@@ -41,12 +43,16 @@ LEGACY_EGRPO = {"prior": "observations", "goal": "subgoal", "guidance": True, "l
 
 def section(config: dict, key: str):
     """``config[key]`` as it counts for identity: the benchmark without its per-preset budgets (``cpu_*``)
-    and defaults-only keys, the policy without its query settings."""
+    and defaults-only keys, the policy without its query settings and without later keys at their old value."""
     value = config.get(key)
     if key == "benchmark" and isinstance(value, dict):
         value = {k: v for k, v in value.items() if not k.startswith("cpu_") and k not in _BENCHMARK_DEFAULTS_ONLY}
     if key == "policy" and isinstance(value, dict):
-        value = {k: v for k, v in value.items() if k not in _POLICY_QUERY_ONLY}
+        value = {
+            k: v
+            for k, v in value.items()
+            if k not in _POLICY_QUERY_ONLY and not (k in _POLICY_OLD_VALUES and v == _POLICY_OLD_VALUES[k])
+        }
     return value
 
 
