@@ -357,14 +357,28 @@ def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     assert log.count("training it first") == 1, log[-3000:]
 
 
-def test_eval_modes_groups_episodes_by_task():
+def test_eval_modes_groups_episodes_by_the_task_they_ran():
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
     import eval_modes
+    from tensordict import TensorDict
 
-    # episode i runs task i mod 3: tasks 0, 1, 2, 0, 1, 2, 0
-    shares = eval_modes.by_task(np.array([1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0]), 3)
-    assert shares == {"task0": pytest.approx(2 / 3), "task1": 0.0, "task2": 0.5}
-    assert np.isnan(eval_modes.by_task(np.array([1.0]), 2)["task1"])  # a task with no episode
+    from torchrl_egrpo.envs.mazes import MazeLayout
+
+    layout = MazeLayout.from_name("large")
+    center = lambda rc: torch.as_tensor(layout.cell_center(rc), dtype=torch.float32)  # noqa: E731
+    # episodes of tasks 4, 0, 2 and one on no task; tasks 0 and 4 share their start cell
+    pairs = [layout.eval_tasks[4], layout.eval_tasks[0], layout.eval_tasks[2], layout.eval_tasks[0]]
+    start = torch.stack([center(t.start) for t in pairs]) + 0.2  # a reset's jitter stays in the cell
+    goal = torch.stack([center(t.goal) for t in pairs])
+    goal[3] = center(layout.eval_tasks[1].goal)  # task 0's start with task 1's goal: not a task
+    rollout = TensorDict(
+        {"achieved_goal": start[:, None].expand(4, 3, 2), "desired_goal": goal[:, None].expand(4, 3, 2)}, [4, 3]
+    )
+    ids = eval_modes.task_ids(rollout, layout)
+    assert ids.tolist() == [4, 0, 2, -1]
+    shares = eval_modes.by_task(np.array([1.0, 0.0, 1.0, 1.0]), ids, len(layout.eval_tasks))
+    assert shares["task4"] == 1.0 and shares["task0"] == 0.0 and shares["task2"] == 1.0
+    assert np.isnan(shares["task1"]) and np.isnan(shares["task3"])  # no episode of them
 
 
 @pytest.mark.slow  # ~40 s
@@ -374,7 +388,10 @@ def test_eval_modes_reevaluates_a_finished_run_both_ways(tmp_path, minari_root):
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
     import eval_modes
 
-    rows = eval_modes.main([str(tmp_path / "train"), "--episodes", "6", "--out", str(tmp_path / "modes.csv")])
+    rows = eval_modes.main(
+        [str(tmp_path / "train"), "--episodes", "6", "--out", str(tmp_path / "modes.csv"), "--plot", str(tmp_path)]
+    )
+    assert (tmp_path / "train__tasks.png").stat().st_size > 0
     assert [r["mode"] for r in rows] == ["deterministic", "stochastic"]
     for r in rows:
         assert r["episodes"] == 6 and r["env_steps"] == 320
