@@ -235,6 +235,7 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
     # the rule reproduces the measured budgets of the built-in maps it is fitted on
     assert [scaled[m]["cpu_pretrain_updates"] for m in ("umaze", "medium", "large")] == [6000, 20000, 60000]
     assert [scaled[m]["subgoal_mode"] for m in ("umaze", "medium", "large", "giant")] == ["abs", "abs", "diff", "diff"]
+    assert [scaled[m]["cpu_value_gamma"] for m in ("umaze", "medium", "large")] == [0.99, 0.99, 0.999]
 
     corridor = MazeLayout(CORRIDOR)
     assert corridor.diameter == 32
@@ -242,7 +243,8 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
     assert own["pretrain"]["updates"] == 20000 and own["policy"]["mode"] == "abs"  # the built-in map: its own
     custom = _pretrain_config("benchmark=pointmaze_medium", "benchmark.maze=corridor", f"benchmark.maze_map={CORRIDOR}")
     assert custom["pretrain"]["updates"] == 169000 == scaled_offline_defaults(corridor)["cpu_pretrain_updates"]
-    assert custom["policy"]["mode"] == "diff"
+    assert custom["policy"]["mode"] == "diff" and custom["value"]["gamma"] == 0.999
+    assert own["value"]["gamma"] == 0.99  # medium's own: the paper's
     # the same map under AntMaze (4 m cells): the same cell diameter, the same settings
     ant = _pretrain_config("benchmark=antmaze_umaze", "benchmark.maze=corridor", f"benchmark.maze_map={CORRIDOR}")
     assert ant["pretrain"]["updates"] == 169000 and ant["policy"]["mode"] == "diff"
@@ -251,7 +253,10 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
         "benchmark=pointmaze_medium", f"benchmark.maze_map={CORRIDOR}", "pretrain.updates=700", "policy.mode=abs"
     )
     assert mine["pretrain"]["updates"] == 700 and mine["policy"]["mode"] == "abs"
-    assert _pretrain_config("benchmark=pointmaze_large")["pretrain"]["updates"] == 60000  # unchanged built-ins
+    large = _pretrain_config("benchmark=pointmaze_large")
+    assert large["pretrain"]["updates"] == 60000 and large["value"]["gamma"] == 0.999  # the built-ins' own
+    assert _pretrain_config("benchmark=pointmaze_large", "value.gamma=0.99")["value"]["gamma"] == 0.99  # the paper's
+    assert _pretrain_config("benchmark=pointmaze_large", "preset=tiny")["value"]["gamma"] == 0.99  # cpu preset only
     assert _pretrain_config("benchmark=antmaze_large")["pretrain"]["updates"] == 40000
 
 

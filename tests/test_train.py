@@ -329,9 +329,16 @@ def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not
     before = _config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo", "policy.mode=abs")
     before["benchmark"].pop("subgoal_mode")
     assert _changed(before, large) == ["offline"]
+    # large's value discount (0.999 at the cpu preset): EGR-PO on the paper's 0.99 is another offline stage
+    assert large["value"]["gamma"] == 0.999 and medium["value"]["gamma"] == 0.99
+    assert _changed(_config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo", "value.gamma=0.99"), large) == [
+        "offline"
+    ]
     sac_her = _config("benchmark=pointmaze_large", "preset=cpu", "algo=sac_her")
-    old_sac_her = {**sac_her, "benchmark": {k: v for k, v in sac_her["benchmark"].items() if k != "subgoal_mode"}}
-    assert _changed(old_sac_her, sac_her) == []
+    old_keys = ("subgoal_mode", "cpu_value_gamma")  # keys the benchmark did not have before
+    old_sac_her = {**sac_her, "benchmark": {k: v for k, v in sac_her["benchmark"].items() if k not in old_keys}}
+    old_sac_her["value"] = {**sac_her["value"], "gamma": 0.99}
+    assert _changed(old_sac_her, sac_her) == []  # the baselines' runs still count
 
 
 def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):

@@ -351,7 +351,7 @@ class MazeLayout:
 
 def scaled_offline_defaults(layout: MazeLayout) -> dict:
     """Offline settings for a map of ``layout``'s size (its :attr:`~MazeLayout.diameter` D, in cells), for a
-    map that has none measured: the cpu preset's update budget and pi_h's subgoal mode.
+    map that has none measured: the cpu preset's update budget, pi_h's subgoal mode and V's discount.
 
     Both follow the settings measured on the built-in mazes (BENCHMARKS.md, offline stage): the cpu
     budget that met the quality targets grows as D^2 (umaze, D = 6: 5,000 updates; medium, D = 11:
@@ -359,10 +359,14 @@ def scaled_offline_defaults(layout: MazeLayout) -> dict:
     (``diff``) beat absolute ones from large's size on. So: ``165 D^2`` updates rounded up to
     thousands (at least 5,000; umaze's rule value is 6,000), and ``diff`` from D = 15. Fitted on
     PointMaze; a custom AntMaze map gets the same (its built-in maps took fewer updates, large 40k
-    in ``abs``, and ``diff`` is not measured there).
+    in ``abs``, and ``diff`` is not measured there). V's discount is 0.999 from D = 15 too, 0.99
+    (the paper's) below: on large (D = 19) 0.999 was better offline in every distance bin and
+    online (BENCHMARKS.md); a 0.99 value flattens beyond about 10 m of maze, and a longer map has
+    more of its pairs there. (Giant, D = 31, gained offline too; ultra, D = 22, did not.)
     """
     d = layout.diameter
     return {
         "cpu_pretrain_updates": max(5000, math.ceil(165 * d * d / 1000) * 1000),
         "subgoal_mode": "diff" if d >= 15 else "abs",
+        "cpu_value_gamma": 0.999 if d >= 15 else 0.99,
     }

@@ -18,6 +18,11 @@ cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 2000
 # abs / 20k: subgoals closer 82.0%, free 87.9%; diff / 20k: 86.6%, 92.7%; diff / 40k: 89.1%, 94.5%;
 # diff / 60k: 91.3%, 95.7% (targets 90% / 95%).
 subgoal_mode: ${egrpo_for_map:subgoal_mode,diff,${benchmark.name},${benchmark.maze_map}}
+# V's discount at the cpu preset: 0.999, not the paper's 0.99 (value.gamma=0.99 restores it). Far from the goal a
+# 0.99 value flattens (-V saturates near 100 beyond ~10 m) and pi_h's subgoals there with it. Measured
+# (BENCHMARKS.md, offline stage at long horizons): at 60k updates, subgoals closer 93.2% / reachable 91.9%
+# (0.99: 91.3% closer); online at 30k env steps, final success 0.76 [0.72, 0.80] over 5 seeds (0.99: 0.50, 3 seeds).
+cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.999,${benchmark.name},${benchmark.maze_map}}
 cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,60000,${benchmark.name},${benchmark.maze_map}}
 # On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).
