@@ -202,6 +202,7 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     lines = quality_shortfalls({**good, "subgoal_closer_by_distance": bins})
     assert len(lines) == 2
     assert lines[0].startswith("subgoals closer") and "4+: 70%" in lines[0] and "value.gamma" in lines[0]
+    assert "policy.advantage=steps" in lines[0]
     assert lines[1].startswith("subgoals reachable") and "4+: 50%" in lines[1]
     bad = {"value_spearman": 0.7, "subgoal_closer": 0.6, "subgoal_free": 0.8, "subgoal_closer_by_distance": []}
     lines = quality_shortfalls(bad)

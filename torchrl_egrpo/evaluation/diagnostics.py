@@ -211,7 +211,7 @@ def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int
 
     The knobs are the ones measured to move each number: the update budget and the value's learning
     rate and target speed for its ranking, ``value.gamma`` for the far bins (V's horizon is about
-    1 / (1 - gamma) steps), and ``policy.mode=diff`` with more updates for subgoals outside free space.
+    1 / (1 - gamma) steps; or AWR's advantage in steps, ``policy.advantage=steps``), and ``policy.mode=diff`` with more updates for subgoals outside free space.
     Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise).
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
@@ -228,7 +228,11 @@ def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int
         if result[key] < targets[key] or low:
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
-            knob = "value.gamma (V is flat beyond its horizon) or pretrain.updates" if only_far else "pretrain.updates"
+            knob = (
+                "value.gamma (V is flat beyond its horizon) or pretrain.updates, or set policy.advantage=steps"
+                if only_far
+                else "pretrain.updates"
+            )
             out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): raise {knob}")
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:

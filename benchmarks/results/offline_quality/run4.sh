@@ -5,7 +5,7 @@ set -u
 cd $HOME/exp/wt
 export MINARI_DATASETS_PATH=$HOME/exp/minari OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
 R=$HOME/exp/g24/runs
-while kill -0 14929 2>/dev/null; do sleep 30; done
+
 .venv/bin/egrpo-pretrain benchmark=pointmaze_large preset=cpu seed=0 value.gamma=0.99 pretrain.updates=20000 progress=false \
   policy.advantage=steps run_dir=$R/large_g0.99_u20000_steps
 .venv/bin/python benchmarks/offline_quality.py $R/large_g0.99_u20000 $R/large_g0.99_u20000_steps --select mean \
