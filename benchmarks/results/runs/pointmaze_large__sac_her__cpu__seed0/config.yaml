@@ -2,6 +2,7 @@ benchmark:
   name: pointmaze_large
   family: pointmaze
   maze: large
+  dataset_name: large-diverse
   maze_map: null
   env_id: PointMaze_Large-v3
   episode_length: 800
@@ -28,6 +29,7 @@ preset:
     policy_depth: 2
     value_polyak: 0.05
     value_lr: 0.001
+    value_gamma: 0.99
   online:
     env_steps: 30000
     num_envs: 8
@@ -57,9 +59,11 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
+run_benchmark: pointmaze_large
 run_dir: /work/main/runs/pretrain/pointmaze_large__diverse__cpu__seed0
 resume: true
 logger: csv
+device: auto
 pretrain:
   updates: 60000
   batch_size: 256
@@ -97,7 +101,6 @@ policy:
   awr: x0
   max_weight: 100.0
   mode: diff
-  num_samples: 32
   clip_denoised: 5.0
   obs_dims:
   - 0
@@ -106,7 +109,13 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /work/main/runs/train/pointmaze_large__sac_her__cpu__seed0
+subgoal:
+  num_samples: 32
+  support: data
+  select: mean
+  interval: 1
+  eta: 0.5
+train_dir: /root/exp/g24/sweep/pointmaze_large__sac_her__cpu__seed0
 tag: ''
 pretrain_seed: null
 online:
@@ -117,14 +126,16 @@ online:
   utd: 1.0
   batch_size: 256
   buffer_size: 1000000
+  collector: sync
+  collector_workers: 1
+  collector_backend: process
+  write: steps
   max_episode_steps: null
+  eval_max_episode_steps: null
   eval_every: 5000
+  evaluation: inline
   eval_episodes: 10
   checkpoint_every: 5000
-subgoal:
-  interval: 1
-  num_samples: 32
-  eta: 0.5
 hindsight:
   her_ratio: 0.8
   offsets: future
