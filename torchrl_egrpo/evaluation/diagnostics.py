@@ -211,7 +211,8 @@ def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int
 
     The knobs are the ones measured to move each number: the update budget and the value's learning
     rate and target speed for its ranking, ``value.gamma`` for the far bins (V's horizon is about
-    1 / (1 - gamma) steps; or AWR's advantage in steps, ``policy.advantage=steps``), and ``policy.mode=diff`` with more updates for subgoals outside free space.
+    1 / (1 - gamma) steps; or AWR's advantage in steps, ``policy.advantage=steps``), and
+    ``policy.mode=diff`` with more updates for subgoals outside free space.
     Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise).
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
