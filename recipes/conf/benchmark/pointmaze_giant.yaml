@@ -12,8 +12,11 @@ subgoal_steps: 25           # k (paper App. B: 25 on the mazes other than ultra)
 # at Spearman ~0.75 (the ball's 4 m/s velocity dominates it); on positions it reaches 0.93-0.96
 # in 4-6k updates (BENCHMARKS.md). null gives them the whole 4-d state.
 offline_obs_dims: [0, 1]
+cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 200000), as on large
 cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,20000,${benchmark.name},${benchmark.maze_map}}   # the cpu preset's offline updates (preset default 20000)
-subgoal_mode: ${egrpo_for_map:subgoal_mode,abs,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
-cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.99,${benchmark.name},${benchmark.maze_map}}   # V's discount at the cpu preset (paper 0.99)
+subgoal_mode: ${egrpo_for_map:subgoal_mode,diff,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
+cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.999,${benchmark.name},${benchmark.maze_map}}   # V's discount at the cpu preset (paper 0.99)
+# giant: diff and 0.999 rank far states better than abs and 0.99 at 20k updates (BENCHMARKS.md,
+# "Offline stage at long horizons"): closer 67% against 56%, Spearman 0.916 against 0.874.
 # On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).

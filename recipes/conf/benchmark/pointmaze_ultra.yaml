@@ -12,6 +12,7 @@ subgoal_steps: 50           # k (paper App. B: 50 on AntMaze-Ultra, whose map th
 # at Spearman ~0.75 (the ball's 4 m/s velocity dominates it); on positions it reaches 0.93-0.96
 # in 4-6k updates (BENCHMARKS.md). null gives them the whole 4-d state.
 offline_obs_dims: [0, 1]
+cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 200000), as on large
 cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,20000,${benchmark.name},${benchmark.maze_map}}   # the cpu preset's offline updates (preset default 20000)
 subgoal_mode: ${egrpo_for_map:subgoal_mode,abs,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
 cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.99,${benchmark.name},${benchmark.maze_map}}   # V's discount at the cpu preset (paper 0.99)
