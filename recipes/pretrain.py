@@ -43,7 +43,7 @@ def run_diagnose(cfg: DictConfig) -> dict:
     result = diagnose(stage, layout, run_dir, int(cfg.pretrain.diag_pairs), cfg.dataset.id)
     print(json.dumps(result, indent=2))
     if layout is not None:
-        print_diagnostics(result, run_dir)  # the summary lines and a warning for each target missed
+        print_diagnostics(result, run_dir, cfg)  # the summary lines and a warning for each target missed
     return result
 
 

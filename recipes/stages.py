@@ -276,7 +276,7 @@ def train_offline_stage(cfg: DictConfig) -> dict:
     result = {"updates": stage.step, "run_dir": str(run_dir)}
     if p.diagnose:
         result.update(diagnose(stage, layout, run_dir, int(p.diag_pairs), cfg.dataset.id))
-        print_diagnostics(result, run_dir)
+        print_diagnostics(result, run_dir, cfg)
     return result
 
 
@@ -284,8 +284,9 @@ class OfflineQualityWarning(UserWarning):
     """The offline stage's diagnostics miss a quality target (``QUALITY_TARGETS``); the message names the knob."""
 
 
-def print_diagnostics(result: dict, run_dir: Path) -> None:
-    """The diagnostics in a few lines, then an :class:`OfflineQualityWarning` for each target they miss."""
+def print_diagnostics(result: dict, run_dir: Path, cfg: DictConfig | None = None) -> None:
+    """The diagnostics in a few lines, then an :class:`OfflineQualityWarning` for each target they miss
+    (naming only the knobs ``cfg`` has not turned already)."""
     free = f", in free space {result['subgoal_free']:.1%}" if "subgoal_free" in result else ""
     reach = (f", reachable {result['subgoal_reachable']:.1%} (within {result['subgoal_reach']:.2f} of s, "
              "what the data covers in k steps)") if "subgoal_reachable" in result else ""  # fmt: skip
@@ -298,7 +299,10 @@ def print_diagnostics(result: dict, run_dir: Path) -> None:
         print(f"Subgoals closer, by maze distance (m): {format_by_distance(bins)}")
         if "reachable" in bins[0]:
             print(f"Subgoals reachable, by maze distance (m): {format_by_distance(bins, 'reachable')}")
-    for line in quality_shortfalls(result) if "subgoal_closer_by_distance" in result else []:  # maze targets
+    keys = ("policy.mode", "policy.advantage", "value.gamma")  # the knobs the warnings name
+    settings = {k: OmegaConf.select(cfg, k) for k in keys} if cfg is not None else {}
+    settings = {k: v for k, v in settings.items() if v is not None}
+    for line in quality_shortfalls(result, settings=settings) if "subgoal_closer_by_distance" in result else []:
         warnings.warn(f"offline stage in {run_dir}: {line}", OfflineQualityWarning, stacklevel=2)
 
 

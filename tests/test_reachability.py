@@ -214,6 +214,12 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     assert quality_shortfalls({"value_spearman": 0.85}, targets={"value_spearman": 0.8}) == []
     few = [dict(b, n=10) for b in bins]  # too few pairs in every bin to judge one: the overall shares only
     assert quality_shortfalls({**good, "subgoal_closer_by_distance": few}) == []
+    # a knob the run has turned already is not named again; gamma is named with its value
+    turned = {"policy.mode": "diff", "policy.advantage": "steps", "value.gamma": 0.999}
+    lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings=turned)
+    assert "policy.mode=diff" not in lines[-1] and "pretrain.updates" in lines[-1]
+    assert "value.gamma (now 0.999)" in lines[1] and "policy.advantage=steps" not in lines[1]
+    assert "policy.mode=diff" in quality_shortfalls(bad, settings={"policy.mode": "abs"})[-1]
 
 
 CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs

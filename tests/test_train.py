@@ -341,6 +341,15 @@ def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not
     assert _changed(old_sac_her, sac_her) == []  # the baselines' runs still count
 
 
+def test_giant_and_ultra_cpu_defaults():
+    giant = _config("benchmark=pointmaze_giant", "preset=cpu", "algo=egrpo")
+    ultra = _config("benchmark=pointmaze_ultra", "preset=cpu", "algo=egrpo")
+    assert (giant["policy"]["mode"], giant["value"]["gamma"], giant["pretrain"]["updates"]) == ("diff", 0.999, 20000)
+    assert (ultra["policy"]["mode"], ultra["value"]["gamma"], ultra["pretrain"]["updates"]) == ("abs", 0.99, 20000)
+    assert giant["online"]["env_steps"] == ultra["online"]["env_steps"] == 30000
+    assert _config("benchmark=pointmaze_giant", "preset=paper")["value"]["gamma"] == 0.99  # the paper's
+
+
 def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     """``sample_efficiency.py run --jobs 2``: both jobs need the same (missing) dataset and offline stage;
     the file locks let one make each while the other waits, and both runs finish on them."""

@@ -205,7 +205,9 @@ QUALITY_TARGETS = {"value_spearman": 0.9, "subgoal_closer": 0.9, "subgoal_free":
 closer and reachable in every distance bin too)."""
 
 
-def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int = 30) -> list[str]:
+def quality_shortfalls(
+    result: dict, targets: dict | None = None, min_pairs: int = 30, settings: dict | None = None
+) -> list[str]:
     """One line per quality target ``result`` (:func:`value_spearman` and :func:`subgoal_quality`'s numbers)
     misses, each naming the setting to turn first; empty when all are met.
 
@@ -214,8 +216,20 @@ def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int
     1 / (1 - gamma) steps; or AWR's advantage in steps, ``policy.advantage=steps``), and
     ``policy.mode=diff`` with more updates for subgoals outside free space.
     Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise).
+    ``settings`` (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ...}``, any subset) are the
+    run's own: a knob already turned (``diff``, ``steps``) is not named again, and gamma is named with its value.
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
+    settings = settings or {}
+    gamma = f"value.gamma (now {settings['value.gamma']})" if "value.gamma" in settings else "value.gamma"
+    far_knobs = [f"{gamma} (V is flat beyond its horizon) or pretrain.updates"]
+    if settings.get("policy.advantage") != "steps":
+        far_knobs.append("set policy.advantage=steps")
+    free_knob = (
+        "raise pretrain.updates"
+        if settings.get("policy.mode") == "diff"
+        else "policy.mode=diff, or raise pretrain.updates"
+    )
     out = []
     rho = result.get("value_spearman")
     if rho is not None and rho < targets["value_spearman"]:
@@ -229,16 +243,11 @@ def quality_shortfalls(result: dict, targets: dict | None = None, min_pairs: int
         if result[key] < targets[key] or low:
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
-            knob = (
-                "value.gamma (V is flat beyond its horizon) or pretrain.updates, or set policy.advantage=steps"
-                if only_far
-                else "pretrain.updates"
-            )
+            knob = ", or ".join(far_knobs) if only_far else "pretrain.updates"
             out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): raise {knob}")
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:
-        out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: policy.mode=diff, "
-                   "or raise pretrain.updates")  # fmt: skip
+        out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: {free_knob}")
     return out
 
 
