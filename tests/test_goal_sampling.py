@@ -148,3 +148,30 @@ def test_bad_config(synthetic, kwargs, match):
 def test_rejects_non_tensordict_data():
     with pytest.raises(TypeError, match="TensorDict, TensorStorage or ReplayBuffer"):
         GoalConditionedDataset([[0.0, 1.0]])
+
+
+def test_transition_batches_label_the_next_state_and_bound_the_datas_return(synthetic):
+    td = synthetic([30, 20])
+    td["action"] = torch.linspace(-1, 1, td.shape[0]).unsqueeze(-1).expand(-1, 2).clone()
+    gamma = 0.9
+    gcd = _gcd(td, gamma=gamma, value_mixture=(0.3, 0.4, 0.3))
+    b = gcd.sample_transitions(4000, goal_key="subgoal", action_eps=1e-3)
+    s, g, ns = b["observation"][:, 0], b["subgoal"][:, 0], b["next", "observation"][:, 0]
+    assert torch.equal(ns, s + 1)  # the row's own next state
+    assert torch.equal(b["next", "subgoal"], b["subgoal"])
+    rows = (s - b["observation"][:, 1]).long()  # state index minus episode = row index
+    assert torch.allclose(b["action"], td["action"][rows].clamp(-1 + 1e-3, 1 - 1e-3))
+    kind = b["goal_type"]
+    assert torch.equal(g[kind == GOAL_CURRENT], ns[kind == GOAL_CURRENT])  # current: the next state's goal
+    reached = b["next", "terminated"].squeeze(-1)
+    assert torch.equal(reached, g == ns) and torch.equal(b["next", "reward"].squeeze(-1), reached.float() - 1)
+    # the bound: 0 on reaching, -(1 - gamma^(d - 1)) / (1 - gamma) for a goal d steps ahead in the episode,
+    # -1 / (1 - gamma) for one the episode never reaches
+    d = g - s
+    final = torch.where(b["observation"][:, 1] == 0, 30.0, 51.0)  # state index of each episode's last state
+    ahead = (d >= 1) & (g <= final)  # g > s lies in s's episode when g <= its last state
+    expect = torch.where(ahead, -(1 - gamma ** (d - 1)) / (1 - gamma), torch.full_like(d, -1 / (1 - gamma)))
+    assert torch.allclose(b["return_lower_bound"].squeeze(-1), expect)
+    assert (kind == GOAL_TRAJECTORY).any() and (~ahead[kind == GOAL_RANDOM]).any()
+    with pytest.raises(ValueError, match="with_actions=True"):
+        _gcd(synthetic([5])).sample_transitions(4)

@@ -25,6 +25,14 @@ Value batches (for paper Eq. 3; GCIVL), goal mixture ``p_cur, p_traj, p_rand``
 equality when the threshold is ``None``), ``reward = success - 1`` and
 ``terminated = success`` (the loss's mask is ``1 - terminated``).
 
+Transition batches (the offline-to-online baselines, which learn Q(s, a, g) from the dataset's
+actions), the value's mixture with the reward on the transition's next state: current
+``g = achieved_goal(s_{t+1})``, trajectory ``g = achieved_goal(s_{min(t + j, T)})``, random as
+above; ``reward = success(s_{t+1}, g) - 1``, ``terminated = success``. Each row also carries
+``return_lower_bound``, a lower bound of the data's own discounted return for its goal (Cal-QL's
+reference): ``-(1 - gamma^(d - 1)) / (1 - gamma)`` when the goal is the state ``d`` steps ahead in the
+row's episode (the data reaches it within ``d`` steps), ``-1 / (1 - gamma)`` otherwise.
+
 High-level batches (for paper Eqs. 5-7; App. A.2), mixture ``p_traj, p_rand`` (default 0.7 / 0.3,
 paper App. B; official maze2d code: 0.5 / 0.5):
 trajectory goals ``t_g ~ U{t+1, .., T}`` with subgoal state
@@ -142,6 +150,7 @@ class GoalConditionedDataset:
         self.observations[self.row_state] = obs
         self.achieved_goals[self.row_state] = ag
         self.observations[final_states] = nobs[final_rows]
+        self.actions = td["action"] if "action" in td.keys() else None  # per row (sample_transitions)
         self.achieved_goals[final_states] = nag[final_rows]
         # Last state index of the episode each row belongs to (T in state indexing).
         self.row_final_state = final_states[ep_of_row]
@@ -201,6 +210,62 @@ class GoalConditionedDataset:
                 "next": TensorDict(
                     {
                         "observation": self.observations[t + 1],
+                        "reward": success.float() - 1.0,
+                        "terminated": success,
+                        "done": success,
+                    },
+                    batch_size=[batch_size],
+                ),
+            },
+            batch_size=[batch_size],
+        )
+        return self._finish(batch)
+
+    def sample_transitions(self, batch_size: int, *, goal_key: str = "goal", action_eps: float = 0.0) -> TensorDict:
+        """An action-labelled batch for goal-conditioned Q-learning: ``observation``, ``action``, ``goal_key``,
+        ``achieved_goal``, ``goal_type``, ``return_lower_bound`` and ``next: {observation, achieved_goal, goal_key,
+        reward, terminated, done}`` (the goal under ``next`` too: torchrl's losses read the next state's inputs
+        there). ``action_eps`` clamps actions to ``[-1 + eps, 1 - eps]``, inside a tanh policy's support.
+
+        Raises:
+            ValueError: the data has no actions (load it with ``with_actions=True``).
+        """
+        if self.actions is None:
+            raise ValueError("transition batches need the dataset's actions: load it with with_actions=True")
+        rows = self._randint(self.num_rows, batch_size)
+        t = self.row_state[rows]
+        final = self.row_final_state[rows]
+        kind = self._category(self.value_mixture, batch_size)
+        traj_goal = torch.minimum(t + self.geometric_offsets(batch_size), final)
+        rand_goal = self._randint(self.num_states, batch_size)
+        goal_idx = torch.where(kind == GOAL_CURRENT, t + 1, torch.where(kind == GOAL_TRAJECTORY, traj_goal, rand_goal))
+        next_ag, goal = self.achieved_goals[t + 1], self.achieved_goals[goal_idx]
+        if self.success_threshold is None:
+            success = goal_idx == t + 1
+        else:
+            success = torch.linalg.vector_norm(next_ag - goal, dim=-1) < self.success_threshold
+        ahead = (goal_idx > t) & (goal_idx <= final)  # the goal is a later state of this row's episode
+        steps = (goal_idx - t).clamp_min(1).double()
+        never = -1.0 / (1.0 - self.gamma)
+        bound = torch.where(ahead, -(1.0 - self.gamma ** (steps - 1)) / (1.0 - self.gamma), never)
+        bound = torch.where(success, 0.0, bound).float().unsqueeze(-1)
+        action = self.actions[rows]
+        if action_eps > 0:
+            action = action.clamp(-1.0 + action_eps, 1.0 - action_eps)
+        success = success.unsqueeze(-1)
+        batch = TensorDict(
+            {
+                "observation": self.observations[t],
+                "action": action,
+                "achieved_goal": self.achieved_goals[t],
+                goal_key: goal,
+                "goal_type": kind,
+                "return_lower_bound": bound,
+                "next": TensorDict(
+                    {
+                        "observation": self.observations[t + 1],
+                        "achieved_goal": next_ag,
+                        goal_key: goal,
                         "reward": success.float() - 1.0,
                         "terminated": success,
                         "done": success,

@@ -64,6 +64,27 @@ def tanh_normal_rsample(
     return action, (log_prob - log_det).sum(-1)
 
 
+def tanh_normal_log_prob(
+    action: torch.Tensor, loc: torch.Tensor, scale: torch.Tensor, low=None, high=None, eps: float = 1e-6
+) -> torch.Tensor:
+    """log pi(action) under ``TanhNormal(loc, scale, low, high)``: the inverse of :func:`tanh_normal_rsample`.
+
+    The action is mapped back onto (-1, 1), clamped ``eps`` inside it (a dataset's actions may lie on the
+    bounds, where the density is 0), and un-squashed by atanh; the log-probability is the Normal's there minus
+    the same log Jacobian. For the losses that score given actions (AWAC's, IQL's and PEX's actor losses).
+    """
+    if low is not None:
+        half = (high - low) / 2
+        action = (action - (high + low) / 2) / half
+    y = action.clamp(-1.0 + eps, 1.0 - eps)
+    u = torch.atanh(y)
+    log_prob = -((u - loc) ** 2) / (2 * scale**2) - scale.log() - _LOG_SQRT_2PI
+    log_det = 2.0 * (math.log(2.0) - u - F.softplus(-2.0 * u))
+    if low is not None:
+        log_det = log_det + half.abs().log()
+    return (log_prob - log_det).sum(-1)
+
+
 class EnsembleSACLoss(SACLoss):
     """torchrl's :class:`~torchrl.objectives.SACLoss` with leaner calls of its networks.
 
@@ -184,6 +205,14 @@ class EnsembleSACLoss(SACLoss):
         loc, scale, low, high = self._lean_head(tensordict, params)
         return tanh_normal_rsample(loc, scale, low, high)
 
+    def actor_log_prob(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
+        """log pi(action | s, g) under the actor's online parameters (with gradients to them)."""
+        if self._lean_actor is None:
+            with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+                return self.actor_network.get_dist(tensordict).log_prob(action)
+        loc, scale, low, high = self._lean_head(tensordict)
+        return tanh_normal_log_prob(action, loc, scale, low, high)
+
     def _lean_head(self, tensordict: TensorDictBase, params=None, inputs: dict | None = None):
         """(loc, scale, low, high) of the lean actor's head; ``inputs`` replaces some of its input keys."""
         keys, head, low, high = self._lean_actor
@@ -278,4 +307,4 @@ class EnsembleSACLoss(SACLoss):
         """Called once after every update; a loss with a schedule (Q_g's coefficient) advances it."""
 
 
-__all__ = ["EnsembleSACLoss", "actor_rsample", "tanh_normal_rsample"]
+__all__ = ["EnsembleSACLoss", "actor_rsample", "tanh_normal_log_prob", "tanh_normal_rsample"]

@@ -1,0 +1,128 @@
+"""The offline-to-online baselines' losses (issue 25): hand-computed values, gradient routing, errors."""
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.data import Bounded
+from torchrl.modules import TanhNormal
+
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.objectives.awac import AWACLoss
+from torchrl_egrpo.objectives.ensemble_sac import tanh_normal_log_prob
+
+SPEC = Bounded(-1.0, 1.0, shape=(2,))
+
+
+def _batch(n=16, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    r = lambda *s: torch.randn(*s, generator=g)  # noqa: E731
+    done = torch.rand(n, 1, generator=g) < 0.25
+    return TensorDict(
+        {
+            "observation": r(n, 4),
+            "subgoal": r(n, 2),
+            "action": torch.rand(n, 2, generator=g) * 1.8 - 0.9,
+            "next": {
+                "observation": r(n, 4),
+                "subgoal": r(n, 2),
+                "reward": done.float() - 1.0,
+                "done": done,
+                "terminated": done,
+            },
+        },
+        [n],
+    )
+
+
+class ActionSumQ(nn.Module):
+    """Q(s, a, g) = k * sum(a) + c: a critic whose advantages are known by hand."""
+
+    def __init__(self, k=1.0, c=0.0):
+        super().__init__()
+        self.k, self.c = nn.Parameter(torch.tensor(float(k))), nn.Parameter(torch.tensor(float(c)))
+
+    def forward(self, obs, action, goal):
+        return self.k * action.sum(-1, keepdim=True) + self.c + 0 * obs[..., :1] + 0 * goal[..., :1]
+
+
+def _actor():
+    actor, qnet, _ = make_low_level_networks(4, 2, SPEC, LowLevelConfig(hidden=16, depth=2))
+    return actor, qnet
+
+
+def _hand_q(k=1.0, c=0.0):
+    return TensorDictModule(
+        ActionSumQ(k, c), in_keys=["observation", "action", "subgoal"], out_keys=["state_action_value"]
+    )
+
+
+def test_tanh_normal_log_prob_is_torchrls():
+    loc, scale = torch.randn(64, 2), torch.rand(64, 2) + 0.1
+    low, high = torch.tensor([-1.0, -2.0]), torch.tensor([1.0, 3.0])
+    dist = TanhNormal(loc, scale, low=low, high=high)
+    action = dist.sample()
+    assert torch.allclose(tanh_normal_log_prob(action, loc, scale, low, high), dist.log_prob(action), atol=1e-4)
+    unit = TanhNormal(loc, scale)
+    a = unit.sample()
+    assert torch.allclose(tanh_normal_log_prob(a, loc, scale), unit.log_prob(a), atol=1e-4)
+    assert torch.isfinite(tanh_normal_log_prob(torch.ones(3, 2), loc[:3], scale[:3])).all()  # on the bound
+
+
+def test_awac_backup_has_no_entropy_and_weights_are_the_clipped_exponentiated_advantage():
+    actor, _ = _actor()
+    k, c, lam = 2.0, -3.0, 0.5
+    loss = AWACLoss(actor, _hand_q(k, c), lam=lam, max_weight=20.0, action_spec=SPEC, alpha_init=0.7)
+    loss.make_value_estimator(gamma=0.9)
+    td = _batch()
+    # y = r + gamma (1 - d) min Q'(s', a'): with Q' = k sum(a') + c, a' the actor's draw at s'
+    torch.manual_seed(1)
+    y = loss._compute_target_v2(td.clone())
+    torch.manual_seed(1)
+    a_next, _ = loss.actor_rsample(td.get("next"))
+    expect = td["next", "reward"].squeeze(-1) + 0.9 * (~td["next", "done"]).squeeze(-1) * (k * a_next.sum(-1) + c)
+    assert torch.allclose(y, expect, atol=1e-5)
+    # w = min(exp((Q(s, a) - Q(s, a_pi)) / lambda), w_max)
+    torch.manual_seed(2)
+    w, _ = loss.advantage_weights(td)
+    torch.manual_seed(2)
+    a_pi, _ = loss.actor_rsample(td)
+    hand = torch.exp(k * (td["action"].sum(-1) - a_pi.sum(-1)) / lam).clamp_max(20.0)
+    assert torch.allclose(w, hand, rtol=1e-4) and (w == 20.0).any() and (w < 1).any()
+    # the actor's loss: -mean(w log pi(a | s, g)) of the batch's own actions
+    torch.manual_seed(2)
+    loss_actor, _ = loss.actor_loss(td)
+    loc, scale = actor.module[0](td)["loc"], actor.module[0](td)["scale"]
+    expect = -(hand * tanh_normal_log_prob(td["action"], loc, scale)).mean()
+    assert loss_actor.item() == pytest.approx(expect.item(), rel=1e-4)
+
+
+def _grads(params):
+    return [p.grad for p in params.values(True, True)]
+
+
+def test_awac_gradients_reach_only_their_own_networks():
+    def fresh():
+        actor, qnet = _actor()
+        loss = AWACLoss(actor, qnet, action_spec=SPEC)
+        loss.make_value_estimator(gamma=0.99)
+        return loss
+
+    loss = fresh()
+    out = loss(_batch())
+    out["loss_actor"].backward()
+    assert all(g is None or g.abs().sum() == 0 for g in _grads(loss.qvalue_network_params))  # w is detached
+    assert any(g is not None and g.abs().sum() > 0 for g in _grads(loss.actor_network_params))
+    assert 0 < out["awac_weight_mean"] <= out["awac_weight_max"] <= 100
+    loss = fresh()
+    loss(_batch())["loss_qvalue"].backward()
+    assert any(g is not None and g.abs().sum() > 0 for g in _grads(loss.qvalue_network_params))
+    assert all(g is None for g in _grads(loss.actor_network_params))  # the backup's a' is detached
+    assert all(g is None for g in _grads(loss.target_qvalue_network_params))
+
+
+def test_awac_rejects_bad_settings():
+    actor, qnet = _actor()
+    with pytest.raises(ValueError, match="lambda and max_weight"):
+        AWACLoss(actor, qnet, lam=0.0, action_spec=SPEC)
