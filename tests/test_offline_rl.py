@@ -11,6 +11,7 @@ from torchrl.modules import TanhNormal
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.objectives.awac import AWACLoss
 from torchrl_egrpo.objectives.ensemble_sac import tanh_normal_log_prob
+from torchrl_egrpo.objectives.iql import GoalIQLLoss
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 
@@ -126,3 +127,50 @@ def test_awac_rejects_bad_settings():
     actor, qnet = _actor()
     with pytest.raises(ValueError, match="lambda and max_weight"):
         AWACLoss(actor, qnet, lam=0.0, action_spec=SPEC)
+
+
+class ConstV(nn.Module):
+    def __init__(self, c):
+        super().__init__()
+        self.c = nn.Parameter(torch.tensor(float(c)))
+
+    def forward(self, obs, goal):
+        return self.c + 0 * obs[..., :1] + 0 * goal[..., :1]
+
+
+def _value(c):
+    return TensorDictModule(ConstV(c), in_keys=["observation", "subgoal"], out_keys=["state_value"])
+
+
+def test_iql_losses_on_hand_values():
+    actor, _ = _actor()
+    k, c, v, tau, beta = 1.5, -2.0, -1.0, 0.9, 3.0
+    loss = GoalIQLLoss(actor, _hand_q(k, c), _value(v), expectile=tau, temperature=beta)
+    loss.make_value_estimator(gamma=0.9)
+    td = _batch(64)
+    out = loss(td.clone())
+    q = k * td["action"].sum(-1) + c
+    diff = q - v
+    expect_v = (torch.where(diff > 0, tau, 1 - tau) * diff**2).mean()
+    assert out["loss_value"].item() == pytest.approx(expect_v.item(), rel=1e-5)
+    y = td["next", "reward"].squeeze(-1) + 0.9 * (~td["next", "terminated"]).squeeze(-1) * v
+    assert out["loss_qvalue"].item() == pytest.approx((2 * (q - y) ** 2).mean().item(), rel=1e-5)  # both heads
+    loc, scale = actor.module[0](td)["loc"], actor.module[0](td)["scale"]
+    weights = torch.exp(beta * diff).clamp_max(100.0)
+    expect_pi = -(weights * tanh_normal_log_prob(td["action"], loc, scale)).mean()
+    assert out["loss_actor"].item() == pytest.approx(expect_pi.item(), rel=1e-4)
+    assert (weights == 100).any() and (weights < 1).any()  # both ends of the weights are exercised
+
+
+def test_iql_needs_the_goal_under_next_and_q_inputs_the_actor_has():
+    actor, qnet = _actor()
+    loss = GoalIQLLoss(actor, qnet, _value(0.0))
+    td = _batch()
+    del td["next", "subgoal"]
+    with pytest.raises(KeyError, match="next"):
+        loss(td)
+    other = TensorDictModule(ActionSumQ(), in_keys=["observation", "action", "other"], out_keys=["state_action_value"])
+    with pytest.raises(ValueError, match="other"):
+        GoalIQLLoss(actor, other, _value(0.0))
+    with pytest.raises(ValueError, match="expectile"):
+        GoalIQLLoss(actor, qnet, _value(0.0), expectile=1.0)
