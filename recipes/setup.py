@@ -48,8 +48,8 @@ from torchrl_egrpo.evaluation.worker import EvaluationWorker
 from torchrl_egrpo.learners.gcsl import GCSLLearner
 from torchrl_egrpo.learners.loop import COLLECTORS
 from torchrl_egrpo.learners.offline import OfflineStage
-from torchrl_egrpo.learners.online import make_online_learner
-from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.learners.online import OFFLINE_RL_LOSSES, make_offline_rl_learner, make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks, make_state_value_network
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.objectives.rnd import RNDBonus
@@ -58,13 +58,15 @@ from torchrl_egrpo.runs.device import resolve_device
 from torchrl_egrpo.runs.identity import algo_config
 from torchrl_egrpo.runs.metrics import METRICS, read_metrics
 
+from .offline_rl import check_offline_rl
 from .stages import load_dataset, maze_layout, maze_map, offline_config, offline_stage
 
-ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris")
+ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris",
+         "iql", "awac")  # fmt: skip
 PRIORS, GOALS, LEARNERS, RND_INPUTS = (
-    ("none", "observations", "transitions"),
+    ("none", "observations", "transitions", "actions"),
     ("subgoal", "final"),
-    ("sac", "gcsl", "ris"),
+    ("sac", "gcsl", "ris", *OFFLINE_RL_LOSSES),
     ("next_state", "state_action"),
 )
 # the goal Q_g is fitted and evaluated on: the behaviour subgoal (paper Sec. 4.2), or the relabelled goal (ablation)
@@ -90,6 +92,13 @@ def check_algo(a: DictConfig, online: DictConfig) -> None:
         raise ValueError("the gcsl learner fits its own actions: it takes no prior transitions and no guidance")
     if a.guidance and a.get("guide_goal") not in GUIDE_GOALS:
         raise ValueError(f"algo.guide_goal must be one of {GUIDE_GOALS} with guidance, got {a.get('guide_goal')!r}")
+    if (a.prior == "actions") != (a.learner in OFFLINE_RL_LOSSES):
+        raise ValueError(
+            f"the offline-to-online learners {sorted(OFFLINE_RL_LOSSES)} and only they take algo.prior=actions "
+            f"(their offline phase on the dataset's actions); got prior {a.prior!r} with learner {a.learner!r}"
+        )
+    if a.prior == "actions" and (a.guidance or float(a.rnd_coef) > 0 or a.goal != "final"):
+        raise ValueError("the offline-to-online baselines act on the final goal, with no guidance and no RND bonus")
     if a.learner == "ris" and (a.guidance or float(a.rnd_coef) > 0 or "ris" not in a):
         raise ValueError("the ris learner needs algo.ris (its settings) and takes no guidance and no RND bonus")
     n_prior = num_prior(online, a)
@@ -150,6 +159,8 @@ def check_config(cfg: DictConfig) -> None:
             f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r}; it knows {sorted(BENCHMARK_FAMILIES)}"
         )
     check_online(cfg.online)
+    if cfg.algo.prior == "actions":
+        check_offline_rl(cfg)
     resolve_device(cfg.get("device", "cpu"))  # cpu, cuda(:N) or auto, and one torch can use
     if int(cfg.subgoal.interval) < 1:  # before the offline stage runs (SubgoalTransform checks it too)
         raise ValueError(f"subgoal_interval must be >= 1, got {cfg.subgoal.interval}")
@@ -326,9 +337,11 @@ def make_learner(
     layout=None,
     prior: PriorTransitions | None = None,
     device: torch.device | str = "cpu",
+    offline=None,
 ):
     """The algo's low-level learner on ``device``: an :class:`~torchrl_egrpo.learners.online.OnlineLearner`
-    (SAC, + Q_g, + RND, or RIS) or a :class:`GCSLLearner`; normalisers fitted on the prior data it gets."""
+    (SAC, + Q_g, + RND, RIS, or an offline-to-online baseline's loss) or a :class:`GCSLLearner`; normalisers
+    fitted on the prior data it gets (``offline``: the baselines' transition data, a GoalConditionedDataset)."""
     config = LowLevelConfig(**OmegaConf.to_container(low_level, resolve=True))
     obs_dim = env.observation_spec_unbatched["observation"].shape[-1]
     goal_dim = env.observation_spec_unbatched["desired_goal"].shape[-1]
@@ -336,6 +349,8 @@ def make_learner(
         data = stage.data.observations, stage.data.achieved_goals
     elif prior is not None:
         data = prior.data.get("observation"), prior.data.get(("next", "achieved_goal"))
+    elif offline is not None:
+        data = offline.observations, offline.achieved_goals
     else:
         data = None
     if data is not None:
@@ -349,6 +364,13 @@ def make_learner(
     )
     if algo.learner == "gcsl":
         return GCSLLearner(actor, lr=config.actor_lr)
+    if algo.learner in OFFLINE_RL_LOSSES:
+        value = None
+        if algo.learner == "iql":
+            value = make_state_value_network(obs_dim, goal_dim, config, obs_normalizer=obs_norm,
+                                             goal_normalizer=goal_norm, device=device)  # fmt: skip
+        settings = OmegaConf.to_container(algo.get("settings") or {}, resolve=True)
+        return make_offline_rl_learner(algo.learner, actor, qnet, config, settings, value=value)
     if algo.learner == "ris":
         ris = RISConfig(**OmegaConf.to_container(algo.ris, resolve=True))
         subgoal_net = LaplaceSubgoalNet(
@@ -369,14 +391,15 @@ def make_learner(
 
 # ----------------------------------------------------------------- buffer
 def make_buffer(
-    online: DictConfig, hindsight: DictConfig, *, threshold: float, num_prior: int, generator: torch.Generator
+    online: DictConfig, hindsight: DictConfig, *, threshold: float, num_prior: int | None, generator: torch.Generator
 ) -> HindsightReplayBuffer:
     """The hindsight replay buffer; its batches are the online part of each update batch.
 
     ``online.write``: ``steps`` (every collected batch is sampled from at once,
     :class:`StepHindsightReplayBuffer`; its size rounded down to whole batches) or
     ``episodes`` (null, the runs before it: a step waits for its episode's end,
-    :class:`EpisodeWriter`).
+    :class:`EpisodeWriter`). ``num_prior=None``: the sampler asks for each batch's size itself (the
+    offline-to-online baselines' share of dataset rows varies).
     """
     size, common = int(online.buffer_size), {}
     if online.get("write") == "steps":
@@ -389,7 +412,7 @@ def make_buffer(
     return cls(
         **common,
         storage=FilledRowsStorage(size),  # checkpoints hold only the filled rows
-        batch_size=int(online.batch_size) - num_prior,
+        batch_size=None if num_prior is None else int(online.batch_size) - num_prior,
         threshold=float(threshold),
         her_ratio=float(hindsight.her_ratio),
         offsets=str(hindsight.offsets),

@@ -61,6 +61,7 @@ from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
+from .offline_rl import offline_rl_sampler, pretrain_offline_rl, transition_data
 from .setup import (
     Evaluation,
     batch_sampler,
@@ -222,14 +223,14 @@ def run(cfg: DictConfig) -> dict:
     env = make_train_env()  # the specs; with collector=sync, the collector's env too
     prior_gen = torch.Generator().manual_seed(seed + 5)
     prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
-    learner = make_learner(
-        cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior, device=resolve_device(cfg.device)
-    )
+    # the offline-to-online baselines' transitions; the offline phase draws from the (shared) phase's seed
+    offline = transition_data(cfg, int(offline_config(cfg).seed) + 7) if cfg.algo.prior == "actions" else None
+    learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior,
+                           device=resolve_device(cfg.device), offline=offline)  # fmt: skip
     n_prior = num_prior(cfg.online, cfg.algo)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
-    buffer = make_buffer(
-        cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold, num_prior=n_prior, generator=buffer_gen
-    )
+    buffer = make_buffer(cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold,
+                         num_prior=None if offline is not None else n_prior, generator=buffer_gen)  # fmt: skip
     rngs = {"buffer": buffer_gen, "prior": prior_gen}
     if stage is not None:
         rngs["policy"] = stage.policy.generator
@@ -239,6 +240,15 @@ def run(cfg: DictConfig) -> dict:
     if cfg.resume and ckpt_path.exists():
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         check_same_online_run(train_dir, state.get("config", {}), config)
+    if offline is not None:
+        if state is None:  # a fresh online run starts from the trained offline phase
+            pretrain_offline_rl(cfg, learner, offline)
+        offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
+        rngs["offline"] = offline.generator
+    if offline is not None:
+        sample = offline_rl_sampler(buffer, offline, cfg, prior_gen)
+    else:
+        sample = batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal)
     # absolute directories, so load_run works from any working directory (e.g. a notebook's)
     saved = {
         **config,
@@ -250,7 +260,7 @@ def run(cfg: DictConfig) -> dict:
     distance = layout.geodesic_distance if layout is not None else euclidean
     sync = cfg.online.collector == "sync"  # else the collector's workers build their own envs
     loop = TrainLoop(
-        cfg, learner=learner, buffer=buffer, sample=batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal),
+        cfg, learner=learner, buffer=buffer, sample=sample,
         evaluation=make_evaluation(cfg, stage, seed=seed + 10_000, distance=distance, actor=learner.actor),
         subgoal_transform=find_subgoal_transform(env) if sync else None, rngs=rngs,
         logger=make_logger(cfg.logger, train_dir, config=config), config=config, train_dir=train_dir,

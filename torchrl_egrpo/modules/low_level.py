@@ -111,4 +111,22 @@ def make_low_level_networks(
     return actor.to(device), qnet.to(device), guide.to(device)
 
 
-__all__ = ["LowLevelConfig", "make_low_level_networks"]
+def make_state_value_network(
+    obs_dim: int,
+    goal_dim: int,
+    cfg: LowLevelConfig,
+    *,
+    obs_normalizer: Normalizer | None = None,
+    goal_normalizer: Normalizer | None = None,
+    observation_key: str = "observation",
+    goal_key: str = "subgoal",
+    device: torch.device | str = "cpu",
+) -> TensorDictModule:
+    """V(s, g) beside the low-level critics (IQL's and PEX's state value), the same width, depth and inputs."""
+    o = Normalizer(obs_dim) if obs_normalizer is None else copy.deepcopy(obs_normalizer)
+    g = Normalizer(goal_dim) if goal_normalizer is None else copy.deepcopy(goal_normalizer)
+    net = ConcatMLP([obs_dim, goal_dim], 1, normalizers=[o, g], hidden=cfg.hidden, depth=cfg.depth, act=cfg.act)
+    return TensorDictModule(net, in_keys=[observation_key, goal_key], out_keys=["state_value"]).to(device)
+
+
+__all__ = ["LowLevelConfig", "make_low_level_networks", "make_state_value_network"]

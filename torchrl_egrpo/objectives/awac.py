@@ -63,6 +63,7 @@ class AWACLoss(EnsembleSACLoss):
 
     def sac_losses(self, tensordict: TensorDictBase):
         out, info = super().sac_losses(tensordict)
+        out = out.exclude("loss_alpha", "alpha")  # no temperature: SAC's are placeholders here
         for key in ("awac_weight_mean", "awac_weight_max"):
             out.set(key, info[key])
         return out, info

@@ -15,6 +15,9 @@ from pathlib import Path
 
 # The offline stage: what must match for its checkpoint to be continued (pretrain.updates may grow).
 OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
+# The offline phase of an offline-to-online baseline (algo.prior=actions): what must match for it to be continued
+# or shared across online seeds (offline_rl.updates may grow; its logging and checkpoint cadence may change).
+OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every")
 # Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
 # dataset_version -> dataset.id), which count there.
 _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
@@ -104,6 +107,8 @@ def online_run_identity(config: dict) -> dict:
         ident["dataset"] = config.get("dataset")
     elif isinstance(ident["benchmark"], dict):  # how the benchmark's dataset is generated (e.g. AntMaze's end_on_flip)
         ident["benchmark"] = {k: v for k, v in ident["benchmark"].items() if k != "generator"}
+    if algo.get("prior") == "actions":
+        ident["offline"] = {**offline_rl_identity(config), "updates": (config.get("offline_rl") or {}).get("updates")}
     if algo.get("prior") == "observations":
         pretrain = config.get("pretrain") or {}
         ident["offline"] = {
@@ -128,6 +133,26 @@ def online_run_identity(config: dict) -> dict:
         **({"eta": subgoal.get("eta")} if algo.get("guidance") else {}),
     }
     return ident
+
+
+def offline_rl_identity(config: dict) -> dict:
+    """What must match for an offline-to-online baseline's offline phase to be continued or shared: its seed
+    (``pretrain_seed`` when set), the benchmark and dataset, the algo, the networks and the phase's own settings."""
+    seed = config.get("pretrain_seed") if config.get("pretrain_seed") is not None else config.get("seed")
+    phase = {k: v for k, v in (config.get("offline_rl") or {}).items() if k not in OFFLINE_RL_FREE}
+    return {"seed": seed, "benchmark": section(config, "benchmark"), "dataset": config.get("dataset"),
+            "algo": algo_config(config), "low_level": config.get("low_level"), "offline_rl": phase}  # fmt: skip
+
+
+def check_same_offline_rl_run(run_dir: Path, stored: dict, config: dict) -> None:
+    """Raise if the offline phase in ``run_dir`` (its stored config) was trained with other settings than ``config``."""
+    old, new = offline_rl_identity(stored), offline_rl_identity(config)
+    changed = [k for k in new if old.get(k) != new[k]]
+    if changed:
+        raise ValueError(
+            f"{run_dir} holds an offline phase with a different {', '.join(changed)}; "
+            "pass another offline_rl_dir=... or resume=false to start over there"
+        )
 
 
 def changed_settings(stored: dict, config: dict) -> list[str]:
@@ -162,11 +187,14 @@ def complete_summary(train_dir: Path, config: dict) -> dict | None:
 __all__ = [
     "LEGACY_EGRPO",
     "OFFLINE_IDENTITY",
+    "OFFLINE_RL_FREE",
     "algo_config",
     "changed_settings",
     "check_same_online_run",
+    "check_same_offline_rl_run",
     "check_same_offline_run",
     "complete_summary",
+    "offline_rl_identity",
     "online_run_identity",
     "section",
 ]

@@ -50,20 +50,22 @@ class RunningMeans:
 
 def plot_curves(
     rows: Sequence[dict], path: str | Path, panels: Sequence[tuple[str, str]], *, title: str | None = None,
-    ylim: tuple[float, float] | None = None,
+    ylim: tuple[float, float] | None = None, x: str = "env_steps",
 ) -> Path:  # fmt: skip
-    """One panel per ``(metric, label)`` of ``panels`` against env steps, saved to ``path``."""
+    """One panel per ``(metric, label)`` of ``panels`` against ``x`` (env steps), saved to ``path``."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = [float(r["env_steps"]) for r in rows]
+    steps = [float(r[x]) for r in rows]
     fig, axes = plt.subplots(1, len(panels), figsize=(5 if len(panels) == 1 else 4 * len(panels), 3.2), squeeze=False)
     for ax, (key, label) in zip(axes[0], panels):
         ax.plot(steps, [float(r[key]) for r in rows], marker="o", ms=3 if len(panels) > 1 else 6)
         ax.set(
-            xlabel="env steps", ylabel=label if len(panels) == 1 else None, title=title if len(panels) == 1 else label
+            xlabel=x.replace("_", " "),
+            ylabel=label if len(panels) == 1 else None,
+            title=title if len(panels) == 1 else label,
         )
         if ylim is not None:
             ax.set_ylim(*ylim)

@@ -1,0 +1,28 @@
+# @package _global_
+# IQL (Kostrikov et al. 2022), offline to online: trained first on the dataset's transitions *with their
+# actions* (which EGR-PO never sees), goals from V's mixture and rewards recomputed for them, then fine-tuned
+# online with the same loss at UTD 1, hindsight relabelling on the final goal (as sac_her).
+# Settings: CORL's algorithms/finetune/iql.py AntMaze config (expectile 0.9, beta 10, weights clipped at 100,
+# learning rates 3e-4 for actor, critics and V, tau 0.005, gamma 0.99, MSE critic loss); the online batches
+# draw from the dataset and the replay buffer as CORL's single buffer holding both (proportional).
+algo:
+  name: iql
+  prior: actions
+  goal: final
+  guidance: false
+  learner: iql
+  rnd_coef: 0.0
+  rnd_input: next_state
+  prior_ratio: 0.0
+  offline_ratio: proportional
+  settings:
+    expectile: 0.9
+    temperature: 10.0
+low_level:
+  actor_lr: 3.0e-4
+  critic_lr: 3.0e-4
+online:
+  warmup_frames: 0            # the pretrained policy acts from the first step (no random warm-up)
+hindsight:
+  her_ratio: 0.8
+  offsets: future

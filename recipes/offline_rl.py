@@ -1,0 +1,150 @@
+"""The offline-to-online baselines' offline phase (``algo.prior=actions``): IQL and AWAC.
+
+These methods see what EGR-PO does not, the dataset's actions. Each trains its own loss first on
+the dataset's transitions (:func:`pretrain_offline_rl`: goals from the value's mixture, rewards
+recomputed for them, :meth:`~torchrl_egrpo.data.goal_sampling.GoalConditionedDataset.sample_transitions`),
+then goes on online with the same loss, networks and optimiser, on batches that mix hindsight replay
+with the dataset (:func:`offline_rl_sampler`). The phase lives in ``offline_rl_dir``: checkpointed and
+resumed, and shared by the online seeds when ``pretrain_seed`` is set.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import torch
+from filelock import FileLock
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from tqdm.auto import tqdm
+
+from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.device import rng_state, set_rng_state, to_device
+from torchrl_egrpo.runs.identity import check_same_offline_rl_run
+from torchrl_egrpo.runs.logger import make_logger
+from torchrl_egrpo.runs.metrics import plot_curves
+
+from .stages import load_dataset, offline_config
+
+SUMMARY = "offline_rl.json"
+
+
+def check_offline_rl(cfg: DictConfig) -> None:
+    o = cfg.offline_rl
+    for key in ("batch_size", "log_every", "checkpoint_every"):
+        if int(o[key]) < 1:
+            raise ValueError(f"offline_rl.{key} must be >= 1, got {o[key]}")
+    if int(o.updates) < 0:
+        raise ValueError(f"offline_rl.updates must be >= 0, got {o.updates}")
+    if not 0 <= float(o.action_eps) < 1:
+        raise ValueError(f"offline_rl.action_eps must be in [0, 1), got {o.action_eps}")
+    share = cfg.algo.get("offline_ratio")
+    if share != "proportional" and not (isinstance(share, int | float) and 0 <= float(share) < 1):
+        raise ValueError(f"algo.offline_ratio must be 'proportional' or in [0, 1), got {share!r}")
+
+
+def transition_data(cfg: DictConfig, seed: int) -> GoalConditionedDataset:
+    """The benchmark's dataset with its actions as goal-conditioned transition batches: the value's goal
+    mixture (``offline_rl.mixture``), geometric goals at Q's discount, draws from ``seed``."""
+    td, _ = load_dataset(offline_config(cfg), with_actions=True)
+    return GoalConditionedDataset(
+        td,
+        gamma=float(cfg.low_level.gamma),
+        value_mixture=tuple(cfg.offline_rl.mixture),
+        success_threshold=float(cfg.benchmark.goal_threshold),
+        generator=torch.Generator().manual_seed(seed),
+    )
+
+
+def sample_offline(data: GoalConditionedDataset, n: int, cfg: DictConfig) -> TensorDictBase:
+    return data.sample_transitions(n, goal_key="subgoal", action_eps=float(cfg.offline_rl.action_eps))
+
+
+def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) -> dict:
+    """Train ``learner`` for ``offline_rl.updates`` on the dataset in ``offline_rl_dir`` (continuing its
+    checkpoint, or loading it when complete: parallel jobs wait for the one training it), then load it.
+
+    Writes the phase's checkpoint (learner, optimiser, the batches' generator, torch's RNG), ``logs/`` (its loss terms)
+    and ``offline_rl.json`` with ``offline_rl_curves.png`` when done.
+    """
+    ocfg = offline_config(cfg)  # seed = pretrain_seed: seeds share one phase
+    run_dir, total = Path(ocfg.offline_rl_dir), int(cfg.offline_rl.updates)
+    config = OmegaConf.to_container(ocfg, resolve=True)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with FileLock(str(run_dir) + ".lock"):
+        ckpt, step = run_dir / CHECKPOINT, 0
+        if ckpt.exists() and cfg.resume:
+            state = torch.load(ckpt, map_location="cpu", weights_only=False)
+            check_same_offline_rl_run(run_dir, state["config"], config)
+            learner.load_state_dict(state["learner"])
+            data.generator.set_state(state["generator"])
+            set_rng_state(state["rng"], learner.device)  # the policy's draws: a resumed phase ends as an unbroken one
+            step = int(state["step"])
+        if step >= total:
+            return json.loads((run_dir / SUMMARY).read_text()) if (run_dir / SUMMARY).exists() else {"updates": step}
+        print(f"Offline phase {run_dir}: {step}/{total} updates on the dataset's transitions.")
+        logger = make_logger(cfg.logger, run_dir, config=config)
+        log_every, ckpt_every = int(cfg.offline_rl.log_every), int(cfg.offline_rl.checkpoint_every)
+        rows, sums, t0, step0 = [], {}, time.perf_counter(), step
+
+        def save():
+            atomic_save({"learner": learner.state_dict(), "generator": data.generator.get_state(), "step": step,
+                         "rng": rng_state(learner.device), "config": config}, ckpt)  # fmt: skip
+
+        with tqdm(total=total, initial=step, desc=f"offline {cfg.algo.name}", unit="upd",
+                  disable=not cfg.progress) as bar:  # fmt: skip
+            while step < total:
+                batch = to_device(sample_offline(data, int(cfg.offline_rl.batch_size), cfg), learner.device)
+                for key, value in learner.update(batch).items():
+                    sums[key] = sums.get(key, 0.0) + value
+                step += 1
+                bar.update(1)
+                if step % log_every == 0 or step == total:
+                    n = log_every if step % log_every == 0 else step % log_every
+                    row = {"updates": step, **{k: v / n for k, v in sums.items()}}
+                    row["updates_per_s"] = (step - step0) / max(time.perf_counter() - t0, 1e-9)
+                    rows.append(row)
+                    for key, value in row.items():
+                        if key != "updates":
+                            logger.log_scalar(f"offline/{key}", value, step=step)
+                    sums = {}
+                if step % ckpt_every == 0:
+                    save()
+        save()
+        summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": time.perf_counter() - t0,
+                   "final": rows[-1] if rows else {}}  # fmt: skip
+        (run_dir / SUMMARY).write_text(json.dumps(summary, indent=2))
+        losses = [(k, k) for k in (rows[-1] if rows else {}) if k.startswith("loss_")]
+        if rows and losses:
+            plot_curves(rows, run_dir / "offline_rl_curves.png", losses, x="updates",
+                        title=f"{cfg.benchmark.name} {cfg.algo.name}: offline phase")  # fmt: skip
+        return summary
+
+
+def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, generator: torch.Generator):
+    """``sample()``: an online batch of ``online.batch_size`` rows, hindsight replay mixed with dataset rows.
+
+    ``algo.offline_ratio``: the dataset's share of each batch, or ``proportional``: each row drawn from the
+    union of the dataset and the replay buffer, as the references' one buffer holding both (CORL's
+    fine-tuning scripts). At least one row is online. The rows keep the keys both sources have.
+    """
+    batch, share = int(cfg.online.batch_size), cfg.algo.offline_ratio
+
+    def sample() -> TensorDictBase:
+        p = len(data) / (len(data) + len(buffer)) if share == "proportional" else float(share)
+        n_off = int(torch.binomial(torch.tensor(float(batch)), torch.tensor(p), generator=generator))
+        n_off = min(n_off, batch - 1)
+        online = buffer.sample(batch - n_off)
+        if n_off == 0:
+            return online
+        offline = sample_offline(data, n_off, cfg)
+        keys = set(online.keys(True, True)) & set(offline.keys(True, True))
+        return torch.cat([online.select(*keys), offline.select(*keys)])
+
+    return sample
+
+
+__all__ = ["check_offline_rl", "offline_rl_sampler", "pretrain_offline_rl", "transition_data"]

@@ -1,0 +1,70 @@
+"""The offline-to-online baselines (algo.prior=actions) end to end at the tiny preset: the offline phase on the
+dataset's actions, its resume and sharing, then the online stage with the same loss; bad settings."""
+
+import json
+import os
+
+import pytest
+import torch
+from conftest import run_app
+
+
+def _args(tmp_path, algo, *args):
+    return [
+        "benchmark=pointmaze_umaze", "preset=tiny", f"algo={algo}", "progress=false",
+        f"offline_rl_dir={tmp_path / 'phase'}", f"train_dir={tmp_path / 'train'}", *args,
+    ]  # fmt: skip
+
+
+def _run(tmp_path, minari_root, algo, *args):
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root
+    return run_app("egrpo_recipes.train", *_args(tmp_path, algo, *args))
+
+
+@pytest.mark.parametrize("algo, term", [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean")])
+def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
+    out = _run(tmp_path, minari_root, algo, "online.env_steps=320")
+    assert out.returncode == 0, out.stderr[-3000:]
+    phase = json.loads((tmp_path / "phase" / "offline_rl.json").read_text())
+    assert phase["updates"] == 40 and all(k.startswith(("loss_", "updates", "entropy", "awac")) for k in phase["final"])
+    assert (tmp_path / "phase" / "offline_rl_curves.png").stat().st_size > 5_000
+    summary = json.loads((tmp_path / "train" / "summary.json").read_text())
+    # no random warm-up: the pretrained policy acts from the first step, updates once the buffer holds a batch
+    assert summary["env_steps"] == 320 and 40 + 320 - 2 * 40 <= summary["updates"] <= 40 + 320
+    with open(tmp_path / "train" / "metrics.csv") as f:
+        header = f.readline().strip().split(",")
+    assert term in header and "train/loss_qvalue" in header
+
+
+def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minari_root):
+    once = tmp_path / "once"
+    assert _run(once, minari_root, "iql", "online.env_steps=0").returncode == 0
+    twice = tmp_path / "twice"
+    assert _run(twice, minari_root, "iql", "online.env_steps=0", "offline_rl.updates=20").returncode == 0
+    out = _run(twice, minari_root, "iql", "online.env_steps=0", "train_dir=" + str(twice / "train2"))
+    assert out.returncode == 0 and "20/40 updates" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
+    a, b = (torch.load(d / "phase" / "checkpoint.pt", weights_only=False)["learner"]["loss"] for d in (once, twice))
+    assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # 20 + 20 updates = 40 in one go
+    # another online seed on pretrain_seed=0 loads the phase: no offline update of its own
+    out = _run(once, minari_root, "iql", "online.env_steps=0", "seed=1", "pretrain_seed=0",
+               "train_dir=" + str(once / "seed1"))  # fmt: skip
+    assert out.returncode == 0 and "Offline phase" not in out.stdout
+    # other settings in the same directory: refused, naming what differs
+    out = _run(once, minari_root, "iql", "online.env_steps=0", "algo.settings.expectile=0.8",
+               "train_dir=" + str(once / "other"))  # fmt: skip
+    assert out.returncode != 0 and "different algo" in out.stderr
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("algo.offline_ratio=1.5", "offline_ratio"),
+        ("algo.prior=none", "prior=actions"),
+        ("algo.goal=subgoal", "pi_h's subgoals"),
+        ("offline_rl.action_eps=1.0", "action_eps"),
+        ("offline_rl.batch_size=0", "batch_size"),
+    ],
+)
+def test_bad_offline_to_online_settings_are_refused(tmp_path, minari_root, override, message):
+    out = _run(tmp_path, minari_root, "iql", override)
+    assert out.returncode != 0 and message in out.stderr, out.stderr[-2000:]
