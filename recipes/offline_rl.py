@@ -1,4 +1,4 @@
-"""The offline-to-online baselines' offline phase (``algo.prior=actions``): IQL and AWAC.
+"""The offline-to-online baselines' offline phase (``algo.prior=actions``): IQL, AWAC, CQL and Cal-QL.
 
 These methods see what EGR-PO does not, the dataset's actions. Each trains its own loss first on
 the dataset's transitions (:func:`pretrain_offline_rl`: goals from the value's mixture, rewards
@@ -124,20 +124,30 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) 
         return summary
 
 
-def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, generator: torch.Generator):
+def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, generator: torch.Generator,
+                       lower_bound_key: str | None = None):  # fmt: skip
     """``sample()``: an online batch of ``online.batch_size`` rows, hindsight replay mixed with dataset rows.
 
     ``algo.offline_ratio``: the dataset's share of each batch, or ``proportional``: each row drawn from the
     union of the dataset and the replay buffer, as the references' one buffer holding both (CORL's
     fine-tuning scripts). At least one row is online. The rows keep the keys both sources have.
+
+    ``lower_bound_key`` (Cal-QL's return bound): the replay rows get 0 where the step reaches its goal and
+    -1 / (1 - gamma) elsewhere. That is a valid lower bound of the return, but a loose one: the buffer does
+    not keep how many steps ahead a relabelled goal was reached, which the exact bound (the dataset rows')
+    needs.
     """
     batch, share = int(cfg.online.batch_size), cfg.algo.offline_ratio
+    never = -1.0 / (1.0 - float(cfg.low_level.gamma))
 
     def sample() -> TensorDictBase:
         p = len(data) / (len(data) + len(buffer)) if share == "proportional" else float(share)
         n_off = int(torch.binomial(torch.tensor(float(batch)), torch.tensor(p), generator=generator))
         n_off = min(n_off, batch - 1)
         online = buffer.sample(batch - n_off)
+        if lower_bound_key is not None:
+            reached = online.get(("next", "terminated"))
+            online.set(lower_bound_key, torch.where(reached, 0.0, never).to(online.get(("next", "reward")).dtype))
         if n_off == 0:
             return online
         offline = sample_offline(data, n_off, cfg)

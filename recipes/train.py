@@ -246,7 +246,7 @@ def run(cfg: DictConfig) -> dict:
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
         rngs["offline"] = offline.generator
     if offline is not None:
-        sample = offline_rl_sampler(buffer, offline, cfg, prior_gen)
+        sample = offline_rl_sampler(buffer, offline, cfg, prior_gen, getattr(learner.loss, "lower_bound_key", None))
     else:
         sample = batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal)
     # absolute directories, so load_run works from any working directory (e.g. a notebook's)

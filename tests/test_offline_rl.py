@@ -1,5 +1,7 @@
 """The offline-to-online baselines' losses (issue 25): hand-computed values, gradient routing, errors."""
 
+import math
+
 import pytest
 import torch
 from tensordict import TensorDict
@@ -10,6 +12,7 @@ from torchrl.modules import TanhNormal
 
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
 from torchrl_egrpo.objectives.awac import AWACLoss
+from torchrl_egrpo.objectives.cql import CalQLLoss, CQLLoss
 from torchrl_egrpo.objectives.ensemble_sac import tanh_normal_log_prob
 from torchrl_egrpo.objectives.iql import GoalIQLLoss
 
@@ -38,14 +41,15 @@ def _batch(n=16, seed=0):
 
 
 class ActionSumQ(nn.Module):
-    """Q(s, a, g) = k * sum(a) + c: a critic whose advantages are known by hand."""
+    """Q(s, a, g) = k * sum(a) + m * s_0 + c: a critic whose values are known by hand."""
 
-    def __init__(self, k=1.0, c=0.0):
+    def __init__(self, k=1.0, c=0.0, m=0.0):
         super().__init__()
         self.k, self.c = nn.Parameter(torch.tensor(float(k))), nn.Parameter(torch.tensor(float(c)))
+        self.m = nn.Parameter(torch.tensor(float(m)))
 
     def forward(self, obs, action, goal):
-        return self.k * action.sum(-1, keepdim=True) + self.c + 0 * obs[..., :1] + 0 * goal[..., :1]
+        return self.k * action.sum(-1, keepdim=True) + self.m * obs[..., :1] + self.c + 0 * goal[..., :1]
 
 
 def _actor():
@@ -53,9 +57,9 @@ def _actor():
     return actor, qnet
 
 
-def _hand_q(k=1.0, c=0.0):
+def _hand_q(k=1.0, c=0.0, m=0.0):
     return TensorDictModule(
-        ActionSumQ(k, c), in_keys=["observation", "action", "subgoal"], out_keys=["state_action_value"]
+        ActionSumQ(k, c, m), in_keys=["observation", "action", "subgoal"], out_keys=["state_action_value"]
     )
 
 
@@ -174,3 +178,93 @@ def test_iql_needs_the_goal_under_next_and_q_inputs_the_actor_has():
         GoalIQLLoss(actor, other, _value(0.0))
     with pytest.raises(ValueError, match="expectile"):
         GoalIQLLoss(actor, qnet, _value(0.0), expectile=1.0)
+
+
+def _hand_q_of(td, action, k, c, m):
+    return k * action.sum(-1) + m * td["observation"][..., 0] + c
+
+
+def _cql(cls=CQLLoss, k=1.0, c=0.0, m=0.5, **kw):
+    actor, _ = _actor()
+    loss = cls(actor, _hand_q(k, c, m), action_spec=SPEC, **{"num_actions": 3, **kw})
+    loss.make_value_estimator(gamma=0.9)
+    return loss, actor
+
+
+def _hand_gap(loss, td, k, c, m, seed, bound=None):
+    """The regulariser's gap by hand: the same draws (seed), every action scored at s."""
+    n, b = loss.num_actions, td.shape[0]
+    torch.manual_seed(seed)
+    rep, rep_next = loss._repeat(td), loss._repeat(td.get("next"))
+    a_cur, lp_cur = loss.actor_rsample(rep)
+    a_next, lp_next = loss.actor_rsample(rep_next)
+    a_rand = -1 + 2 * torch.rand_like(a_cur)
+    q = lambda a: _hand_q_of(rep, a, k, c, m).view(n, b)  # noqa: E731  (at s: rep holds s's rows)
+    lift = (lambda x: torch.maximum(x, bound)) if bound is not None else (lambda x: x)  # noqa: E731
+    cat = torch.cat([q(a_rand) + 2 * math.log(2.0), lift(q(a_next)) - lp_next.view(n, b),
+                     lift(q(a_cur)) - lp_cur.view(n, b)])  # fmt: skip
+    return (torch.logsumexp(cat, 0) - _hand_q_of(td, td["action"], k, c, m)).clamp_min(-200.0)
+
+
+def test_cql_regularizer_scores_every_action_at_s_over_all_3n():
+    k, c, m, alpha = 1.0, 0.5, 0.7, 5.0
+    loss, _ = _cql(k=k, c=c, m=m, cql_alpha=alpha, lagrange=False)
+    td = _batch(8)
+    q_data = loss.critic_values(td, td["action"], loss.qvalue_network_params)
+    torch.manual_seed(3)
+    reg, info = loss.regularizer(td, q_data)
+    gap = _hand_gap(loss, td, k, c, m, seed=3)
+    assert reg.item() == pytest.approx((alpha * 2 * gap).mean().item(), rel=1e-5)  # two heads
+    assert info["cql_gap"].item() == pytest.approx(gap.mean().item(), rel=1e-5)
+    # the gap is clipped below at clip_min
+    low, _ = _cql(k=k, c=c + 1000.0, m=m, lagrange=False, clip_min=-2.0)
+    q_low = low.critic_values(td, td["action"], low.qvalue_network_params) + 1000.0  # data far above the rest
+    assert low.regularizer(td, q_low)[1]["cql_gap"].item() == pytest.approx(-2.0)
+
+
+def test_cal_ql_bounds_the_policys_q_below_and_needs_the_bound():
+    k, c, m = 1.0, 0.0, 0.0
+    loss, _ = _cql(CalQLLoss, k=k, c=c, m=m, lagrange=False, cql_alpha=1.0)
+    td = _batch(8)
+    td["return_lower_bound"] = torch.linspace(-5.0, 5.0, 8).unsqueeze(-1)  # above Q for some rows only
+    q_data = loss.critic_values(td, td["action"], loss.qvalue_network_params)
+    torch.manual_seed(4)
+    reg, _ = loss.regularizer(td, q_data)
+    gap = _hand_gap(loss, td, k, c, m, seed=4, bound=td["return_lower_bound"].view(1, -1))
+    assert reg.item() == pytest.approx((2 * gap).mean().item(), rel=1e-5)
+    plain, _ = _cql(k=k, c=c, m=m, lagrange=False, cql_alpha=1.0)
+    torch.manual_seed(4)
+    assert plain.regularizer(td, q_data)[0] < reg  # the bound only raises the policy's Q
+    del td["return_lower_bound"]
+    with pytest.raises(KeyError, match="return_lower_bound"):
+        loss.regularizer(td, q_data)
+
+
+def test_cql_lagrange_trains_alpha_prime_alone_towards_the_target_gap():
+    loss, _ = _cql(cql_alpha=5.0, lagrange=True, target_gap=0.8)
+    out = loss(_batch(8))
+    gap = out["cql_gap"].item()
+    assert out["alpha_prime"].item() == pytest.approx(1.0)  # log alpha' starts at 0
+    assert out["loss_alpha_prime"].item() == pytest.approx(-5.0 * (gap - 0.8), rel=1e-5)
+    (grad,) = torch.autograd.grad(out["loss_alpha_prime"], [loss.log_alpha_prime], retain_graph=True)
+    assert (grad < 0) == (gap > 0.8)  # gradient descent raises alpha' while the gap is above its target
+    critic = list(loss.qvalue_network_params.flatten_keys().values())
+    grads = torch.autograd.grad(out["loss_alpha_prime"], critic, allow_unused=True)
+    assert all(g is None or not g.any() for g in grads)  # the gap is detached in alpha''s loss
+    assert any(g["params"][0] is loss.log_alpha_prime for g in loss.param_groups(1e-4, 3e-4))
+
+
+def test_cql_max_target_backup_takes_the_best_of_n_next_actions_without_entropy():
+    k, c, m = 2.0, -1.0, 0.3
+    loss, _ = _cql(k=k, c=c, m=m)
+    td = _batch(8)
+    torch.manual_seed(5)
+    y = loss._compute_target_v2(td)
+    torch.manual_seed(5)
+    rep = loss._repeat(td.get("next"))
+    a, _ = loss.actor_rsample(rep)
+    best = _hand_q_of(rep, a, k, c, m).view(3, 8).max(0)[0]
+    expect = td["next", "reward"].squeeze(-1) + 0.9 * (~td["next", "done"]).squeeze(-1) * best
+    assert torch.allclose(y, expect, atol=1e-5)
+    with pytest.raises(ValueError, match="num_actions"):
+        _cql(num_actions=0)

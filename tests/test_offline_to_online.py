@@ -21,12 +21,18 @@ def _run(tmp_path, minari_root, algo, *args):
     return run_app("egrpo_recipes.train", *_args(tmp_path, algo, *args))
 
 
-@pytest.mark.parametrize("algo, term", [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean")])
+@pytest.mark.parametrize(
+    "algo, term",
+    [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"),
+     ("cal_ql", "train/cql_gap")],
+)  # fmt: skip
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
     out = _run(tmp_path, minari_root, algo, "online.env_steps=320")
     assert out.returncode == 0, out.stderr[-3000:]
     phase = json.loads((tmp_path / "phase" / "offline_rl.json").read_text())
-    assert phase["updates"] == 40 and all(k.startswith(("loss_", "updates", "entropy", "awac")) for k in phase["final"])
+    assert phase["updates"] == 40 and all(
+        k.startswith(("loss_", "updates", "entropy", "awac", "cql", "alpha")) for k in phase["final"]
+    )
     assert (tmp_path / "phase" / "offline_rl_curves.png").stat().st_size > 5_000
     summary = json.loads((tmp_path / "train" / "summary.json").read_text())
     # no random warm-up: the pretrained policy acts from the first step, updates once the buffer holds a batch

@@ -20,6 +20,7 @@ from torch import nn
 from torchrl_egrpo.learners.optim import adam
 from torchrl_egrpo.modules.low_level import LowLevelConfig
 from torchrl_egrpo.objectives.awac import AWACLoss
+from torchrl_egrpo.objectives.cql import CalQLLoss, CQLLoss
 from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
 from torchrl_egrpo.objectives.iql import GoalIQLLoss
@@ -178,7 +179,7 @@ def make_online_learner(
 
 
 # the offline-to-online baselines' losses, by algo.learner (their settings: algo.settings)
-OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss}
+OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss, "cql": CQLLoss, "cal_ql": CalQLLoss}
 
 
 def make_offline_rl_learner(
@@ -187,8 +188,9 @@ def make_offline_rl_learner(
     """The learner of an offline-to-online baseline (``kind`` in :data:`OFFLINE_RL_LOSSES`), for both phases:
     the same loss trains on the dataset's transitions first, then on the online mix.
 
-    ``settings`` are the loss's own (IQL: ``expectile``, ``temperature``; AWAC: ``lam``, ``max_weight``);
-    IQL also needs ``value``, V(s, g).
+    ``settings`` are the loss's own keyword arguments (IQL: ``expectile``, ``temperature``; AWAC: ``lam``,
+    ``max_weight``; CQL and Cal-QL: ``cql_alpha``, ``lagrange``, ``target_gap``, ...); IQL also needs ``value``,
+    V(s, g).
     """
     if kind not in OFFLINE_RL_LOSSES:
         raise ValueError(f"unknown offline-to-online learner {kind!r}; known: {sorted(OFFLINE_RL_LOSSES)}")
@@ -198,7 +200,7 @@ def make_offline_rl_learner(
             raise ValueError("IQL needs its state-value network (value=...)")
         loss = GoalIQLLoss(actor, qnet, value, **settings)
     else:
-        loss = AWACLoss(actor, qnet, action_spec=actor.spec, loss_function="l2", **settings)
+        loss = OFFLINE_RL_LOSSES[kind](actor, qnet, action_spec=actor.spec, loss_function="l2", **settings)
     loss = loss.to(next(actor.parameters()).device)
     loss.make_value_estimator(gamma=cfg.gamma)
     return OnlineLearner(loss, polyak=cfg.polyak, actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr)

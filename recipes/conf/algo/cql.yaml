@@ -1,0 +1,40 @@
+# @package _global_
+# CQL (Kumar et al. 2020), offline to online: trained first on the dataset's transitions *with their actions*,
+# goals from V's mixture and rewards recomputed for them, then fine-tuned online with the same loss at UTD 1,
+# hindsight relabelling on the final goal (as sac_her). torchrl_egrpo.objectives.cql.CQLLoss (not torchrl's
+# CQLLoss: its module docstring says where that one departs from the reference).
+# Settings: CORL's algorithms/finetune/cql.py AntMaze config: alpha 5 offline and online with the Lagrange
+# variant (target gap 0.8), 10 sampled actions with importance sampling, the max-target backup, the gap
+# clipped at -200, no entropy in the backup, the SAC temperature tuned to entropy -|A|; policy lr 1e-4,
+# Q lr 3e-4, tau 0.005, gamma 0.99. CORL also rescales AntMaze's 0/1 reward (10 r - 5); ours is already
+# -1 per step and 0 at the goal, and is left as it is. Online batches: the dataset and the replay buffer as
+# CORL's one buffer holding both (proportional).
+algo:
+  name: cql
+  prior: actions
+  goal: final
+  guidance: false
+  learner: cql
+  rnd_coef: 0.0
+  rnd_input: next_state
+  prior_ratio: 0.0
+  offline_ratio: proportional
+  settings:
+    cql_alpha: 5.0
+    lagrange: true
+    target_gap: 0.8
+    num_actions: 10
+    temperature: 1.0
+    clip_min: -200.0
+    max_target_backup: true
+    backup_entropy: false
+low_level:
+  actor_lr: 1.0e-4
+  critic_lr: 3.0e-4
+  fixed_alpha: false
+  alpha: 1.0
+online:
+  warmup_frames: 0            # the pretrained policy acts from the first step (no random warm-up)
+hindsight:
+  her_ratio: 0.8
+  offsets: future
