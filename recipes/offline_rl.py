@@ -1,4 +1,4 @@
-"""The offline-to-online baselines' offline phase (``algo.prior=actions``): IQL, AWAC, CQL and Cal-QL.
+"""The offline-to-online baselines' offline phase (``algo.prior=actions``): IQL, AWAC, CQL, Cal-QL and PEX.
 
 These methods see what EGR-PO does not, the dataset's actions. Each trains its own loss first on
 the dataset's transitions (:func:`pretrain_offline_rl`: goals from the value's mixture, rewards

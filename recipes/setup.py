@@ -62,7 +62,7 @@ from .offline_rl import check_offline_rl
 from .stages import load_dataset, maze_layout, maze_map, offline_config, offline_stage
 
 ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris",
-         "iql", "awac", "cql", "cal_ql")  # fmt: skip
+         "iql", "awac", "cql", "cal_ql", "pex")  # fmt: skip
 PRIORS, GOALS, LEARNERS, RND_INPUTS = (
     ("none", "observations", "transitions", "actions"),
     ("subgoal", "final"),
@@ -366,7 +366,7 @@ def make_learner(
         return GCSLLearner(actor, lr=config.actor_lr)
     if algo.learner in OFFLINE_RL_LOSSES:
         value = None
-        if algo.learner == "iql":
+        if algo.learner in ("iql", "pex"):
             value = make_state_value_network(obs_dim, goal_dim, config, obs_normalizer=obs_norm,
                                              goal_normalizer=goal_norm, device=device)  # fmt: skip
         settings = OmegaConf.to_container(algo.get("settings") or {}, resolve=True)

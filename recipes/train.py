@@ -240,9 +240,12 @@ def run(cfg: DictConfig) -> dict:
     if cfg.resume and ckpt_path.exists():
         state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
         check_same_online_run(train_dir, state.get("config", {}), config)
+        if offline is not None:  # the learner first: what acts may depend on it (PEX's policy set)
+            learner.load_state_dict(state["learner"])
     if offline is not None:
         if state is None:  # a fresh online run starts from the trained offline phase
             pretrain_offline_rl(cfg, learner, offline)
+            learner.start_online()  # PEX: the trained policy frozen, a new one beside it
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
         rngs["offline"] = offline.generator
     if offline is not None:

@@ -268,3 +268,65 @@ def test_cql_max_target_backup_takes_the_best_of_n_next_actions_without_entropy(
     assert torch.allclose(y, expect, atol=1e-5)
     with pytest.raises(ValueError, match="num_actions"):
         _cql(num_actions=0)
+
+
+class ConstActor(nn.Module):
+    def __init__(self, action):
+        super().__init__()
+        self.register_buffer("a", torch.as_tensor(action, dtype=torch.float32))
+
+    def forward(self, obs, goal):
+        return self.a.expand(*obs.shape[:-1], -1)
+
+
+def _const_actor(action):
+    return TensorDictModule(ConstActor(action), in_keys=["observation", "subgoal"], out_keys=["action"])
+
+
+def test_pex_picks_between_its_two_policies_by_the_softmax_of_their_values():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    from torchrl_egrpo.objectives.pex import PEXLoss, PolicyExpansion
+
+    actor, _ = _actor()
+    k, alpha = 1.0, 2.0
+    loss = PEXLoss(actor, _hand_q(k, 0.0), _value(0.0), inv_temperature=alpha)
+    a_off, a_on = torch.tensor([0.1, 0.1]), torch.tensor([0.3, 0.2])  # Q = 0.2 and 0.5
+    pex = PolicyExpansion(_const_actor(a_off), _const_actor(a_on), loss.__dict__["qvalue_network"],
+                          loss.qvalue_network_params, alpha, generator=torch.Generator().manual_seed(0))  # fmt: skip
+    td = _batch(4000)
+    p_on = torch.softmax(alpha * torch.tensor([0.2, 0.5]), 0)[1]
+    probs = pex.choice_probs(td, a_off.expand(4000, 2), a_on.expand(4000, 2))
+    assert torch.allclose(probs[:, 1], p_on.expand(4000), atol=1e-5)
+    with set_exploration_type(ExplorationType.RANDOM):
+        out = pex(td.clone())
+    picked_on = out["pex_choice"].squeeze(-1) == 1
+    assert picked_on.float().mean().item() == pytest.approx(p_on.item(), abs=0.03)
+    assert torch.equal(out["action"][picked_on], a_on.expand(int(picked_on.sum()), 2))
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert (pex(td.clone())["pex_choice"] == 1).all()  # the better-valued one
+
+
+def test_pex_expansion_freezes_the_trained_actor_and_starts_a_new_one_once():
+    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.modules.low_level import make_state_value_network
+    from torchrl_egrpo.objectives.pex import PolicyExpansion
+
+    cfg = LowLevelConfig(hidden=16, depth=2)
+    actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
+    learner = make_offline_rl_learner("pex", actor, qnet, cfg, value=make_state_value_network(4, 2, cfg))
+    for _ in range(3):
+        learner.update(_batch(32))
+    trained = {k: v.clone() for k, v in actor.state_dict().items()}
+    assert learner.actor is actor  # before the expansion the actor acts
+    learner.start_online()
+    off = learner.loss.offline_actor.state_dict()
+    assert all(torch.equal(off[k], trained[k]) for k in trained)
+    changed = [k for k, v in actor.state_dict().items() if not torch.equal(v, trained[k])]
+    assert any("weight" in k for k in changed) and not any(".loc" in k or ".scale" in k for k in changed)
+    assert all(p not in learner.optim.state for p in actor.parameters())  # fresh Adam moments for pi_on
+    assert isinstance(learner.actor, PolicyExpansion)
+    learner.update(_batch(32))
+    assert all(torch.equal(v, off[k]) for k, v in learner.loss.offline_actor.state_dict().items())  # frozen
+    learner.start_online()  # once: a resumed run's loss is already expanded
+    assert torch.equal(learner.loss.offline_actor.state_dict()[next(iter(off))], off[next(iter(off))])

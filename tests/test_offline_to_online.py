@@ -24,7 +24,7 @@ def _run(tmp_path, minari_root, algo, *args):
 @pytest.mark.parametrize(
     "algo, term",
     [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"),
-     ("cal_ql", "train/cql_gap")],
+     ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value")],
 )  # fmt: skip
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
     out = _run(tmp_path, minari_root, algo, "online.env_steps=320")
@@ -74,3 +74,14 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
 def test_bad_offline_to_online_settings_are_refused(tmp_path, minari_root, override, message):
     out = _run(tmp_path, minari_root, "iql", override)
     assert out.returncode != 0 and message in out.stderr, out.stderr[-2000:]
+
+
+def test_pex_resumes_online_with_its_policy_set(tmp_path, minari_root):
+    from egrpo_recipes.train import load_run
+
+    assert _run(tmp_path, minari_root, "pex", "online.env_steps=320", "online.checkpoint_every=160").returncode == 0
+    out = _run(tmp_path, minari_root, "pex", "online.env_steps=480")
+    assert out.returncode == 0 and "Resuming" in out.stdout, out.stderr[-2000:]
+    assert "Offline phase" not in out.stdout  # the offline phase is not redone on a resume
+    run = load_run(tmp_path / "train")
+    assert bool(run.learner.loss.expanded) and type(run.learner.actor).__name__ == "PolicyExpansion"

@@ -24,6 +24,7 @@ from torchrl_egrpo.objectives.cql import CalQLLoss, CQLLoss
 from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
 from torchrl_egrpo.objectives.iql import GoalIQLLoss
+from torchrl_egrpo.objectives.pex import PEXLoss
 from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
 from torchrl_egrpo.objectives.rnd import RNDBonus
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
@@ -61,8 +62,7 @@ class OnlineLearner:
         rnd_lr: float = 1e-4,
     ):
         self.loss = loss
-        self.actor = loss.actor_network
-        self.device = next(self.actor.parameters()).device  # where the update batches go (the loop moves them)
+        self.device = next(loss.actor_network.parameters()).device  # where the update batches go (the loop moves them)
         self.target_updater = ForeachSoftUpdate(loss, tau=polyak)
         if hasattr(loss, "param_groups"):
             groups = loss.param_groups(actor_lr, critic_lr)
@@ -73,6 +73,19 @@ class OnlineLearner:
             groups.append({"params": list(rnd.predictor.parameters()), "lr": rnd_lr})
         self.optim = adam(groups)
         self.updates = 0
+
+    @property
+    def actor(self):
+        """The policy that collects and is evaluated: the loss's actor, or the loss's own ``acting_policy``
+        (PEX's policy set once it is expanded)."""
+        return getattr(self.loss, "acting_policy", self.loss.actor_network)
+
+    def start_online(self) -> None:
+        """The offline-to-online switch, for the losses that have one (PEX's ``expand``): the parameters it
+        starts afresh also start with a fresh optimiser state."""
+        fresh = self.loss.expand() if hasattr(self.loss, "expand") else []
+        for p in fresh:
+            self.optim.state.pop(p, None)
 
     @property
     def guide_coef(self) -> float:
@@ -179,7 +192,7 @@ def make_online_learner(
 
 
 # the offline-to-online baselines' losses, by algo.learner (their settings: algo.settings)
-OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss, "cql": CQLLoss, "cal_ql": CalQLLoss}
+OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss, "cql": CQLLoss, "cal_ql": CalQLLoss, "pex": PEXLoss}
 
 
 def make_offline_rl_learner(
@@ -189,16 +202,16 @@ def make_offline_rl_learner(
     the same loss trains on the dataset's transitions first, then on the online mix.
 
     ``settings`` are the loss's own keyword arguments (IQL: ``expectile``, ``temperature``; AWAC: ``lam``,
-    ``max_weight``; CQL and Cal-QL: ``cql_alpha``, ``lagrange``, ``target_gap``, ...); IQL also needs ``value``,
-    V(s, g).
+    ``max_weight``; CQL and Cal-QL: ``cql_alpha``, ``lagrange``, ``target_gap``, ...; PEX: IQL's and
+    ``inv_temperature``); IQL and PEX also need ``value``, V(s, g).
     """
     if kind not in OFFLINE_RL_LOSSES:
         raise ValueError(f"unknown offline-to-online learner {kind!r}; known: {sorted(OFFLINE_RL_LOSSES)}")
     settings = dict(settings or {})
-    if kind == "iql":
+    if kind in ("iql", "pex"):
         if value is None:
-            raise ValueError("IQL needs its state-value network (value=...)")
-        loss = GoalIQLLoss(actor, qnet, value, **settings)
+            raise ValueError(f"{kind} needs its state-value network (value=...)")
+        loss = OFFLINE_RL_LOSSES[kind](actor, qnet, value, **settings)
     else:
         loss = OFFLINE_RL_LOSSES[kind](actor, qnet, action_spec=actor.spec, loss_function="l2", **settings)
     loss = loss.to(next(actor.parameters()).device)

@@ -28,5 +28,5 @@ online:                     # egrpo-train: minutes on 2 cores (a benchmark may s
   eval_episodes: 10
   num_samples: 32
   checkpoint_every: 5000
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
   updates: 20000   # the references use 1M (CORL); what 20k reaches offline: BENCHMARKS.md

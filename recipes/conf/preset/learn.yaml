@@ -29,5 +29,5 @@ online:
   checkpoint_every: 3000
   max_episode_steps: 150    # training episodes (more of them); evaluation keeps the env's 300 steps
   eval_max_episode_steps: 300
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
   updates: 1500

@@ -26,5 +26,5 @@ online:                     # official code sizes
   eval_episodes: 20
   num_samples: 32
   checkpoint_every: 10000
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
   updates: 1000000   # the references' (CORL: 1M offline updates)

@@ -27,5 +27,5 @@ online:                     # egrpo-train (seconds)
   num_samples: 4            # pi_h samples averaged per query
   checkpoint_every: 320
   max_episode_steps: 100    # short episodes, so a few hundred steps complete some
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
   updates: 40
