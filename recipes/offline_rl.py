@@ -25,7 +25,7 @@ from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 from torchrl_egrpo.runs.device import rng_state, set_rng_state, to_device
 from torchrl_egrpo.runs.identity import check_same_offline_rl_run
 from torchrl_egrpo.runs.logger import make_logger
-from torchrl_egrpo.runs.metrics import plot_curves
+from torchrl_egrpo.runs.metrics import RunningMeans, plot_curves
 
 from .stages import load_dataset, offline_config
 
@@ -71,7 +71,9 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) 
     and ``offline_rl.json`` with ``offline_rl_curves.png`` when done.
     """
     ocfg = offline_config(cfg)  # seed = pretrain_seed: seeds share one phase
-    run_dir, total = Path(ocfg.offline_rl_dir), int(cfg.offline_rl.updates)
+    # updates of the loss's own before the RL ones (SPOT's density model) come on top of offline_rl.updates
+    run_dir = Path(ocfg.offline_rl_dir)
+    total = int(cfg.offline_rl.updates) + int(getattr(learner.loss, "density_updates", 0))
     config = OmegaConf.to_container(ocfg, resolve=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(str(run_dir) + ".lock"):
@@ -88,7 +90,7 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) 
         print(f"Offline phase {run_dir}: {step}/{total} updates on the dataset's transitions.")
         logger = make_logger(cfg.logger, run_dir, config=config)
         log_every, ckpt_every = int(cfg.offline_rl.log_every), int(cfg.offline_rl.checkpoint_every)
-        rows, sums, t0, step0 = [], {}, time.perf_counter(), step
+        rows, means, t0, step0 = [], RunningMeans(prefix=""), time.perf_counter(), step
 
         def save():
             atomic_save({"learner": learner.state_dict(), "generator": data.generator.get_state(), "step": step,
@@ -98,19 +100,16 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) 
                   disable=not cfg.progress) as bar:  # fmt: skip
             while step < total:
                 batch = to_device(sample_offline(data, int(cfg.offline_rl.batch_size), cfg), learner.device)
-                for key, value in learner.update(batch).items():
-                    sums[key] = sums.get(key, 0.0) + value
+                means.add(learner.update(batch))
                 step += 1
                 bar.update(1)
                 if step % log_every == 0 or step == total:
-                    n = log_every if step % log_every == 0 else step % log_every
-                    row = {"updates": step, **{k: v / n for k, v in sums.items()}}
+                    row = {"updates": step, **means.pop()}
                     row["updates_per_s"] = (step - step0) / max(time.perf_counter() - t0, 1e-9)
                     rows.append(row)
                     for key, value in row.items():
                         if key != "updates":
                             logger.log_scalar(f"offline/{key}", value, step=step)
-                    sums = {}
                 if step % ckpt_every == 0:
                     save()
         save()

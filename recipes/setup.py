@@ -53,6 +53,7 @@ from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_netwo
 from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.objectives.rnd import RNDBonus
+from torchrl_egrpo.objectives.spot import ActionVAE, make_deterministic_actor
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT
 from torchrl_egrpo.runs.device import resolve_device
 from torchrl_egrpo.runs.identity import algo_config
@@ -62,7 +63,7 @@ from .offline_rl import check_offline_rl
 from .stages import load_dataset, maze_layout, maze_map, offline_config, offline_stage
 
 ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris",
-         "iql", "awac", "cql", "cal_ql", "pex")  # fmt: skip
+         "iql", "awac", "cql", "cal_ql", "pex", "spot")  # fmt: skip
 PRIORS, GOALS, LEARNERS, RND_INPUTS = (
     ("none", "observations", "transitions", "actions"),
     ("subgoal", "final"),
@@ -370,7 +371,15 @@ def make_learner(
             value = make_state_value_network(obs_dim, goal_dim, config, obs_normalizer=obs_norm,
                                              goal_normalizer=goal_norm, device=device)  # fmt: skip
         settings = OmegaConf.to_container(algo.get("settings") or {}, resolve=True)
-        return make_offline_rl_learner(algo.learner, actor, qnet, config, settings, value=value)
+        vae = None
+        if algo.learner == "spot":  # TD3's deterministic actor, and the density model of the data's actions
+            norms = (obs_norm, goal_norm)
+            actor = make_deterministic_actor(obs_dim, goal_dim, action_spec, hidden=config.hidden, depth=config.depth,
+                                             act=config.act, normalizers=norms).to(device)  # fmt: skip
+            vae = ActionVAE(obs_dim, goal_dim, action_spec.shape[-1], hidden=int(settings.pop("vae_hidden", 750)),
+                            normalizers=norms, beta=float(settings.pop("vae_beta", 0.5))).to(device)  # fmt: skip
+        return make_offline_rl_learner(algo.learner, actor, qnet, config, settings, value=value, vae=vae,
+                                       action_spec=action_spec)  # fmt: skip
     if algo.learner == "ris":
         ris = RISConfig(**OmegaConf.to_container(algo.ris, resolve=True))
         subgoal_net = LaplaceSubgoalNet(

@@ -245,7 +245,8 @@ def run(cfg: DictConfig) -> dict:
     if offline is not None:
         if state is None:  # a fresh online run starts from the trained offline phase
             pretrain_offline_rl(cfg, learner, offline)
-            learner.start_online()  # PEX: the trained policy frozen, a new one beside it
+            # PEX: the trained policy frozen, a new one beside it; SPOT: its penalty cooled over the online updates
+            learner.start_online(int(float(cfg.online.utd) * int(cfg.online.env_steps)))
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
         rngs["offline"] = offline.generator
     if offline is not None:

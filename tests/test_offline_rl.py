@@ -330,3 +330,70 @@ def test_pex_expansion_freezes_the_trained_actor_and_starts_a_new_one_once():
     assert all(torch.equal(v, off[k]) for k, v in learner.loss.offline_actor.state_dict().items())  # frozen
     learner.start_online()  # once: a resumed run's loss is already expanded
     assert torch.equal(learner.loss.offline_actor.state_dict()[next(iter(off))], off[next(iter(off))])
+
+
+def _spot(lam=0.5, density_updates=2, policy_delay=2, q=None):
+    from torchrl_egrpo.objectives.spot import ActionVAE, SPOTLoss, make_deterministic_actor
+
+    actor = make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2)
+    vae = ActionVAE(4, 2, 2, hidden=16)
+    loss = SPOTLoss(actor, q if q is not None else _hand_q(1.0, 0.0, 0.5), vae, action_spec=SPEC, lam=lam,
+                    density_updates=density_updates, policy_delay=policy_delay)  # fmt: skip
+    loss.make_value_estimator(gamma=0.9)
+    return loss, actor, vae
+
+
+def test_spot_neg_elbo_and_actor_loss_on_hand_values():
+    loss, actor, vae = _spot(lam=0.5, density_updates=0)
+    td = _batch(16)
+    obs, goal, a = td["observation"], td["subgoal"], td["action"]
+    torch.manual_seed(7)
+    neg = vae.neg_elbo(obs, goal, a)
+    torch.manual_seed(7)
+    mean, log_std = vae.encoder(obs, goal, a).chunk(2, -1)
+    std = log_std.clamp(-4, 15).exp()
+    recon = torch.tanh(vae.decoder(obs, goal, mean + std * torch.randn_like(std)))
+    kl = -0.5 * (1 + 2 * std.log() - mean**2 - std**2).mean(-1)
+    assert torch.allclose(neg, (recon - a).pow(2).mean(-1) + 0.5 * kl, atol=1e-6)
+    # -Q_1 / mean|Q_1| + lambda * (-ELBO) at the actor's action, Q = sum(a) + 0.5 s_0
+    torch.manual_seed(8)
+    loss_actor, info = loss.actor_loss(td)
+    pi = actor(td.clone())["action"]
+    q = pi.sum(-1) + 0.5 * obs[:, 0]
+    torch.manual_seed(8)
+    penalty = vae.neg_elbo(obs, goal, pi)
+    assert loss_actor.item() == pytest.approx((-q / q.abs().mean() + 0.5 * penalty).mean().item(), rel=1e-5)
+    assert info["spot_penalty"].item() == pytest.approx(penalty.mean().item(), rel=1e-5)
+
+
+def test_spot_trains_its_density_model_first_then_delays_the_actor_and_cools_lambda():
+    from torchrl_egrpo.learners.online import make_offline_rl_learner
+
+    cfg = LowLevelConfig(hidden=16, depth=2)
+    loss, actor, vae = _spot(lam=0.4, density_updates=2, policy_delay=2)
+    learner = make_offline_rl_learner("spot", actor, loss.qvalue_network, cfg, vae=vae, action_spec=SPEC,
+                                      settings=dict(lam=0.4, density_updates=2, policy_delay=2))  # fmt: skip
+    loss = learner.loss
+    target = loss.target_qvalue_network_params.clone()
+    keys = []
+    for _ in range(6):
+        keys.append(sorted(k for k in learner.update(_batch(32)) if k.startswith("loss_")))
+        if len(keys) == 2:  # the density phase is over: the VAE is frozen from here on
+            assert not any(p.requires_grad for p in loss.vae.parameters())
+            assert (loss.target_qvalue_network_params == target).all()  # no target step in the density phase
+    assert keys[:2] == [["loss_vae"], ["loss_vae"]]
+    assert keys[2:] == [["loss_actor", "loss_qvalue"], ["loss_qvalue"]] * 2  # the actor every other update
+    assert loss.lam_now == pytest.approx(0.4)  # offline: constant
+    loss.start_online(total_updates=10)
+    for _ in range(5):
+        learner.update(_batch(32))
+    assert loss.lam_now == pytest.approx(0.4 * 0.5)
+    for _ in range(4):
+        learner.update(_batch(32))
+    assert loss.lam_now == pytest.approx(0.4 * 0.2)  # floored at 0.2 of lambda
+    state = loss.state_dict()
+    fresh, _, _ = _spot(lam=0.4, density_updates=2)
+    fresh.load_state_dict(state)
+    assert int(fresh.updates) == 15 and not any(p.requires_grad for p in fresh.vae.parameters())
+    with pytest.raises(ValueError, match="policy_delay"):
+        _spot(policy_delay=0)

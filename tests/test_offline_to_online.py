@@ -24,19 +24,20 @@ def _run(tmp_path, minari_root, algo, *args):
 @pytest.mark.parametrize(
     "algo, term",
     [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"),
-     ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value")],
+     ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value"), ("spot", "train/spot_penalty")],
 )  # fmt: skip
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
     out = _run(tmp_path, minari_root, algo, "online.env_steps=320")
     assert out.returncode == 0, out.stderr[-3000:]
     phase = json.loads((tmp_path / "phase" / "offline_rl.json").read_text())
-    assert phase["updates"] == 40 and all(
-        k.startswith(("loss_", "updates", "entropy", "awac", "cql", "alpha")) for k in phase["final"]
+    assert phase["updates"] == 40 + (20 if algo == "spot" else 0) and all(  # SPOT: its VAE's updates first
+        k.startswith(("loss_", "updates", "entropy", "awac", "cql", "alpha", "spot")) for k in phase["final"]
     )
     assert (tmp_path / "phase" / "offline_rl_curves.png").stat().st_size > 5_000
     summary = json.loads((tmp_path / "train" / "summary.json").read_text())
     # no random warm-up: the pretrained policy acts from the first step, updates once the buffer holds a batch
-    assert summary["env_steps"] == 320 and 40 + 320 - 2 * 40 <= summary["updates"] <= 40 + 320
+    offline = phase["updates"]
+    assert summary["env_steps"] == 320 and offline + 320 - 2 * 40 <= summary["updates"] <= offline + 320
     with open(tmp_path / "train" / "metrics.csv") as f:
         header = f.readline().strip().split(",")
     assert term in header and "train/loss_qvalue" in header

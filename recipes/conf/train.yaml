@@ -2,7 +2,7 @@
 #   egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
 #   egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=0
 # The offline stage is egrpo-pretrain's run in run_dir (trained first when missing or short).
-# algo: egrpo | egrpo_no_subgoal | egrpo_no_guidance | sac | sac_her | sac_rnd | gcsl | explore | ris | iql | awac | cql | cal_ql | pex
+# algo: egrpo | egrpo_no_subgoal | egrpo_no_guidance | sac | sac_her | sac_rnd | gcsl | explore | ris | iql | awac | cql | cal_ql | pex | spot
 # (conf/algo/*.yaml: each sets `algo` and may override hindsight.*; it comes after this file).
 defaults:
   - pretrain
@@ -12,7 +12,7 @@ defaults:
 train_dir: runs/train/${run_benchmark}__${algo.name}${tag}__${preset.name}__seed${seed}
 tag: ""                      # a variant's label after the algo's name (no '__'), e.g. tag=_k25 with subgoal.interval=25
 pretrain_seed: null          # the offline stage's seed (null: the run's seed); a sweep may share one
-# the offline-to-online baselines (algo.prior=actions: iql, awac, cql, cal_ql, pex): their offline phase on the dataset's actions,
+# the offline-to-online baselines (algo.prior=actions: iql, awac, cql, cal_ql, pex, spot): their offline phase on the dataset's actions,
 # shared like the offline stage (pretrain_seed); then the same loss goes on online
 offline_rl_dir: runs/pretrain_rl/${run_benchmark}__${algo.name}__${preset.name}__seed${seed}
 offline_rl:

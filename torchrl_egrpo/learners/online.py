@@ -28,6 +28,7 @@ from torchrl_egrpo.objectives.pex import PEXLoss
 from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
 from torchrl_egrpo.objectives.rnd import RNDBonus
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
+from torchrl_egrpo.objectives.spot import SPOTLoss
 
 
 class OnlineLearner:
@@ -80,10 +81,10 @@ class OnlineLearner:
         (PEX's policy set once it is expanded)."""
         return getattr(self.loss, "acting_policy", self.loss.actor_network)
 
-    def start_online(self) -> None:
-        """The offline-to-online switch, for the losses that have one (PEX's ``expand``): the parameters it
-        starts afresh also start with a fresh optimiser state."""
-        fresh = self.loss.expand() if hasattr(self.loss, "expand") else []
+    def start_online(self, total_updates: int = 0) -> None:
+        """The offline-to-online switch, for the losses that have one (``start_online``: PEX's policy set,
+        SPOT's cooling over ``total_updates``): the parameters a loss starts afresh get a fresh optimiser state."""
+        fresh = self.loss.start_online(total_updates) if hasattr(self.loss, "start_online") else []
         for p in fresh:
             self.optim.state.pop(p, None)
 
@@ -118,7 +119,8 @@ class OnlineLearner:
         self.optim.zero_grad(set_to_none=True)
         sum(losses.values()).backward()
         self.optim.step()
-        self.target_updater.step()
+        if getattr(self.loss, "targets_due", True):  # TD3 and SPOT move their targets with the delayed actor
+            self.target_updater.step()
         if hasattr(self.loss, "step_schedule"):
             self.loss.step_schedule()
         self.updates += 1
@@ -192,18 +194,29 @@ def make_online_learner(
 
 
 # the offline-to-online baselines' losses, by algo.learner (their settings: algo.settings)
-OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss, "cql": CQLLoss, "cal_ql": CalQLLoss, "pex": PEXLoss}
+OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss, "cql": CQLLoss, "cal_ql": CalQLLoss, "pex": PEXLoss,
+                     "spot": SPOTLoss}  # fmt: skip
 
 
 def make_offline_rl_learner(
-    kind: str, actor, qnet, cfg: LowLevelConfig, settings: Mapping | None = None, *, value=None
+    kind: str,
+    actor,
+    qnet,
+    cfg: LowLevelConfig,
+    settings: Mapping | None = None,
+    *,
+    value=None,
+    vae=None,
+    action_spec=None,
 ) -> OnlineLearner:
     """The learner of an offline-to-online baseline (``kind`` in :data:`OFFLINE_RL_LOSSES`), for both phases:
     the same loss trains on the dataset's transitions first, then on the online mix.
 
     ``settings`` are the loss's own keyword arguments (IQL: ``expectile``, ``temperature``; AWAC: ``lam``,
     ``max_weight``; CQL and Cal-QL: ``cql_alpha``, ``lagrange``, ``target_gap``, ...; PEX: IQL's and
-    ``inv_temperature``); IQL and PEX also need ``value``, V(s, g).
+    ``inv_temperature``; SPOT: ``lam``, ``density_updates``, ...); IQL and PEX also need ``value``, V(s, g);
+    SPOT a deterministic ``actor``, its ``vae`` (:class:`~torchrl_egrpo.objectives.spot.ActionVAE`) and the
+    ``action_spec`` (a bounded spec).
     """
     if kind not in OFFLINE_RL_LOSSES:
         raise ValueError(f"unknown offline-to-online learner {kind!r}; known: {sorted(OFFLINE_RL_LOSSES)}")
@@ -212,6 +225,10 @@ def make_offline_rl_learner(
         if value is None:
             raise ValueError(f"{kind} needs its state-value network (value=...)")
         loss = OFFLINE_RL_LOSSES[kind](actor, qnet, value, **settings)
+    elif kind == "spot":
+        if vae is None or action_spec is None:
+            raise ValueError("SPOT needs its density model (vae=...) and the action_spec")
+        loss = SPOTLoss(actor, qnet, vae, action_spec=action_spec, **settings)
     else:
         loss = OFFLINE_RL_LOSSES[kind](actor, qnet, action_spec=actor.spec, loss_function="l2", **settings)
     loss = loss.to(next(actor.parameters()).device)

@@ -71,7 +71,7 @@ class PolicyExpansion(TensorDictModuleBase):
 
 
 class PEXLoss(GoalIQLLoss):
-    """IQL offline; after :meth:`expand`, IQL online with the trained actor frozen as pi_off and the
+    """IQL offline; after :meth:`start_online` (the expansion), IQL online with the trained actor frozen as pi_off and the
     loss's actor (pi_on) trained afresh. ``acting_policy`` is what collects and is evaluated: the actor
     before the expansion, the :class:`PolicyExpansion` after it."""
 
@@ -95,7 +95,7 @@ class PEXLoss(GoalIQLLoss):
         return self._policy
 
     @torch.no_grad()
-    def expand(self) -> list[nn.Parameter]:
+    def start_online(self, total_updates: int = 0) -> list[nn.Parameter]:
         """Freeze the trained actor as pi_off and start pi_on afresh; returns pi_on's parameters (whose
         optimiser state the learner resets). Once: an expanded loss (a resumed online run) is left as it is."""
         if bool(self.expanded):

@@ -19,8 +19,8 @@ OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 # or shared across online seeds (offline_rl.updates may grow; its logging and checkpoint cadence may change).
 OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every")
 # Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
-# dataset_version -> dataset.id), which count there.
-_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version")
+# dataset_version -> dataset.id, spot_lambda -> algo.settings.lam), which count there.
+_BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version", "spot_lambda")
 # Query settings that runs written before they had their own key stored in the policy section
 # (M, the pi_h samples per query, is now subgoal.num_samples): not part of the offline stage.
 _POLICY_QUERY_ONLY = ("num_samples",)

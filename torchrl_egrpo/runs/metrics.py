@@ -32,19 +32,23 @@ def write_metrics(path: str | Path, rows: Sequence[dict]) -> None:
 
 
 class RunningMeans:
-    """Running means of the update metrics between two evaluations (``pop`` returns them as ``train/<key>``)."""
+    """Running means of the update metrics between two evaluations (``pop`` returns them as ``<prefix><key>``).
 
-    def __init__(self):
-        self.sums, self.n = {}, 0
+    Each key is averaged over the updates that reported it (a delayed actor reports its loss every other update).
+    """
+
+    def __init__(self, prefix: str = "train/"):
+        self.sums, self.counts, self.n, self.prefix = {}, {}, 0, prefix
 
     def add(self, metrics: dict) -> None:
         for k, v in metrics.items():
             self.sums[k] = self.sums.get(k, 0.0) + v
+            self.counts[k] = self.counts.get(k, 0) + 1
         self.n += 1
 
     def pop(self) -> dict:
-        out = {f"train/{k}": v / self.n for k, v in self.sums.items()} if self.n else {}
-        self.sums, self.n = {}, 0
+        out = {f"{self.prefix}{k}": v / self.counts[k] for k, v in self.sums.items()}
+        self.sums, self.counts, self.n = {}, {}, 0
         return out
 
 

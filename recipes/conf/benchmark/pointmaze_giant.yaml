@@ -20,3 +20,4 @@ cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.999,${benchmark.name},${bench
 # "Offline stage at long horizons"): closer 67% against 56%, Spearman 0.916 against 0.874.
 # On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).
+spot_lambda: 0.025         # SPOT's density weight on a large maze (SPOT, CORL: 0.25 / 0.05 / 0.025 small / medium / large)

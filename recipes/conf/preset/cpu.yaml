@@ -28,5 +28,6 @@ online:                     # egrpo-train: minutes on 2 cores (a benchmark may s
   eval_episodes: 10
   num_samples: 32
   checkpoint_every: 5000
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex|spot)
   updates: 20000   # the references use 1M (CORL); what 20k reaches offline: BENCHMARKS.md
+  density_updates: 5000   # SPOT's VAE updates before the RL ones

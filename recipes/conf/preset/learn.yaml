@@ -29,5 +29,6 @@ online:
   checkpoint_every: 3000
   max_episode_steps: 150    # training episodes (more of them); evaluation keeps the env's 300 steps
   eval_max_episode_steps: 300
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex|spot)
   updates: 1500
+  density_updates: 20     # SPOT's VAE updates before the RL ones

@@ -27,5 +27,6 @@ online:                     # egrpo-train (seconds)
   num_samples: 4            # pi_h samples averaged per query
   checkpoint_every: 320
   max_episode_steps: 100    # short episodes, so a few hundred steps complete some
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex)
+offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex|spot)
   updates: 40
+  density_updates: 20     # SPOT's VAE updates before the RL ones

@@ -1,0 +1,39 @@
+# @package _global_
+# SPOT (Wu et al. 2022), offline to online: TD3 with a density model of the data's actions, a conditional VAE of
+# a given (s, g), trained first on the dataset's transitions *with their actions* and then frozen; the actor's
+# loss is -Q / mean|Q| + lambda * (-ELBO of its action). Fine-tuned online with the same loss at UTD 1 and lambda
+# cooled as lambda * max(0.2, 1 - t / T) over the online updates; hindsight relabelling on the final goal.
+# Settings: SPOT's code and CORL's algorithms/finetune/spot.py: VAE hidden 750, latent 2 |A|, KL weight 0.5,
+# lr 1e-3; lambda 0.25 / 0.05 / 0.025 on small / medium / large mazes (benchmark.spot_lambda); TD3's target
+# noise 0.2 clipped at 0.5, the actor every 2 updates, exploration noise 0.1; lr 1e-4 actor, 3e-4 critic.
+# The VAE's updates (density_updates) come before offline_rl.updates of TD3. Online batches: the dataset and the
+# replay buffer as CORL's one buffer holding both (proportional).
+algo:
+  name: spot
+  prior: actions
+  goal: final
+  guidance: false
+  learner: spot
+  rnd_coef: 0.0
+  rnd_input: next_state
+  prior_ratio: 0.0
+  offline_ratio: proportional
+  settings:
+    lam: ${oc.select:benchmark.spot_lambda,0.05}
+    density_updates: ${oc.select:preset.offline_rl.density_updates,10000}
+    vae_hidden: 750
+    vae_beta: 0.5
+    vae_lr: 1.0e-3
+    policy_delay: 2
+    policy_noise: 0.2
+    noise_clip: 0.5
+    exploration_noise: 0.1
+    lambda_floor: 0.2
+low_level:
+  actor_lr: 1.0e-4
+  critic_lr: 3.0e-4
+online:
+  warmup_frames: 0            # the pretrained policy acts from the first step (no random warm-up)
+hindsight:
+  her_ratio: 0.8
+  offsets: future

@@ -1,0 +1,195 @@
+"""SPOT (Wu et al. 2022, "Supported Policy Optimization for Offline Reinforcement Learning"), goal-conditioned.
+
+TD3 whose actor is kept on the data's support by a density model of the data's actions: a conditional VAE
+of a given (s, g), trained first (``density_updates`` updates, then frozen), whose negative ELBO at the
+actor's action is the penalty:
+
+    L_pi = -Q_1(s, pi(s, g), g) / mean|Q_1| + lambda * (-ELBO(pi(s, g) | s, g)),
+
+the actor and the targets updated every ``policy_delay`` critic updates; the critic is TD3's (target
+policy noise 0.2 clipped at 0.5, twin minimum). Online, lambda is cooled as lambda * max(floor, 1 - t / T)
+over the online updates. Settings as SPOT's code and CORL's ``algorithms/finetune/spot.py``: VAE hidden 750,
+latent 2 |A|, KL weight 0.5, lr 1e-3; lambda 0.25 / 0.05 / 0.025 on small / medium / large mazes; exploration
+noise 0.1. torchrl's :class:`~torchrl.objectives.TD3Loss` is the base (its critic, targets and noise); it
+computes the actor's loss at every call, so the delay is kept here.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential, dispatch
+from torch import nn
+from torchrl.modules import AdditiveGaussianModule
+from torchrl.objectives import TD3Loss
+
+from torchrl_egrpo.modules.networks import ConcatMLP
+
+
+class ActionVAE(nn.Module):
+    """A conditional VAE of the data's actions given (s, g) (BCQ's and SPOT's): encoder q(z | s, g, a), decoder
+    a = max_action * tanh(d(s, g, z)); ``neg_elbo`` is the per-row loss, which is also SPOT's density penalty."""
+
+    def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, *, hidden: int = 750, latent: int | None = None,
+                 normalizers=(None, None), beta: float = 0.5):  # fmt: skip
+        super().__init__()
+        self.latent = latent or 2 * action_dim
+        o, g = normalizers
+        self.encoder = ConcatMLP([obs_dim, goal_dim, action_dim], 2 * self.latent, hidden=hidden, depth=2,
+                                 act="relu", normalizers=[o, g, None])  # fmt: skip
+        self.decoder = ConcatMLP([obs_dim, goal_dim, self.latent], action_dim, hidden=hidden, depth=2, act="relu",
+                                 normalizers=[o, g, None])  # fmt: skip
+        self.beta = float(beta)
+
+    def neg_elbo(self, obs: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """-ELBO per row: the squared reconstruction error (mean over the action's entries) plus beta * KL
+        (mean over the latent's), one latent draw (SPOT's ``elbo_loss`` with one sample)."""
+        mean, log_std = self.encoder(obs, goal, action).chunk(2, -1)
+        std = log_std.clamp(-4.0, 15.0).exp()
+        z = mean + std * torch.randn_like(std)
+        recon = torch.tanh(self.decoder(obs, goal, z))
+        kl = -0.5 * (1 + 2 * std.log() - mean.pow(2) - std.pow(2)).mean(-1)
+        return (recon - action).pow(2).mean(-1) + self.beta * kl
+
+
+class SPOTLoss(TD3Loss):
+    """SPOT on a deterministic actor pi(s, g), twin Q(s, a, g) and an :class:`ActionVAE`.
+
+    Keyword Args:
+        lam: lambda, the density penalty's weight (0.25 / 0.05 / 0.025: small / medium / large mazes).
+        density_updates: the VAE's own updates before any TD3 update (the first calls train it alone).
+        policy_delay: critic updates per actor (and target) update (TD3: 2).
+        lambda_floor: the online cooling's floor (0.2).
+        exploration_noise: the acting policy's Gaussian noise (0.1 of the action range's half-width).
+        vae_lr: the VAE's learning rate (SPOT: 1e-3).
+        **kwargs: TD3Loss's (``action_spec``, ``policy_noise``, ``noise_clip``...).
+    """
+
+    def __init__(self, actor_network, qvalue_network, vae: ActionVAE, *, lam: float = 0.05, density_updates: int = 0,
+                 policy_delay: int = 2, lambda_floor: float = 0.2, exploration_noise: float = 0.1,
+                 vae_lr: float = 1e-3, **kwargs):  # fmt: skip
+        if not lam >= 0 or int(density_updates) < 0 or int(policy_delay) < 1 or not 0 <= lambda_floor <= 1:
+            raise ValueError(
+                f"SPOT needs lam >= 0, density_updates >= 0, policy_delay >= 1 and 0 <= lambda_floor <= 1; got "
+                f"{lam}, {density_updates}, {policy_delay}, {lambda_floor}"
+            )
+        kwargs.setdefault("loss_function", "l2")
+        super().__init__(actor_network, qvalue_network, **kwargs)
+        self.vae = vae
+        self.lam, self.lambda_floor = float(lam), float(lambda_floor)
+        self.policy_delay, self.density_updates = int(policy_delay), int(density_updates)
+        self.exploration_noise, self.vae_lr = float(exploration_noise), float(vae_lr)
+        for name in ("updates", "online_start", "online_total"):  # counters: they travel with the state dict
+            self.register_buffer(name, torch.zeros((), dtype=torch.long))
+        self.__dict__["_policy"] = None
+        self.vae.requires_grad_(self.density_phase)
+
+    # ------------------------------------------------------------ schedule
+    @property
+    def density_phase(self) -> bool:
+        return int(self.updates) < self.density_updates
+
+    @property
+    def targets_due(self) -> bool:
+        """Whether this update moves the targets: with the actor, every ``policy_delay`` TD3 updates."""
+        return not self.density_phase and (int(self.updates) - self.density_updates) % self.policy_delay == 0
+
+    @property
+    def lam_now(self) -> float:
+        """lambda, cooled online as lambda * max(floor, 1 - t / T) over the online updates."""
+        if int(self.online_total) == 0:
+            return self.lam
+        t = (int(self.updates) - int(self.online_start)) / int(self.online_total)
+        return self.lam * max(self.lambda_floor, 1.0 - t)
+
+    def step_schedule(self) -> None:
+        self.updates += 1
+        self.vae.requires_grad_(self.density_phase)  # frozen once trained
+
+    def start_online(self, total_updates: int = 0) -> list:
+        """The online phase begins: lambda cools from here over ``total_updates``."""
+        if int(self.online_total) == 0:
+            self.online_start.fill_(int(self.updates))
+            self.online_total.fill_(max(int(total_updates), 1))
+        return []
+
+    def _load_from_state_dict(self, *args, **kwargs):
+        super()._load_from_state_dict(*args, **kwargs)
+        self.vae.requires_grad_(self.density_phase)
+
+    @property
+    def acting_policy(self):
+        """The actor with Gaussian exploration noise (added only when exploring, as torchrl's module does)."""
+        if self.__dict__["_policy"] is None:
+            noise = AdditiveGaussianModule(self.actor_network.spec if hasattr(self.actor_network, "spec") else
+                                           self._action_spec, sigma_init=self.exploration_noise,
+                                           sigma_end=self.exploration_noise, annealing_num_steps=1)  # fmt: skip
+            self.__dict__["_policy"] = TensorDictSequential(self.actor_network, noise)
+        return self.__dict__["_policy"]
+
+    # --------------------------------------------------------------- losses
+    def density_loss(self, tensordict: TensorDictBase) -> torch.Tensor:
+        obs, goal = (tensordict.get(k) for k in self.actor_network.in_keys)
+        return self.vae.neg_elbo(obs, goal, tensordict.get(self.tensor_keys.action)).mean()
+
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        td = tensordict.select(*self.actor_network.in_keys, strict=False)
+        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+            td = self.actor_network(td)
+        action = td.get(self.tensor_keys.action)
+        q = (
+            self._vmap_qvalue_network00(
+                td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size),
+                self._cached_detach_qvalue_network_params,
+            )
+            .get(self.tensor_keys.state_action_value)[0]
+            .squeeze(-1)
+        )
+        obs, goal = (tensordict.get(k) for k in self.actor_network.in_keys)
+        penalty = self.vae.neg_elbo(obs, goal, action)
+        loss = -q / q.abs().mean().detach() + self.lam_now * penalty
+        return loss.mean(), {"spot_penalty": penalty.mean().detach(), "spot_lambda": torch.tensor(self.lam_now)}
+
+    @dispatch
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        if self.density_phase:
+            return TensorDict({"loss_vae": self.density_loss(tensordict)}, batch_size=[])
+        loss_qvalue, _ = self.value_loss(tensordict)
+        out = TensorDict({"loss_qvalue": loss_qvalue}, batch_size=[])
+        if self.targets_due:  # the delayed actor: no loss term (no gradient) on the other updates
+            loss_actor, info = self.actor_loss(tensordict)
+            out.update({"loss_actor": loss_actor, **info})
+        return out
+
+    def param_groups(self, actor_lr: float, critic_lr: float) -> list[dict]:
+        """Adam groups: the actor at ``actor_lr``, the critics at ``critic_lr``, the VAE at ``vae_lr``."""
+        return [
+            {"params": list(self.actor_network_params.flatten_keys().values()), "lr": actor_lr},
+            {"params": list(self.qvalue_network_params.flatten_keys().values()), "lr": critic_lr},
+            {"params": list(self.vae.parameters()), "lr": self.vae_lr},
+        ]
+
+
+def make_deterministic_actor(obs_dim: int, goal_dim: int, action_spec, *, hidden: int, depth: int, act: str = "relu",
+                             normalizers=(None, None), goal_key: str = "subgoal") -> TensorDictModule:  # fmt: skip
+    """pi(s, g) = the action box's centre + half-width * tanh(MLP(s, g)): TD3's and SPOT's actor."""
+    from torchrl.modules import Actor
+
+    class TanhActor(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.net = ConcatMLP([obs_dim, goal_dim], action_spec.shape[-1], hidden=hidden, depth=depth, act=act,
+                                 normalizers=list(normalizers))  # fmt: skip
+            low, high = (
+                torch.as_tensor(x, dtype=torch.float32) for x in (action_spec.space.low, action_spec.space.high)
+            )
+            self.register_buffer("mid", (high + low) / 2)
+            self.register_buffer("radius", (high - low) / 2)
+
+        def forward(self, obs, goal):
+            return self.mid + self.radius * torch.tanh(self.net(obs, goal))
+
+    return Actor(TanhActor(), in_keys=["observation", goal_key], out_keys=["action"], spec=action_spec)
+
+
+__all__ = ["ActionVAE", "SPOTLoss", "make_deterministic_actor"]
