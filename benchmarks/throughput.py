@@ -1,7 +1,7 @@
 """Per-algorithm speed at the cpu preset, each against a plain PyTorch loop of the same math, in one run.
 
     python benchmarks/throughput.py                 # updates/s and env steps/s of every algorithm
-    python benchmarks/throughput.py --part updates  # or --part collect
+    python benchmarks/throughput.py --part updates  # or --part collect, or --part offline_rl
 
 Updates: the algorithm's learner (``OnlineLearner`` with GuidedSACLoss or
 torchrl's SACLoss, + ``RNDBonus``; ``GCSLLearner``; ``OnlineLearner`` with
@@ -27,6 +27,7 @@ import gymnasium as gym
 import numpy as np
 import torch
 from _timing import interleaved_rates  # benchmarks/ runs as scripts: its helpers import by name
+from offline_rl_plain import PlainAWAC, PlainCQL, PlainIQL, PlainSPOT
 from online_throughput import SIZES, SPEC, PlainGuidedSAC, _machine, random_batch
 from tensordict import TensorDict
 from torch import nn
@@ -39,11 +40,12 @@ from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, MazeTaskWrapper, b
 from torchrl_egrpo.envs.transforms import final_goal_policy
 from torchrl_egrpo.learners.gcsl import GCSLLearner
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
-from torchrl_egrpo.learners.online import make_online_learner
-from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.learners.online import make_offline_rl_learner, make_online_learner
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks, make_state_value_network
 from torchrl_egrpo.modules.networks import mlp
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.objectives.rnd import RNDBonus
+from torchrl_egrpo.objectives.spot import ActionVAE, make_deterministic_actor
 
 # algo -> (update kind, collection kind)
 ALGOS = {
@@ -56,6 +58,12 @@ ALGOS = {
     "explore": ("SAC + RND(s, a) on prior rows", "final goal"),
     "gcsl": ("GCSL", "final goal"),
     "ris": ("RIS", "final goal"),
+    "iql": ("IQL", "final goal"),
+    "pex": ("IQL", "final goal"),  # PEX's update is IQL's (its policy set acts, and is not timed here)
+    "awac": ("AWAC", "final goal"),
+    "cql": ("CQL", "final goal"),
+    "cal_ql": ("Cal-QL", "final goal"),
+    "spot": ("SPOT", "final goal"),
 }
 
 
@@ -159,7 +167,7 @@ class PlainRIS:
                     t.lerp_(p, self.cfg.polyak)
 
 
-def bench_updates(n: int, windows: int) -> dict[str, float]:
+def bench_updates(n: int, windows: int, only_offline_rl: bool = False) -> dict[str, float]:
     batch, hidden, depth = SIZES["cpu"]
     cfg = LowLevelConfig(hidden=hidden, depth=depth)
     ris_cfg = LowLevelConfig(hidden=hidden, depth=depth, actor_lr=1e-4, critic_lr=1e-3)  # conf/algo/ris.yaml
@@ -191,6 +199,9 @@ def bench_updates(n: int, windows: int) -> dict[str, float]:
             b,
         ),
     }
+    if only_offline_rl:
+        kinds = {}
+    kinds.update(offline_rl_kinds(hidden, depth, b))
     variants = {}
     for kind, (ours, plain, data) in kinds.items():
         # the learners add their bonus to the batch's reward in place: give each call its own copy
@@ -207,6 +218,29 @@ def bench_updates(n: int, windows: int) -> dict[str, float]:
         print(f"| {kind} | {algos} | {ours:.1f} | {plain:.1f} | {ours / plain:.2f} |")
         out[kind] = ours / plain
     return out
+
+
+def offline_rl_kinds(hidden: int, depth: int, b: TensorDict) -> dict:
+    """The offline-to-online baselines' learners (their algo yamls' settings) and plain versions, on batch ``b``."""
+    cfg = LowLevelConfig(hidden=hidden, depth=depth, actor_lr=3e-4, critic_lr=3e-4)
+    cql_cfg = LowLevelConfig(hidden=hidden, depth=depth, actor_lr=1e-4, critic_lr=3e-4, fixed_alpha=False, alpha=1.0)
+    nets = lambda c: make_low_level_networks(4, 2, SPEC, c)[:2]  # noqa: E731
+    cql = dict(cql_alpha=5.0, lagrange=True, target_gap=0.8, num_actions=10)
+    b_cal = b.clone().set(
+        "return_lower_bound", -50 * torch.rand(b.shape[0], 1, generator=torch.Generator().manual_seed(1))
+    )
+    spot_actor = make_deterministic_actor(4, 2, SPEC, hidden=hidden, depth=depth)
+    spot = make_offline_rl_learner("spot", spot_actor, nets(cql_cfg)[1], cql_cfg, dict(lam=0.05, density_updates=0),
+                                   vae=ActionVAE(4, 2, 2, hidden=750), action_spec=SPEC)  # fmt: skip
+    return {
+        "IQL": (make_offline_rl_learner("iql", *nets(cfg), cfg, dict(expectile=0.9, temperature=10.0),
+                                        value=make_state_value_network(4, 2, cfg)), PlainIQL(hidden, depth, cfg), b),
+        "AWAC": (make_offline_rl_learner("awac", *nets(cfg), cfg, dict(lam=0.1)), PlainAWAC(hidden, depth, cfg), b),
+        "CQL": (make_offline_rl_learner("cql", *nets(cql_cfg), cql_cfg, cql), PlainCQL(hidden, depth, cql_cfg), b),
+        "Cal-QL": (make_offline_rl_learner("cal_ql", *nets(cql_cfg), cql_cfg, cql),
+                   PlainCQL(hidden, depth, cql_cfg, calibrated=True), b_cal),
+        "SPOT": (spot, PlainSPOT(hidden, depth, cql_cfg), b),
+    }  # fmt: skip
 
 
 def _stage(benchmark: str) -> OfflineStage:
@@ -299,13 +333,14 @@ def bench_collect(benchmark: str, num_envs: int, frames: int, batches: int, wind
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--part", choices=["updates", "collect", "all"], default="all")
+    p.add_argument("--part", choices=["updates", "offline_rl", "collect", "all"], default="all",
+                   help="offline_rl: the updates of the offline-to-online baselines only")  # fmt: skip
     p.add_argument("--benchmark", default="pointmaze_medium")
     p.add_argument("--windows", type=int, default=5)
     p.add_argument("--updates", type=int, default=30, help="updates per timing window")
     args = p.parse_args()
-    if args.part in ("updates", "all"):
-        bench_updates(args.updates, args.windows)
+    if args.part in ("updates", "offline_rl", "all"):
+        bench_updates(args.updates, args.windows, only_offline_rl=args.part == "offline_rl")
     if args.part in ("collect", "all"):
         bench_collect(args.benchmark, 8, 160, 2, args.windows)
 
