@@ -397,3 +397,27 @@ def test_spot_trains_its_density_model_first_then_delays_the_actor_and_cools_lam
     assert int(fresh.updates) == 15 and not any(p.requires_grad for p in fresh.vae.parameters())
     with pytest.raises(ValueError, match="policy_delay"):
         _spot(policy_delay=0)
+
+
+def test_iql_lean_losses_are_iqllosss_values_and_gradients():
+    from torchrl_egrpo.modules.low_level import make_state_value_network
+
+    cfg = LowLevelConfig(hidden=16, depth=2)
+    actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
+    value = make_state_value_network(4, 2, cfg)
+    losses = [GoalIQLLoss(actor, qnet, value, lean=lean) for lean in (True, False)]
+    for loss in losses:
+        loss.make_value_estimator(gamma=0.95)
+    losses[1].load_state_dict(losses[0].state_dict())  # the same twin heads and targets
+    assert losses[0].lean and not losses[1].lean
+    td = _batch(64)
+    outs = [loss(td.clone()) for loss in losses]
+    for key in ("loss_actor", "loss_qvalue", "loss_value", "entropy"):
+        assert outs[0][key].item() == pytest.approx(outs[1][key].item(), rel=1e-4, abs=1e-5), key
+    grads = []
+    for loss, out in zip(losses, outs):
+        loss.zero_grad()
+        (out["loss_actor"] + out["loss_qvalue"] + out["loss_value"]).backward()
+        grads.append([p.grad.clone() for p in loss.parameters() if p.grad is not None])
+    assert len(grads[0]) == len(grads[1]) > 0
+    assert all(torch.allclose(a, b, rtol=1e-3, atol=1e-5) for a, b in zip(grads[0], grads[1]))

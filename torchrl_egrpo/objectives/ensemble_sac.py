@@ -85,7 +85,81 @@ def tanh_normal_log_prob(
     return (log_prob - log_det).sum(-1)
 
 
-class EnsembleSACLoss(SACLoss):
+class LeanCalls:
+    """Calls of a loss's networks on its own parameters without swapping them into the modules.
+
+    For torchrl losses holding their networks functionally (``convert_to_functional``): an actor that is
+    :func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`' (a ``GaussianHead`` into ``TanhNormal``)
+    is evaluated by :func:`functional_forward` on the loss's parameters (:meth:`_lean_head`,
+    :meth:`actor_log_prob`), and parameter sets are kept as plain dicts (:meth:`_module_tree`).
+    :class:`EnsembleSACLoss` and :class:`~torchrl_egrpo.objectives.iql.GoalIQLLoss` share them.
+    """
+
+    # the loss's own parameter sets, whose parameter_tree is kept (see _module_tree)
+    _TREE_SETS: tuple[str, ...] = ()
+
+    def _module_tree(self, params: TensorDictBase) -> dict:
+        """``params["module"]`` as plain dicts of the same tensors (:func:`parameter_tree`).
+
+        Kept for the loss's own parameter sets (``_TREE_SETS``), in the loss's
+        ``_cache``, which torchrl erases whenever the loss is moved or cast
+        (``LossModule._apply``); ``load_state_dict`` copies into the same
+        tensors, so the dicts stay valid across a resume. Each entry holds its
+        ``params``, so an identity match cannot be a reused id. Parameters from
+        elsewhere are converted on every call and not kept.
+        """
+        trees = self.__dict__.setdefault("_cache", {}).setdefault("module_trees", {})
+        for held, tree in trees.values():
+            if held is params:
+                return tree
+        tree = parameter_tree(params["module"])
+        for name in self._TREE_SETS:
+            if getattr(self, name, None) is params:
+                trees[name] = (params, tree)
+                break
+        return tree
+
+    def _find_lean_actor(self) -> tuple | None:
+        """(input keys, head, low, high) when the actor is GaussianHead -> TanhNormal with bounds only; else None."""
+        actor = self.actor_network
+        if not isinstance(actor, ProbabilisticTensorDictSequential) or len(actor.module) != 2:
+            return None
+        net, dist = actor.module
+        head = getattr(net, "module", None)
+        if type(net) is not TensorDictModule or type(head) is not GaussianHead or not supports_ensemble(head.net):
+            return None
+        kwargs = dict(getattr(dist, "distribution_kwargs", None) or {})
+        if getattr(dist, "distribution_class", None) is not TanhNormal or set(kwargs) - {"low", "high"}:
+            return None
+        if list(net.out_keys) != ["loc", "scale"] or list(dist.in_keys) != ["loc", "scale"]:
+            return None
+        low, high = (torch.as_tensor(kwargs.get(k, v), dtype=torch.float32) for k, v in (("low", -1.0), ("high", 1.0)))
+        trivial = bool((low == -1).all() and (high == 1).all())
+        return list(net.in_keys), head, None if trivial else low, None if trivial else high
+
+    def actor_log_prob(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
+        """log pi(action | s, g) under the actor's online parameters (with gradients to them)."""
+        if self._lean_actor is None:
+            with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+                return self.actor_network.get_dist(tensordict).log_prob(action)
+        loc, scale, low, high = self._lean_head(tensordict)
+        return tanh_normal_log_prob(action, loc, scale, low, high)
+
+    def _lean_head(self, tensordict: TensorDictBase, params=None, inputs: dict | None = None):
+        """(loc, scale, low, high) of the lean actor's head; ``inputs`` replaces some of its input keys."""
+        keys, head, low, high = self._lean_actor
+        params = self.actor_network_params if params is None else params
+        tree = self._module_tree(params)["0"]["module"]["net"]
+        inputs = inputs or {}
+        out = functional_forward(head.net, tree, *(inputs[k] if k in inputs else tensordict.get(k) for k in keys))
+        loc, scale = head.split(out)
+        if low is not None and low.device != loc.device:  # moved once, then kept on the actor's device
+            low, high = low.to(loc.device), high.to(loc.device)
+            self._lean_actor = (keys, head, low, high)
+        return loc, scale, low, high
+
+
+class EnsembleSACLoss(LeanCalls, SACLoss):
     """torchrl's :class:`~torchrl.objectives.SACLoss` with leaner calls of its networks.
 
     The losses, keys, parameters, targets and value estimator are SACLoss's.
@@ -144,27 +218,6 @@ class EnsembleSACLoss(SACLoss):
         "_cached_detached_guide_params",
     )
 
-    def _module_tree(self, params: TensorDictBase) -> dict:
-        """``params["module"]`` as plain dicts of the same tensors (:func:`parameter_tree`).
-
-        Kept for the loss's own parameter sets (``_TREE_SETS``), in the loss's
-        ``_cache``, which torchrl erases whenever the loss is moved or cast
-        (``LossModule._apply``); ``load_state_dict`` copies into the same
-        tensors, so the dicts stay valid across a resume. Each entry holds its
-        ``params``, so an identity match cannot be a reused id. Parameters from
-        elsewhere are converted on every call and not kept.
-        """
-        trees = self.__dict__.setdefault("_cache", {}).setdefault("module_trees", {})
-        for held, tree in trees.values():
-            if held is params:
-                return tree
-        tree = parameter_tree(params["module"])
-        for name in self._TREE_SETS:
-            if getattr(self, name, None) is params:
-                trees[name] = (params, tree)
-                break
-        return tree
-
     def critic_values(self, tensordict: TensorDictBase, action: torch.Tensor, params: TensorDictParams) -> torch.Tensor:
         """Q_i(s, action, g) of every head, ``[E, *batch]``: the batch's inputs with ``action`` in place of its own."""
         net, action_key = self.qvalue_network, self.tensor_keys.action
@@ -176,24 +229,6 @@ class EnsembleSACLoss(SACLoss):
         return self._vmap_qnetworkN0(td, params).get(self.tensor_keys.state_action_value).squeeze(-1)
 
     # ---------------------------------------------------------------- actor
-    def _find_lean_actor(self) -> tuple | None:
-        """(input keys, head, low, high) when the actor is GaussianHead -> TanhNormal with bounds only; else None."""
-        actor = self.actor_network
-        if not isinstance(actor, ProbabilisticTensorDictSequential) or len(actor.module) != 2:
-            return None
-        net, dist = actor.module
-        head = getattr(net, "module", None)
-        if type(net) is not TensorDictModule or type(head) is not GaussianHead or not supports_ensemble(head.net):
-            return None
-        kwargs = dict(getattr(dist, "distribution_kwargs", None) or {})
-        if getattr(dist, "distribution_class", None) is not TanhNormal or set(kwargs) - {"low", "high"}:
-            return None
-        if list(net.out_keys) != ["loc", "scale"] or list(dist.in_keys) != ["loc", "scale"]:
-            return None
-        low, high = (torch.as_tensor(kwargs.get(k, v), dtype=torch.float32) for k, v in (("low", -1.0), ("high", 1.0)))
-        trivial = bool((low == -1).all() and (high == 1).all())
-        return list(net.in_keys), head, None if trivial else low, None if trivial else high
-
     def actor_rsample(
         self, tensordict: TensorDictBase, params: TensorDictParams | None = None
     ) -> tuple[torch.Tensor, torch.Tensor]:
@@ -204,27 +239,6 @@ class EnsembleSACLoss(SACLoss):
             return _dist_rsample(self, tensordict)
         loc, scale, low, high = self._lean_head(tensordict, params)
         return tanh_normal_rsample(loc, scale, low, high)
-
-    def actor_log_prob(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
-        """log pi(action | s, g) under the actor's online parameters (with gradients to them)."""
-        if self._lean_actor is None:
-            with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
-                return self.actor_network.get_dist(tensordict).log_prob(action)
-        loc, scale, low, high = self._lean_head(tensordict)
-        return tanh_normal_log_prob(action, loc, scale, low, high)
-
-    def _lean_head(self, tensordict: TensorDictBase, params=None, inputs: dict | None = None):
-        """(loc, scale, low, high) of the lean actor's head; ``inputs`` replaces some of its input keys."""
-        keys, head, low, high = self._lean_actor
-        params = self.actor_network_params if params is None else params
-        tree = self._module_tree(params)["0"]["module"]["net"]
-        inputs = inputs or {}
-        out = functional_forward(head.net, tree, *(inputs[k] if k in inputs else tensordict.get(k) for k in keys))
-        loc, scale = head.split(out)
-        if low is not None and low.device != loc.device:  # moved once, then kept on the actor's device
-            low, high = low.to(loc.device), high.to(loc.device)
-            self._lean_actor = (keys, head, low, high)
-        return loc, scale, low, high
 
     # --------------------------------------------------------------- target
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -307,4 +321,4 @@ class EnsembleSACLoss(SACLoss):
         """Called once after every update; a loss with a schedule (Q_g's coefficient) advances it."""
 
 
-__all__ = ["EnsembleSACLoss", "actor_rsample", "tanh_normal_log_prob", "tanh_normal_rsample"]
+__all__ = ["EnsembleSACLoss", "LeanCalls", "actor_rsample", "tanh_normal_log_prob", "tanh_normal_rsample"]
