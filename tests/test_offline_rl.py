@@ -421,3 +421,48 @@ def test_iql_lean_losses_are_iqllosss_values_and_gradients():
         grads.append([p.grad.clone() for p in loss.parameters() if p.grad is not None])
     assert len(grads[0]) == len(grads[1]) > 0
     assert all(torch.allclose(a, b, rtol=1e-3, atol=1e-5) for a, b in zip(grads[0], grads[1]))
+
+
+def _learner(kind):
+    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.modules.low_level import make_state_value_network
+    from torchrl_egrpo.objectives.spot import ActionVAE, make_deterministic_actor
+
+    cfg = LowLevelConfig(hidden=16, depth=2, polyak=0.1)
+    actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
+    extra = {}
+    if kind in ("iql", "pex"):
+        extra["value"] = make_state_value_network(4, 2, cfg)
+    if kind == "spot":
+        actor = make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2)
+        extra.update(vae=ActionVAE(4, 2, 2, hidden=16), action_spec=SPEC)
+    settings = {"cql": dict(num_actions=2), "cal_ql": dict(num_actions=2), "spot": dict(policy_delay=1)}.get(kind, {})
+    return make_offline_rl_learner(kind, actor, qnet, cfg, settings, **extra)
+
+
+@pytest.mark.parametrize("kind", ["iql", "awac", "cql", "cal_ql", "pex", "spot"])
+def test_each_term_trains_only_its_own_networks_and_targets_move_only_by_polyak(kind):
+    learner = _learner(kind)
+    loss = learner.loss
+    td = _batch(32)
+    td["return_lower_bound"] = -torch.rand(32, 1)
+    out = loss(td.clone())
+    groups = {"actor": loss.actor_network_params, "qvalue": loss.qvalue_network_params}
+    if getattr(loss, "value_network_params", None) is not None:  # IQL's and PEX's V (SAC's v2 has none)
+        groups["value"] = loss.value_network_params
+    owner = {"loss_actor": "actor", "loss_qvalue": "qvalue", "loss_value": "value"}
+    for term, own in owner.items():
+        if term not in out.keys():
+            continue
+        params = {name: list(g.flatten_keys().values()) for name, g in groups.items()}
+        flat = [p for ps in params.values() for p in ps if p.requires_grad]
+        grads = dict(zip(map(id, flat), torch.autograd.grad(out[term], flat, allow_unused=True, retain_graph=True)))
+        for name, ps in params.items():
+            moved = any(grads.get(id(p)) is not None and grads[id(p)].abs().sum() > 0 for p in ps)
+            assert moved == (name == own), (term, name)
+    # one update: every target moves to (1 - tau) target + tau online, nothing else moves it
+    before = loss.target_qvalue_network_params.clone()
+    learner.update(td.clone())
+    after, online = loss.target_qvalue_network_params, loss.qvalue_network_params
+    expect = before.apply(lambda t, o: t + 0.1 * (o - t), online)
+    assert all(torch.allclose(a, e, atol=1e-6) for a, e in zip(after.values(True, True), expect.values(True, True)))
