@@ -114,24 +114,26 @@ def sweep_env(args) -> dict[str, str]:
     return env
 
 
-def dataset_id(args) -> str:
-    """The prior dataset id these runs use: the train config's, with the sweep's overrides.
+def sweep_ids(args) -> tuple[str, str]:
+    """(the prior dataset id, the runs' benchmark name) of this sweep: the train config's, with its overrides.
 
     Runs on another id (an older dataset version, e.g. AntMaze v0) are not this sweep's: they are
-    not restored, counted or aggregated.
+    not restored, counted or aggregated. On another map (``benchmark.maze_map``) the runs are named after it
+    (``pointmaze_medium-switchback``), not after the base benchmark.
     """
+    import egrpo_recipes  # noqa: F401  (registers the config's resolvers: run_benchmark's)
     from hydra import compose, initialize_config_dir
 
     conf = Path(__file__).resolve().parents[1] / "recipes" / "conf"
     keep = [o for o in args.overrides if o.split("=")[0].lstrip("+~").startswith(("dataset.", "benchmark."))]
     with initialize_config_dir(str(conf), version_base="1.3"):
         cfg = compose("train", overrides=[f"benchmark={args.benchmark}", f"preset={args.preset}", *keep])
-    return str(cfg.dataset.id)
+    return str(cfg.dataset.id), str(cfg.run_benchmark)
 
 
 def _runs(args, root: Path, **kw):
     """``load_runs`` of this sweep: benchmark, preset and dataset (and ``kw``: algos, seeds, ...)."""
-    return load_runs(root, benchmark=args.benchmark, preset=args.preset, dataset=args.dataset, **kw)
+    return load_runs(root, benchmark=args.run_benchmark, preset=args.preset, dataset=args.dataset, **kw)
 
 
 def labels(args) -> list[str]:
@@ -187,22 +189,22 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
     runs = _runs(args, args.root, algos=labels(args), seeds=args.seeds)
     if not runs:
         raise SystemExit(
-            f"no finished runs of {args.benchmark} ({args.preset}) on dataset {args.dataset} under {args.root}"
+            f"no finished runs of {args.run_benchmark} ({args.preset}) on dataset {args.dataset} under {args.root}"
         )
     order = {a: i for i, a in enumerate(labels(args))}
     runs.sort(key=lambda r: (order.get(r.algo, len(order)), r.seed))
     curves = aggregate_curves(runs, reps=args.reps)
     summary = summarize(runs, threshold=args.threshold, reps=args.reps)
-    stem = args.out / f"{args.benchmark}__{args.preset}"
+    stem = args.out / f"{args.run_benchmark}__{args.preset}"
     write_csv(curves, f"{stem}__curves.csv")
     write_csv(summary, f"{stem}__summary.csv")
     budget = max(r["env_steps"] for r in summary)
-    plot_comparison(curves, summary, f"{stem}.png", f"{args.benchmark}, {args.preset} preset, {budget} env steps")
+    plot_comparison(curves, summary, f"{stem}.png", f"{args.run_benchmark}, {args.preset} preset, {budget} env steps")
     with_progress = all(r.has("progress") for r in runs)
     if with_progress:  # how far towards the goal: tells methods apart while none succeeds yet
         progress = aggregate_curves(runs, reps=args.reps, metric="progress")
         write_csv(progress, f"{stem}__progress_curves.csv")
-        title = f"{args.benchmark}, {args.preset} preset, {budget} env steps"
+        title = f"{args.run_benchmark}, {args.preset} preset, {budget} env steps"
         plot_comparison(progress, summary, f"{stem}__progress.png", title, metric="progress")
     key = f"median_steps_to_{args.threshold}"
     print(
@@ -270,7 +272,7 @@ def main(argv=None):
     overrides = argv[argv.index("--") + 1 :] if "--" in argv else []
     args = p.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
     args.overrides = overrides
-    args.dataset = dataset_id(args)
+    args.dataset, args.run_benchmark = sweep_ids(args)
     if args.command == "archive":
         archive(args)
         return

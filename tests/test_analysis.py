@@ -148,14 +148,15 @@ def test_runs_on_another_dataset_version_are_not_this_sweep_s(tmp_path, capsys):
     write_fake_run(root, "egrpo", 0, [0.0, 0.5, 1.0])
     write_fake_run(root, "egrpo", 1, [0.0, 0.5, 1.0], dataset="egrpo/pointmaze/medium-diverse-cpu-v9")
     write_fake_run(archive, "egrpo", 2, [0.0, 0.5, 1.0], dataset="egrpo/pointmaze/medium-diverse-cpu-v9")
-    assert (
-        sample_efficiency.dataset_id(
-            sample_efficiency.main.__globals__["argparse"].Namespace(
-                benchmark="antmaze_umaze", preset="cpu", overrides=["benchmark.dataset_version=7"]
-            )
-        )
-        == "egrpo/antmaze/umaze-diverse-cpu-v7"
+    namespace = sample_efficiency.main.__globals__["argparse"].Namespace
+    ids = sample_efficiency.sweep_ids(
+        namespace(benchmark="antmaze_umaze", preset="cpu", overrides=["benchmark.dataset_version=7"])
     )
+    assert ids == ("egrpo/antmaze/umaze-diverse-cpu-v7", "antmaze_umaze")
+    # on a map of one's own the runs are named after it: that is what the sweep looks for
+    custom = ["benchmark.maze=mine", "benchmark.maze_map=[[1,1,1,1],[1,0,0,1],[1,1,1,1]]"]
+    ids = sample_efficiency.sweep_ids(namespace(benchmark="pointmaze_medium", preset="cpu", overrides=custom))
+    assert ids == ("egrpo/pointmaze/mine-diverse-cpu-v0", "pointmaze_medium-mine")
     flags = ["--root", str(root), "--archive", str(archive), "--seeds", "0-2", "--algos", "egrpo"]
     sample_efficiency.main(["status", *flags])
     printed = capsys.readouterr().out
