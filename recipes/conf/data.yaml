@@ -27,6 +27,6 @@ progress: true
 
 hydra:
   run:
-    dir: runs/data/${benchmark.name}-${dataset.variant}-${preset.name}/${now:%Y-%m-%d_%H-%M-%S}
+    dir: runs/data/${egrpo_run_benchmark:${benchmark.name},${oc.select:benchmark.maze,null},${oc.select:benchmark.maze_map,null}}-${dataset.variant}-${preset.name}/${now:%Y-%m-%d_%H-%M-%S}   # a map of its own: named after it
   job:
     chdir: false
