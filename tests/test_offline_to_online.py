@@ -86,3 +86,12 @@ def test_pex_resumes_online_with_its_policy_set(tmp_path, minari_root):
     assert "Offline phase" not in out.stdout  # the offline phase is not redone on a resume
     run = load_run(tmp_path / "train")
     assert bool(run.learner.loss.expanded) and type(run.learner.actor).__name__ == "PolicyExpansion"
+
+
+@pytest.mark.parametrize("algo", ["spot", "pex"])
+def test_acting_policies_of_their_own_evaluate_in_a_worker_process(tmp_path, minari_root, algo):
+    """SPOT's noisy deterministic actor and PEX's policy set are pickled into the evaluation worker."""
+    out = _run(tmp_path, minari_root, algo, "online.env_steps=320", "online.evaluation=worker")
+    assert out.returncode == 0, out.stderr[-3000:]
+    with open(tmp_path / "train" / "metrics.csv") as f:
+        assert len(f.readlines()) == 3  # the evaluations at 0 and 320 env steps came back

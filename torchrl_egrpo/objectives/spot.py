@@ -170,26 +170,30 @@ class SPOTLoss(TD3Loss):
         ]
 
 
+class TanhActor(nn.Module):
+    """pi(s, g) = the action box's centre + half-width * tanh(MLP(s, g)) (a module of its own: it is pickled
+    into evaluation and collector workers)."""
+
+    def __init__(self, obs_dim: int, goal_dim: int, action_spec, *, hidden: int, depth: int, act: str = "relu",
+                 normalizers=(None, None)):  # fmt: skip
+        super().__init__()
+        self.net = ConcatMLP([obs_dim, goal_dim], action_spec.shape[-1], hidden=hidden, depth=depth, act=act,
+                             normalizers=list(normalizers))  # fmt: skip
+        low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (action_spec.space.low, action_spec.space.high))
+        self.register_buffer("mid", (high + low) / 2)
+        self.register_buffer("radius", (high - low) / 2)
+
+    def forward(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+        return self.mid + self.radius * torch.tanh(self.net(obs, goal))
+
+
 def make_deterministic_actor(obs_dim: int, goal_dim: int, action_spec, *, hidden: int, depth: int, act: str = "relu",
                              normalizers=(None, None), goal_key: str = "subgoal") -> TensorDictModule:  # fmt: skip
-    """pi(s, g) = the action box's centre + half-width * tanh(MLP(s, g)): TD3's and SPOT's actor."""
+    """TD3's and SPOT's actor: a :class:`TanhActor` writing ``action``."""
     from torchrl.modules import Actor
 
-    class TanhActor(nn.Module):
-        def __init__(self):
-            super().__init__()
-            self.net = ConcatMLP([obs_dim, goal_dim], action_spec.shape[-1], hidden=hidden, depth=depth, act=act,
-                                 normalizers=list(normalizers))  # fmt: skip
-            low, high = (
-                torch.as_tensor(x, dtype=torch.float32) for x in (action_spec.space.low, action_spec.space.high)
-            )
-            self.register_buffer("mid", (high + low) / 2)
-            self.register_buffer("radius", (high - low) / 2)
-
-        def forward(self, obs, goal):
-            return self.mid + self.radius * torch.tanh(self.net(obs, goal))
-
-    return Actor(TanhActor(), in_keys=["observation", goal_key], out_keys=["action"], spec=action_spec)
+    net = TanhActor(obs_dim, goal_dim, action_spec, hidden=hidden, depth=depth, act=act, normalizers=normalizers)
+    return Actor(net, in_keys=["observation", goal_key], out_keys=["action"], spec=action_spec)
 
 
-__all__ = ["ActionVAE", "SPOTLoss", "make_deterministic_actor"]
+__all__ = ["ActionVAE", "SPOTLoss", "TanhActor", "make_deterministic_actor"]
