@@ -466,3 +466,27 @@ def test_each_term_trains_only_its_own_networks_and_targets_move_only_by_polyak(
     after, online = loss.target_qvalue_network_params, loss.qvalue_network_params
     expect = before.apply(lambda t, o: t + 0.1 * (o - t), online)
     assert all(torch.allclose(a, e, atol=1e-6) for a, e in zip(after.values(True, True), expect.values(True, True)))
+
+
+def test_spot_lean_terms_are_td3losss():
+    from torchrl_egrpo.objectives.spot import ActionVAE, SPOTLoss, make_deterministic_actor
+
+    cfg = LowLevelConfig(hidden=16, depth=2)
+    _, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
+    loss = SPOTLoss(make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2), qnet, ActionVAE(4, 2, 2, hidden=16),
+                    action_spec=SPEC, loss_function="l2")  # fmt: skip
+    loss.make_value_estimator(gamma=0.9)
+    td = _batch(32)
+    values = []
+    for lean in (True, False):
+        loss.lean = lean
+        torch.manual_seed(0)
+        q_loss, _ = loss.value_loss(td.clone())
+        torch.manual_seed(0)
+        a_loss, _ = loss.actor_loss(td.clone())
+        grads = torch.autograd.grad(q_loss + a_loss, list(loss.actor_network_params.values(True, True))[-2:])
+        values.append((q_loss.detach(), a_loss.detach(), grads))
+    assert loss.__class__.__mro__[1].__name__ == "LeanCalls"
+    (q1, a1, g1), (q2, a2, g2) = values
+    assert torch.allclose(q1, q2, rtol=1e-5) and torch.allclose(a1, a2, rtol=1e-5)
+    assert all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in zip(g1, g2))

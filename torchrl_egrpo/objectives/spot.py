@@ -23,7 +23,9 @@ from torch import nn
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import TD3Loss
 
+from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
 from torchrl_egrpo.modules.networks import ConcatMLP
+from torchrl_egrpo.objectives.ensemble_sac import LeanCalls
 
 
 class ActionVAE(nn.Module):
@@ -52,7 +54,7 @@ class ActionVAE(nn.Module):
         return (recon - action).pow(2).mean(-1) + self.beta * kl
 
 
-class SPOTLoss(TD3Loss):
+class SPOTLoss(LeanCalls, TD3Loss):
     """SPOT on a deterministic actor pi(s, g), twin Q(s, a, g) and an :class:`ActionVAE`.
 
     Keyword Args:
@@ -63,7 +65,14 @@ class SPOTLoss(TD3Loss):
         exploration_noise: the acting policy's Gaussian noise (0.1 of the action range's half-width).
         vae_lr: the VAE's learning rate (SPOT: 1e-3).
         **kwargs: TD3Loss's (``action_spec``, ``policy_noise``, ``noise_clip``...).
+
+    With :func:`make_deterministic_actor`'s actor and critics :func:`ensemble_forward` can evaluate, the critic
+    and actor terms are computed without parameter swaps or vmap (:meth:`_lean_q`, :meth:`_lean_pi`): the same
+    values as TD3Loss's (the tests compare them).
     """
+
+    _TREE_SETS = ("qvalue_network_params", "target_qvalue_network_params", "actor_network_params",
+                  "target_actor_network_params")  # fmt: skip
 
     def __init__(self, actor_network, qvalue_network, vae: ActionVAE, *, lam: float = 0.05, density_updates: int = 0,
                  policy_delay: int = 2, lambda_floor: float = 0.2, exploration_noise: float = 0.1,
@@ -83,6 +92,9 @@ class SPOTLoss(TD3Loss):
             self.register_buffer(name, torch.zeros((), dtype=torch.long))
         self.__dict__["_policy"] = None
         self.vae.requires_grad_(self.density_phase)
+        q = self.qvalue_network
+        self.lean = (isinstance(getattr(actor_network, "module", None), TanhActor) and type(q) is TensorDictModule
+                     and supports_ensemble(q.module) and supports_ensemble(actor_network.module.net))  # fmt: skip
 
     # ------------------------------------------------------------ schedule
     @property
@@ -132,19 +144,54 @@ class SPOTLoss(TD3Loss):
         obs, goal = (tensordict.get(k) for k in self.actor_network.in_keys)
         return self.vae.neg_elbo(obs, goal, tensordict.get(self.tensor_keys.action)).mean()
 
-    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        td = tensordict.select(*self.actor_network.in_keys, strict=False)
-        with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
-            td = self.actor_network(td)
-        action = td.get(self.tensor_keys.action)
-        q = (
-            self._vmap_qvalue_network00(
-                td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size),
-                self._cached_detach_qvalue_network_params,
-            )
-            .get(self.tensor_keys.state_action_value)[0]
-            .squeeze(-1)
+    def _lean_pi(self, td: TensorDictBase, params) -> torch.Tensor:
+        """pi(s, g) on ``params`` (TanhActor's layout) without swapping them into the module."""
+        tree = self._module_tree(params)
+        inputs = (td.get(k) for k in self.actor_network.in_keys)
+        return tree["mid"] + tree["radius"] * torch.tanh(
+            functional_forward(self.actor_network.module.net, tree["net"], *inputs)
         )
+
+    def _lean_q(self, td: TensorDictBase, action: torch.Tensor, params) -> torch.Tensor:
+        """Q_i(s, action, g) of every head on ``params``: ``[E, *batch]``."""
+        net, key = self.qvalue_network, self.tensor_keys.action
+        inputs = (action if k == key else td.get(k) for k in net.in_keys)
+        return ensemble_forward(net.module, self._module_tree(params), *inputs).squeeze(-1)
+
+    def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        if not (self.lean and self.loss_function == "l2"):
+            return super().value_loss(tensordict)
+        action = tensordict.get(self.tensor_keys.action)
+        noise = (torch.randn_like(action) * self.policy_noise).clamp(
+            -self.noise_clip, self.noise_clip
+        )  # TD3Loss's draw
+        with torch.no_grad():
+            next_td = tensordict.get("next")
+            next_action = (self._lean_pi(next_td, self.target_actor_network_params) + noise).clamp(
+                self.min_action, self.max_action
+            )
+            next_value = self._lean_q(next_td, next_action, self.target_qvalue_network_params).min(0)[0]
+            target = self.value_estimator.value_estimate(tensordict, next_value=next_value.unsqueeze(-1)).squeeze(-1)
+        q = self._lean_q(tensordict, action, self.qvalue_network_params)
+        return (q - target).pow(2).sum(0).mean(), {"td_error": (q - target).pow(2).detach()}
+
+    def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
+        if self.lean:
+            action = self._lean_pi(tensordict, self.actor_network_params)
+            q = self._lean_q(tensordict, action, self._cached_detach_qvalue_network_params)[0]
+        else:
+            td = tensordict.select(*self.actor_network.in_keys, strict=False)
+            with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
+                td = self.actor_network(td)
+            action = td.get(self.tensor_keys.action)
+            q = (
+                self._vmap_qvalue_network00(
+                    td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size),
+                    self._cached_detach_qvalue_network_params,
+                )
+                .get(self.tensor_keys.state_action_value)[0]
+                .squeeze(-1)
+            )
         obs, goal = (tensordict.get(k) for k in self.actor_network.in_keys)
         penalty = self.vae.neg_elbo(obs, goal, action)
         loss = -q / q.abs().mean().detach() + self.lam_now * penalty
