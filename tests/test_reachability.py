@@ -261,7 +261,7 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
     )
     assert mine["pretrain"]["updates"] == 700 and mine["policy"]["mode"] == "abs"
     large = _pretrain_config("benchmark=pointmaze_large")
-    assert large["pretrain"]["updates"] == 60000 and large["value"]["gamma"] == 0.999  # the built-ins' own
+    assert large["pretrain"]["updates"] == 120000 and large["value"]["gamma"] == 0.999  # the built-ins' own
     assert _pretrain_config("benchmark=pointmaze_large", "value.gamma=0.99")["value"]["gamma"] == 0.99  # the paper's
     assert _pretrain_config("benchmark=pointmaze_large", "preset=tiny")["value"]["gamma"] == 0.99  # cpu preset only
     assert _pretrain_config("benchmark=antmaze_large")["pretrain"]["updates"] == 40000

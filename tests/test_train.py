@@ -322,7 +322,7 @@ def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not
 
     large = _config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo")
     medium = _config("benchmark=pointmaze_medium", "preset=cpu", "algo=egrpo")
-    assert (large["policy"]["mode"], large["pretrain"]["updates"]) == ("diff", 60000)
+    assert (large["policy"]["mode"], large["pretrain"]["updates"]) == ("diff", 120000)
     assert (medium["policy"]["mode"], medium["pretrain"]["updates"]) == ("abs", 20000)
     assert _config("benchmark=pointmaze_large", "preset=cpu", "policy.mode=abs")["policy"]["mode"] == "abs"
     # a run made before large had its own mode: the offline stage differs, the benchmark itself does not

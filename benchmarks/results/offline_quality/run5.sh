@@ -10,3 +10,8 @@ egrpo-pretrain benchmark=pointmaze_large preset=cpu seed=0 progress=false pretra
   run_dir=$R/large_g0.999_u120000   # 31-32 updates/s at one thread beside another job: 32 min
 python benchmarks/offline_quality.py $R/large_g0.999_u60000 $R/large_g0.999_u120000 --select mean --out $HOME/exp/g24/q_large120
 python benchmarks/results/large_5seeds/pocket_samples.py $R/large_g0.999_u120000
+
+# giant, gamma 0.999, diff (its cpu defaults): the 20k stage continued to 60k
+cp -r $R/giant_g0.999_u20000_diff $R/giant_g0.999_u60000_diff
+egrpo-pretrain benchmark=pointmaze_giant preset=cpu seed=0 progress=false pretrain.updates=60000 \
+  run_dir=$R/giant_g0.999_u60000_diff   # 23 updates/s at one thread beside another job: 29 min

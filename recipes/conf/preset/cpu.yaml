@@ -3,7 +3,7 @@ name: cpu
 dataset_steps: 200000
 dataset_suffix: -cpu
 pretrain:                   # a few minutes on 2 cores
-  updates: ${oc.select:benchmark.cpu_pretrain_updates,20000}   # a benchmark may set its own (umaze: 5000, large: 60000)
+  updates: ${oc.select:benchmark.cpu_pretrain_updates,20000}   # a benchmark may set its own (umaze: 5000, large: 120000)
   batch_size: 256
   log_every: 250
   checkpoint_every: 2000
