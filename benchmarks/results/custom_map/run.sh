@@ -1,5 +1,5 @@
 #!/bin/bash
-# Issue 24 (planned, not yet run): a custom map (not a built-in), default settings throughout: data, offline stage (scaled defaults), online.
+# Issue 24 (run 2026-12-19): a custom map (not a built-in), default settings throughout: data, offline stage (scaled defaults), online.
 # usage: run.sh offline | online ALGO SEEDS
 set -u
 cd "$(git rev-parse --show-toplevel)"
