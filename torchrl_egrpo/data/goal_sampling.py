@@ -180,17 +180,25 @@ class GoalConditionedDataset:
             batch = self.transform(batch)
         return batch.to(self.device) if self.device is not None else batch
 
-    # ------------------------------------------------------------------ batches
-    def sample_value(self, batch_size: int) -> TensorDict:
-        """A value batch: ``observation``, ``goal``, ``goal_type`` (0 cur / 1 traj / 2 rand),
-        ``index``/``goal_index`` (state indices) and ``next: {observation, reward, terminated, done}``."""
+    def _value_goals(self, batch_size: int, current: int) -> tuple[torch.Tensor, ...]:
+        """(rows, their states t, goal kinds, goal state indices) from the value's mixture; a current goal is the
+        state ``current`` steps ahead (0: s_t, the value's; 1: s_{t+1}, where a transition's reward is scored)."""
         rows = self._randint(self.num_rows, batch_size)
         t = self.row_state[rows]
         final = self.row_final_state[rows]
         kind = self._category(self.value_mixture, batch_size)
         traj_goal = torch.minimum(t + self.geometric_offsets(batch_size), final)
         rand_goal = self._randint(self.num_states, batch_size)
-        goal_idx = torch.where(kind == GOAL_CURRENT, t, torch.where(kind == GOAL_TRAJECTORY, traj_goal, rand_goal))
+        goal_idx = torch.where(
+            kind == GOAL_CURRENT, t + current, torch.where(kind == GOAL_TRAJECTORY, traj_goal, rand_goal)
+        )
+        return rows, t, kind, goal_idx
+
+    # ------------------------------------------------------------------ batches
+    def sample_value(self, batch_size: int) -> TensorDict:
+        """A value batch: ``observation``, ``goal``, ``goal_type`` (0 cur / 1 traj / 2 rand),
+        ``index``/``goal_index`` (state indices) and ``next: {observation, reward, terminated, done}``."""
+        _, t, kind, goal_idx = self._value_goals(batch_size, current=0)
         ag = self.achieved_goals[t]
         goal = self.achieved_goals[goal_idx]
         if self.success_threshold is None:
@@ -232,13 +240,8 @@ class GoalConditionedDataset:
         """
         if self.actions is None:
             raise ValueError("transition batches need the dataset's actions: load it with with_actions=True")
-        rows = self._randint(self.num_rows, batch_size)
-        t = self.row_state[rows]
+        rows, t, kind, goal_idx = self._value_goals(batch_size, current=1)
         final = self.row_final_state[rows]
-        kind = self._category(self.value_mixture, batch_size)
-        traj_goal = torch.minimum(t + self.geometric_offsets(batch_size), final)
-        rand_goal = self._randint(self.num_states, batch_size)
-        goal_idx = torch.where(kind == GOAL_CURRENT, t + 1, torch.where(kind == GOAL_TRAJECTORY, traj_goal, rand_goal))
         next_ag, goal = self.achieved_goals[t + 1], self.achieved_goals[goal_idx]
         if self.success_threshold is None:
             success = goal_idx == t + 1
