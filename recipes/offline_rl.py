@@ -12,7 +12,9 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import torch
 from filelock import FileLock
@@ -25,11 +27,12 @@ from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 from torchrl_egrpo.runs.device import rng_state, set_rng_state, to_device
 from torchrl_egrpo.runs.identity import check_same_offline_rl_run
 from torchrl_egrpo.runs.logger import make_logger
-from torchrl_egrpo.runs.metrics import RunningMeans, plot_curves
+from torchrl_egrpo.runs.metrics import RunningMeans, plot_curves, write_metrics
 
 from .stages import load_dataset, offline_config
 
 SUMMARY = "offline_rl.json"
+EVALUATIONS = "offline_eval.csv"  # the acting policy's success on the evaluation tasks during the phase
 
 
 def check_offline_rl(cfg: DictConfig) -> None:
@@ -37,6 +40,8 @@ def check_offline_rl(cfg: DictConfig) -> None:
     for key in ("batch_size", "log_every", "checkpoint_every"):
         if int(o[key]) < 1:
             raise ValueError(f"offline_rl.{key} must be >= 1, got {o[key]}")
+    if int(o.get("eval_every", 0)) < 0:
+        raise ValueError(f"offline_rl.eval_every must be >= 0 (0: no evaluation), got {o.eval_every}")
     if int(o.updates) < 0:
         raise ValueError(f"offline_rl.updates must be >= 0, got {o.updates}")
     if not 0 <= float(o.action_eps) < 1:
@@ -63,12 +68,21 @@ def sample_offline(data: GoalConditionedDataset, n: int, cfg: DictConfig) -> Ten
     return data.sample_transitions(n, goal_key="subgoal", action_eps=float(cfg.offline_rl.action_eps))
 
 
-def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) -> dict:
+def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset,
+                        evaluation: Callable[[], Any] | None = None) -> dict:  # fmt: skip
     """Train ``learner`` for ``offline_rl.updates`` on the dataset in ``offline_rl_dir`` (continuing its
     checkpoint, or loading it when complete: parallel jobs wait for the one training it), then load it.
 
-    Writes the phase's checkpoint (learner, optimiser, the batches' generator, torch's RNG), ``logs/`` (its loss terms)
-    and ``offline_rl.json`` with ``offline_rl_curves.png`` when done.
+    ``evaluation`` (with ``offline_rl.eval_every`` > 0): builds the evaluation of the acting policy on the
+    benchmark's evaluation tasks (``start(actor)`` gives its metrics: ``success_rate``, ``progress``,
+    ``episode_steps``; ``close()``, as egrpo-train's in-process ``Evaluation``). It runs
+    before the first update, every ``eval_every`` updates and after the last: the offline-only success the
+    online phase starts from, and whether the budget reached its plateau.
+
+    Writes the phase's checkpoint (learner, optimiser, the batches' generator, torch's RNG, the evaluations so
+    far), ``logs/`` (its loss terms), ``offline_eval.csv`` at each evaluation, and ``offline_rl.json`` with
+    ``offline_rl_curves.png`` (and ``offline_success.png`` when evaluated) when done. The evaluations leave
+    torch's RNG as they found it: a phase trains the same with or without them.
     """
     ocfg = offline_config(cfg)  # seed = pretrain_seed: seeds share one phase
     # updates of the loss's own before the RL ones (SPOT's density model) come on top of offline_rl.updates
@@ -77,35 +91,52 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) 
     config = OmegaConf.to_container(ocfg, resolve=True)
     run_dir.mkdir(parents=True, exist_ok=True)
     with FileLock(str(run_dir) + ".lock"):
-        ckpt, step = run_dir / CHECKPOINT, 0
+        ckpt, step, evaluated = run_dir / CHECKPOINT, 0, []
         if ckpt.exists() and cfg.resume:
             state = torch.load(ckpt, map_location="cpu", weights_only=False)
             check_same_offline_rl_run(run_dir, state["config"], config)
             learner.load_state_dict(state["learner"])
             data.generator.set_state(state["generator"])
             set_rng_state(state["rng"], learner.device)  # the policy's draws: a resumed phase ends as an unbroken one
-            step = int(state["step"])
+            step, evaluated = int(state["step"]), list(state.get("evaluations", []))
         if step >= total:
             return json.loads((run_dir / SUMMARY).read_text()) if (run_dir / SUMMARY).exists() else {"updates": step}
         print(f"Offline phase {run_dir}: {step}/{total} updates on the dataset's transitions.")
         logger = make_logger(cfg.logger, run_dir, config=config)
         log_every, ckpt_every = int(cfg.offline_rl.log_every), int(cfg.offline_rl.checkpoint_every)
-        rows, means, t0, step0 = [], RunningMeans(prefix=""), time.perf_counter(), step
+        eval_every = int(cfg.offline_rl.get("eval_every", 0)) if evaluation is not None else 0
+        evaluate = evaluation() if eval_every > 0 else None
+        rows, means, t0, step0, eval_time = [], RunningMeans(prefix=""), time.perf_counter(), step, [0.0]
 
         def save():
             atomic_save({"learner": learner.state_dict(), "generator": data.generator.get_state(), "step": step,
-                         "rng": rng_state(learner.device), "config": config}, ckpt)  # fmt: skip
+                         "rng": rng_state(learner.device), "config": config, "evaluations": evaluated}, ckpt)  # fmt: skip
+
+        def run_evaluation():
+            t, rng = time.perf_counter(), rng_state(learner.device)
+            m = evaluate.start(learner.actor)[0]
+            set_rng_state(rng, learner.device)
+            evaluated.append({"updates": step, "success_rate": m["success_rate"], "progress": m["progress"],
+                              "eval_episode_steps": m["episode_steps"], "eval_seconds": time.perf_counter() - t})  # fmt: skip
+            logger.log_scalar("offline/success_rate", m["success_rate"], step=step)
+            write_metrics(run_dir / EVALUATIONS, evaluated)
+            eval_time[0] += evaluated[-1]["eval_seconds"]
+            bar.set_postfix(success=f"{m['success_rate']:.2f}")
 
         with tqdm(total=total, initial=step, desc=f"offline {cfg.algo.name}", unit="upd",
                   disable=not cfg.progress) as bar:  # fmt: skip
+            if evaluate is not None and not evaluated:
+                run_evaluation()  # the policy before any update
             while step < total:
                 batch = to_device(sample_offline(data, int(cfg.offline_rl.batch_size), cfg), learner.device)
                 means.add(learner.update(batch))
                 step += 1
                 bar.update(1)
+                if evaluate is not None and (step % eval_every == 0 or step == total):
+                    run_evaluation()
                 if step % log_every == 0 or step == total:
                     row = {"updates": step, **means.pop()}
-                    row["updates_per_s"] = (step - step0) / max(time.perf_counter() - t0, 1e-9)
+                    row["updates_per_s"] = (step - step0) / max(time.perf_counter() - t0 - eval_time[0], 1e-9)
                     rows.append(row)
                     for key, value in row.items():
                         if key != "updates":
@@ -113,13 +144,22 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset) 
                 if step % ckpt_every == 0:
                     save()
         save()
+        if evaluate is not None:
+            evaluate.close()
         summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": time.perf_counter() - t0,
                    "final": rows[-1] if rows else {}}  # fmt: skip
+        if evaluated:
+            summary["offline_success_rate"] = evaluated[-1]["success_rate"]
+            summary["best_offline_success_rate"] = max(r["success_rate"] for r in evaluated)
+            summary["evaluations"] = evaluated
         (run_dir / SUMMARY).write_text(json.dumps(summary, indent=2))
         losses = [(k, k) for k in (rows[-1] if rows else {}) if k.startswith("loss_")]
+        title = f"{cfg.benchmark.name} {cfg.algo.name}: offline phase"
         if rows and losses:
-            plot_curves(rows, run_dir / "offline_rl_curves.png", losses, x="updates",
-                        title=f"{cfg.benchmark.name} {cfg.algo.name}: offline phase")  # fmt: skip
+            plot_curves(rows, run_dir / "offline_rl_curves.png", losses, x="updates", title=title)
+        if evaluated:
+            plot_curves(evaluated, run_dir / "offline_success.png", [("success_rate", "success rate")], x="updates",
+                        title=title, ylim=(-0.03, 1.03))  # fmt: skip
         return summary
 
 

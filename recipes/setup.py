@@ -280,16 +280,18 @@ def evaluate_tasks(env, policy, *, max_steps: int, distance, seed: int) -> dict:
     return metrics
 
 
-def make_evaluation(cfg: DictConfig, stage: OfflineStage | None, *, seed: int, distance, actor) -> Evaluation:
-    """The evaluation env (``online.evaluation=inline``) or a worker process holding it and a copy of ``actor``
-    (``online.evaluation=worker``), on ``online.eval_episodes`` copies of the benchmark's evaluation tasks."""
+def make_evaluation(cfg: DictConfig, stage: OfflineStage | None, *, seed: int, distance, actor,
+                    inline: bool = False) -> Evaluation:  # fmt: skip
+    """The evaluation env (``online.evaluation=inline``, or ``inline``) or a worker process holding it and a copy
+    of ``actor`` (``online.evaluation=worker``), on ``online.eval_episodes`` copies of the benchmark's evaluation
+    tasks."""
     max_steps = episode_steps(cfg.online, cfg.benchmark.name, evaluation=True)
     make_eval_env = partial(
         make_env, cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=int(cfg.online.eval_episodes), seed=seed,
         max_episode_steps=max_steps, exploration_reward=False, evaluation=True,
     )  # fmt: skip
     run = partial(evaluate_tasks, max_steps=max_steps, distance=distance, seed=seed)
-    if cfg.online.get("evaluation", "inline") == "worker":
+    if cfg.online.get("evaluation", "inline") == "worker" and not inline:
         return Evaluation(None, EvaluationWorker(make_eval_env, actor, run), run)
     return Evaluation(make_eval_env(), None, run)
 

@@ -242,9 +242,11 @@ def run(cfg: DictConfig) -> dict:
         check_same_online_run(train_dir, state.get("config", {}), config)
         if offline is not None:  # the learner first: what acts may depend on it (PEX's policy set)
             learner.load_state_dict(state["learner"])
+    # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
+    distance = layout.geodesic_distance if layout is not None else euclidean
     if offline is not None:
         if state is None:  # a fresh online run starts from the trained offline phase
-            pretrain_offline_rl(cfg, learner, offline)
+            pretrain_offline_rl(cfg, learner, offline, partial(offline_evaluation, cfg, learner, distance))
             # PEX: the trained policy frozen, a new one beside it; SPOT: its penalty cooled over the online updates
             learner.start_online(int(float(cfg.online.utd) * int(cfg.online.env_steps)))
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
@@ -260,8 +262,6 @@ def run(cfg: DictConfig) -> dict:
         "train_dir": str(train_dir.resolve()),
     }
     (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
-    # progress towards the goal in the maze's own (shortest-path) distance, Euclidean without a maze
-    distance = layout.geodesic_distance if layout is not None else euclidean
     sync = cfg.online.collector == "sync"  # else the collector's workers build their own envs
     loop = TrainLoop(
         cfg, learner=learner, buffer=buffer, sample=sample,
@@ -281,6 +281,13 @@ def run(cfg: DictConfig) -> dict:
     env.close(raise_if_closed=False)
     loop.close()
     return summary
+
+
+def offline_evaluation(cfg: DictConfig, learner, distance) -> Evaluation:
+    """The offline phase's evaluation of the acting policy: in process, from the phase's seed (seeds that
+    share the phase share its evaluations)."""
+    seed = int(offline_config(cfg).seed) + 10_000
+    return make_evaluation(cfg, None, seed=seed, distance=distance, actor=learner.actor, inline=True)
 
 
 def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: Path) -> dict:

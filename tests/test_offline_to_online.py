@@ -52,6 +52,19 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
     assert out.returncode == 0 and "20/40 updates" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
     a, b = (torch.load(d / "phase" / "checkpoint.pt", weights_only=False)["learner"]["loss"] for d in (once, twice))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # 20 + 20 updates = 40 in one go
+    # the acting policy evaluated before, every offline_rl.eval_every (tiny: 20) and after: the same rows resumed
+    evals = [json.loads((d / "phase" / "offline_rl.json").read_text())["evaluations"] for d in (once, twice)]
+    assert [r["updates"] for r in evals[0]] == [0, 20, 40] == [r["updates"] for r in evals[1]]
+    assert [r["success_rate"] for r in evals[0]] == [r["success_rate"] for r in evals[1]]
+    assert (once / "phase" / "offline_success.png").stat().st_size > 5_000
+    with open(once / "phase" / "offline_eval.csv") as f:
+        assert len(f.read().strip().splitlines()) == 1 + 3
+    # evaluations leave the training's random draws alone: a phase without them ends with the same weights
+    quiet = tmp_path / "quiet"
+    assert _run(quiet, minari_root, "iql", "online.env_steps=0", "offline_rl.eval_every=0").returncode == 0
+    c = torch.load(quiet / "phase" / "checkpoint.pt", weights_only=False)["learner"]["loss"]
+    assert all(torch.equal(a[k], c[k]) for k in a)
+    assert "evaluations" not in json.loads((quiet / "phase" / "offline_rl.json").read_text())
     # another online seed on pretrain_seed=0 loads the phase: no offline update of its own
     out = _run(once, minari_root, "iql", "online.env_steps=0", "seed=1", "pretrain_seed=0",
                "train_dir=" + str(once / "seed1"))  # fmt: skip
@@ -70,6 +83,7 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
         ("algo.goal=subgoal", "pi_h's subgoals"),
         ("offline_rl.action_eps=1.0", "action_eps"),
         ("offline_rl.batch_size=0", "batch_size"),
+        ("offline_rl.eval_every=-1", "eval_every"),
     ],
 )
 def test_bad_offline_to_online_settings_are_refused(tmp_path, minari_root, override, message):

@@ -22,6 +22,7 @@ offline_rl:
   action_eps: 1.0e-4          # the dataset's actions clamped inside (-1, 1): a tanh policy's support
   log_every: 250
   checkpoint_every: 5000
+  eval_every: ${preset.offline_rl.eval_every}   # updates between evaluations of the acting policy (0: none)
 online:
   env_steps: ${preset.online.env_steps}
   num_envs: ${preset.online.num_envs}

@@ -17,7 +17,7 @@ from pathlib import Path
 OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 # The offline phase of an offline-to-online baseline (algo.prior=actions): what must match for it to be continued
 # or shared across online seeds (offline_rl.updates may grow; its logging and checkpoint cadence may change).
-OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every")
+OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every", "eval_every")
 # Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
 # dataset_version -> dataset.id, spot_lambda -> algo.settings.lam), which count there.
 _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version", "spot_lambda")

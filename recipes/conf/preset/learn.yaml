@@ -31,4 +31,5 @@ online:
   eval_max_episode_steps: 300
 offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex|spot)
   updates: 1500
+  eval_every: 500     # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 20     # SPOT's VAE updates before the RL ones

@@ -29,4 +29,5 @@ online:                     # egrpo-train (seconds)
   max_episode_steps: 100    # short episodes, so a few hundred steps complete some
 offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex|spot)
   updates: 40
+  eval_every: 20      # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 20     # SPOT's VAE updates before the RL ones
