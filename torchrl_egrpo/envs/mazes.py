@@ -113,8 +113,8 @@ class MazeTask:
     goal: tuple[int, int]
 
 
-# Hard, long-horizon evaluation tasks (D4RL antmaze / maze2d conventions,
-# OGBench task 1 for giant, the far corner for ultra).
+# Hard, long-horizon evaluation tasks (D4RL antmaze / maze2d conventions, OGBench's tasks, and
+# the far corner for ultra). AntMaze evaluates the first task of each maze only (D4RL's goal).
 _EVAL_TASKS = {
     "umaze": [MazeTask((3, 1), (1, 1))],
     # OGBench's five evaluation tasks per maze (task1 is D4RL's): several, because a constant
@@ -133,8 +133,23 @@ _EVAL_TASKS = {
         MazeTask((3, 8), (5, 4)),
         MazeTask((1, 1), (5, 4)),
     ],
-    "giant": [MazeTask((1, 1), (10, 14))],
-    "ultra": [MazeTask((1, 1), (10, 14))],
+    # OGBench's five on its giant maze (task1 first).
+    "giant": [
+        MazeTask((1, 1), (10, 14)),
+        MazeTask((1, 14), (10, 1)),
+        MazeTask((8, 14), (1, 1)),
+        MazeTask((8, 3), (5, 12)),
+        MazeTask((5, 9), (3, 8)),
+    ],
+    # TAP's far corner first (a constant push down-right solves it 6 times in 10), then four of
+    # ours, 14-21 cells of corridor long, that none of the 8 constant pushes solves (BENCHMARKS.md).
+    "ultra": [
+        MazeTask((1, 1), (10, 14)),
+        MazeTask((1, 14), (10, 2)),
+        MazeTask((8, 14), (1, 1)),
+        MazeTask((8, 1), (3, 10)),
+        MazeTask((6, 13), (10, 4)),
+    ],
 }
 
 # Fixed goal cells of the `play` variant: the `G` cells of gymnasium-robotics'
