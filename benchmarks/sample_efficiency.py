@@ -208,15 +208,17 @@ def aggregate(args) -> tuple[list[dict], list[dict]]:
         plot_comparison(progress, summary, f"{stem}__progress.png", title, metric="progress")
     key = f"median_steps_to_{args.threshold}"
     print(
-        f"| algo | seeds | final success, mean [95% CI] | final IQM [95% CI] | success over training (AUC) [95% CI] "
+        f"| algo | seeds | success at 0 env steps [95% CI] | final success, mean [95% CI] | final IQM [95% CI] "
+        "| success over training (AUC) [95% CI] "
         f"| seeds reaching {args.threshold} | median env steps to {args.threshold} | final train success |"
         + (" final progress [95% CI] |" if with_progress else "")
     )
-    print("| --- | --- | --- | --- | --- | --- | --- | --- |" + (" --- |" if with_progress else ""))
+    print("| --- " * 9 + "|" + (" --- |" if with_progress else ""))
     for r in summary:
         steps = "never" if r[key] == float("inf") else f"{r[key]:,.0f}"
         print(
-            f"| {r['algo']} | {r['seeds']} | {r['final_mean']:.2f} [{r['final_mean_ci_low']:.2f}, {r['final_mean_ci_high']:.2f}] "
+            f"| {r['algo']} | {r['seeds']} | {r['start_mean']:.2f} [{r['start_mean_ci_low']:.2f}, {r['start_mean_ci_high']:.2f}] "
+            f"| {r['final_mean']:.2f} [{r['final_mean_ci_low']:.2f}, {r['final_mean_ci_high']:.2f}] "
             f"| {r['final_iqm']:.2f} [{r['final_iqm_ci_low']:.2f}, {r['final_iqm_ci_high']:.2f}] "
             f"| {r['auc_mean']:.2f} [{r['auc_ci_low']:.2f}, {r['auc_ci_high']:.2f}] "
             f"| {r[f'reached_{args.threshold}']}/{r['seeds']} | {steps} | {r['final_train_success']:.2f} |"

@@ -87,6 +87,7 @@ def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
     assert e["median_steps_to_0.5"] == math.inf  # 3 of 5 never reach it
     assert s["final_mean"] == 0 and (s["final_mean_ci_low"], s["final_mean_ci_high"]) == (0.0, 0.0)
     assert math.isnan(e["final_train_success"])  # these fake runs do not log it
+    assert e["start_mean"] == 0 and (e["start_mean_ci_low"], e["start_mean_ci_high"]) == (0.0, 0.0)
     assert (
         e["auc_mean"] == pytest.approx(0.22) and e["auc_ci_low"] < 0.22 < e["auc_ci_high"]
     )  # each curve's is final / 2
@@ -119,7 +120,11 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
         ["aggregate", "--root", str(sweep), "--out", str(out), "--reps", "200", "--algos", "egrpo,sac", *none]
     )
     table = capsys.readouterr().out
-    assert "| egrpo | 5 | 0.44 [" in table and "| 0.22 [" in table and "| sac | 5 | 0.00 [0.00, 0.00]" in table
+    assert (
+        "| egrpo | 5 | 0.00 [0.00, 0.00] | 0.44 [" in table
+        and "| 0.22 [" in table
+        and "| sac | 5 | 0.00 [0.00, 0.00]" in table
+    )
     assert "| egrpo | 0.0 / 0.0 / 0.0 | 0.0 / 0.1 / 0.2 |" in table  # per seed: seeds 0 and 1's curves
     for name in ("__curves.csv", "__summary.csv", ".png"):
         assert (out / f"pointmaze_medium__cpu{name}").exists()
@@ -244,3 +249,14 @@ def test_progress_is_summarised_and_plotted_where_every_run_logs_it(tmp_path, ca
     # a run without the column (from before it was logged): no progress anywhere
     write_fake_run(tmp_path, "sac", 7, [0.0, 0.0, 0.0])
     assert math.isnan(summarize(load_runs(tmp_path, algos=["sac"]), reps=50)[0]["final_progress"])
+
+
+def test_success_at_zero_env_steps_is_the_offline_start(tmp_path):
+    # offline-to-online runs: their first evaluation (env step 0) is the offline phase's policy
+    write_fake_run(tmp_path, "iql", 0, [0.6, 0.8, 1.0])
+    write_fake_run(tmp_path, "iql", 1, [0.4, 0.4, 0.6])
+    write_fake_run(tmp_path, "awac", 0, [0.2, 0.4], steps=(5000, 10000))  # no evaluation at 0: unknown
+    rows = {r["algo"]: r for r in summarize(load_runs(tmp_path), reps=200)}
+    assert rows["iql"]["start_mean"] == pytest.approx(0.5) and rows["iql"]["final_mean"] == pytest.approx(0.8)
+    assert rows["iql"]["start_mean_ci_low"] <= 0.5 <= rows["iql"]["start_mean_ci_high"]
+    assert math.isnan(rows["awac"]["start_mean"]) and math.isnan(rows["awac"]["start_mean_ci_low"])

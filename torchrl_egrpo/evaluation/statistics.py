@@ -235,8 +235,10 @@ def normalised_auc(env_steps: Sequence[float], success: Sequence[float]) -> floa
 
 
 def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, confidence: float = 0.95) -> list[dict]:
-    """Per algo: final success (mean, IQM, CI of the mean and of the IQM), the normalised area under
-    the success curve (mean and CI) and env steps to ``threshold``.
+    """Per algo: the success before any online step (the first evaluation, at env step 0 when the run
+    evaluates there: the offline phase's own success for the offline-to-online methods), final success
+    (mean, IQM, CI of the mean and of the IQM), the normalised area under the success curve (mean and
+    CI) and env steps to ``threshold``.
 
     The area (trapezoids over the evaluations, divided by the env steps they span) is the success
     rate averaged over training: less sensitive than the final evaluation to one noisy 10-episode
@@ -245,6 +247,12 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
     rows = []
     for algo, group in _by_algo(runs).items():
         final = np.array([r.success[-1] for r in group])
+        start = np.array([r.success[0] if r.env_steps[0] == 0 else np.nan for r in group])
+        s_low, s_high = (
+            stratified_bootstrap_ci(start, mean, reps=reps, confidence=confidence)
+            if np.isfinite(start).all()
+            else (float("nan"), float("nan"))
+        )
         area = np.array([normalised_auc(r.env_steps, r.success) for r in group])
         train = np.array([r.train_success[-1] if r.train_success else np.nan for r in group])
         progress = np.array([r.progress[-1] if r.has("progress") else np.nan for r in group])
@@ -264,6 +272,10 @@ def summarize(runs: Sequence[Run], *, threshold: float = 0.5, reps: int = 2000, 
                 "seeds": len(group),
                 "seed_list": " ".join(str(r.seed) for r in sorted(group, key=lambda r: r.seed)),
                 "env_steps": int(max(r.env_steps[-1] for r in group)),
+                # nan unless every seed evaluated at env step 0
+                "start_mean": float(start.mean()),
+                "start_mean_ci_low": s_low,
+                "start_mean_ci_high": s_high,
                 "final_mean": float(final.mean()),
                 "final_mean_ci_low": m_low,
                 "final_mean_ci_high": m_high,
