@@ -33,6 +33,7 @@ from .stages import load_dataset, offline_config
 
 SUMMARY = "offline_rl.json"
 EVALUATIONS = "offline_eval.csv"  # the acting policy's success on the evaluation tasks during the phase
+HINDSIGHT_OFFSET = "hindsight_offset"  # the replay rows' relabelling offsets (Cal-QL's bound online)
 
 
 def check_offline_rl(cfg: DictConfig) -> None:
@@ -171,13 +172,13 @@ def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, ge
     union of the dataset and the replay buffer, as the references' one buffer holding both (CORL's
     fine-tuning scripts). At least one row is online. The rows keep the keys both sources have.
 
-    ``lower_bound_key`` (Cal-QL's return bound): the replay rows get 0 where the step reaches its goal and
-    -1 / (1 - gamma) elsewhere. That is a valid lower bound of the return, but a loose one: the buffer does
-    not keep how many steps ahead a relabelled goal was reached, which the exact bound (the dataset rows')
-    needs.
+    ``lower_bound_key`` (Cal-QL's return bound; the buffer must write ``HINDSIGHT_OFFSET``): a replay row
+    whose goal was relabelled to the one its episode reached Δ steps later gets that path's return,
+    -(1 - gamma^Δ) / (1 - gamma), as the dataset rows do (0 where this step reaches it). A row that keeps
+    its episode's goal gets 0 where it reaches it and -1 / (1 - gamma) elsewhere: valid, but loose.
     """
-    batch, share = int(cfg.online.batch_size), cfg.algo.offline_ratio
-    never = -1.0 / (1.0 - float(cfg.low_level.gamma))
+    batch, share, gamma = int(cfg.online.batch_size), cfg.algo.offline_ratio, float(cfg.low_level.gamma)
+    never = -1.0 / (1.0 - gamma)
 
     def sample() -> TensorDictBase:
         p = len(data) / (len(data) + len(buffer)) if share == "proportional" else float(share)
@@ -185,8 +186,10 @@ def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, ge
         n_off = min(n_off, batch - 1)
         online = buffer.sample(batch - n_off)
         if lower_bound_key is not None:
-            reached = online.get(("next", "terminated"))
-            online.set(lower_bound_key, torch.where(reached, 0.0, never).to(online.get(("next", "reward")).dtype))
+            reached, offset = online.get(("next", "terminated")), online.get(HINDSIGHT_OFFSET).unsqueeze(-1)
+            dtype = online.get(("next", "reward")).dtype
+            path = -(1.0 - gamma ** offset.clamp_min(0).to(dtype)) / (1.0 - gamma)  # reached Δ steps on
+            online.set(lower_bound_key, torch.where(reached, 0.0, torch.where(offset >= 0, path, never)).to(dtype))
         if n_off == 0:
             return online
         offline = sample_offline(data, n_off, cfg)
@@ -196,4 +199,4 @@ def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, ge
     return sample
 
 
-__all__ = ["check_offline_rl", "offline_rl_sampler", "pretrain_offline_rl", "transition_data"]
+__all__ = ["HINDSIGHT_OFFSET", "check_offline_rl", "offline_rl_sampler", "pretrain_offline_rl", "transition_data"]

@@ -402,15 +402,17 @@ def make_learner(
 
 # ----------------------------------------------------------------- buffer
 def make_buffer(
-    online: DictConfig, hindsight: DictConfig, *, threshold: float, num_prior: int | None, generator: torch.Generator
-) -> HindsightReplayBuffer:
+    online: DictConfig, hindsight: DictConfig, *, threshold: float, num_prior: int | None, generator: torch.Generator,
+    offset_key: str | None = None,
+) -> HindsightReplayBuffer:  # fmt: skip
     """The hindsight replay buffer; its batches are the online part of each update batch.
 
     ``online.write``: ``steps`` (every collected batch is sampled from at once,
     :class:`StepHindsightReplayBuffer`; its size rounded down to whole batches) or
     ``episodes`` (null, the runs before it: a step waits for its episode's end,
     :class:`EpisodeWriter`). ``num_prior=None``: the sampler asks for each batch's size itself (the
-    offline-to-online baselines' share of dataset rows varies).
+    offline-to-online baselines' share of dataset rows varies). ``offset_key``: where batches get each row's
+    hindsight offset (Cal-QL's return bound).
     """
     size, common = int(online.buffer_size), {}
     if online.get("write") == "steps":
@@ -430,6 +432,7 @@ def make_buffer(
         offset_scale=float(hindsight.offset_scale),
         zero_offset_prob=float(hindsight.zero_offset_prob),
         generator=generator,
+        offset_key=offset_key,
     )
 
 

@@ -61,7 +61,7 @@ from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
 
-from .offline_rl import offline_rl_sampler, pretrain_offline_rl, transition_data
+from .offline_rl import HINDSIGHT_OFFSET, offline_rl_sampler, pretrain_offline_rl, transition_data
 from .setup import (
     Evaluation,
     batch_sampler,
@@ -229,8 +229,10 @@ def run(cfg: DictConfig) -> dict:
                            device=resolve_device(cfg.device), offline=offline)  # fmt: skip
     n_prior = num_prior(cfg.online, cfg.algo)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
+    bound_key = getattr(learner.loss, "lower_bound_key", None)  # Cal-QL's: from the rows' hindsight offsets
     buffer = make_buffer(cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold,
-                         num_prior=None if offline is not None else n_prior, generator=buffer_gen)  # fmt: skip
+                         num_prior=None if offline is not None else n_prior, generator=buffer_gen,
+                         offset_key=HINDSIGHT_OFFSET if bound_key else None)  # fmt: skip
     rngs = {"buffer": buffer_gen, "prior": prior_gen}
     if stage is not None:
         rngs["policy"] = stage.policy.generator
@@ -252,7 +254,7 @@ def run(cfg: DictConfig) -> dict:
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
         rngs["offline"] = offline.generator
     if offline is not None:
-        sample = offline_rl_sampler(buffer, offline, cfg, prior_gen, getattr(learner.loss, "lower_bound_key", None))
+        sample = offline_rl_sampler(buffer, offline, cfg, prior_gen, bound_key)
     else:
         sample = batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal)
     # absolute directories, so load_run works from any working directory (e.g. a notebook's)

@@ -47,12 +47,17 @@ def test_relabelled_goals_rewards_and_dones(offsets):
         offsets=offsets,
         offset_scale=3.0,
         generator=torch.Generator().manual_seed(0),
+        offset_key="hindsight_offset",
     )
     for ep in _episodes([8, 9, 7]):
         rb.extend(ep)
     b = rb.sample()
     goal, ag_next = b["subgoal"], b["next", "achieved_goal"]
     relabelled = goal[:, 0] < 1000
+    # the offset: how many steps on the relabelled goal was reached (its row's next achieved goal), -1: not relabelled
+    offset = b["hindsight_offset"]
+    assert offset.dtype == torch.long and torch.equal(offset[~relabelled], torch.full_like(offset[~relabelled], -1))
+    assert torch.equal(offset[relabelled], (goal[relabelled, 0] - ag_next[relabelled, 0]).long())
     assert relabelled.float().mean() == pytest.approx(0.8, abs=0.01)
     # a relabelled goal is a future achieved goal of the same episode: same tens digit, not earlier
     ep = b["observation"][:, 2]
@@ -227,7 +232,7 @@ def test_streamed_steps_relabel_within_their_env_and_episode_up_to_the_last_writ
     rb = StepHindsightReplayBuffer(
         storage=FilledRowsStorage(3 * num_envs * steps), batch_size=600, threshold=0.5, her_ratio=1.0,
         offsets=offsets, offset_scale=3.0, zero_offset_prob=0.0, num_envs=num_envs, steps=steps,
-        generator=torch.Generator().manual_seed(0),
+        generator=torch.Generator().manual_seed(0), offset_key="hindsight_offset",
     )  # fmt: skip
     for write in range(5):  # 5 writes into 3 blocks: the storage wraps twice
         rb.extend(_stream_batch(write, num_envs, steps, done_at))
@@ -236,6 +241,7 @@ def test_streamed_steps_relabel_within_their_env_and_episode_up_to_the_last_writ
         batch = rb.sample()
         env, t = batch["observation"].long().unbind(-1)
         goal_env, goal_t = batch["subgoal"].long().unbind(-1)
+        assert torch.equal(batch["hindsight_offset"], goal_t - t)  # the steps from the row to its goal's row
         assert (goal_env == env).all() and (goal_t >= t).all() and (goal_t <= last).all()
         assert (t >= oldest).all()  # only rows still in the storage
         for e, s, g in zip(env.tolist(), t.tolist(), goal_t.tolist()):  # never past the episode's end

@@ -109,3 +109,28 @@ def test_acting_policies_of_their_own_evaluate_in_a_worker_process(tmp_path, min
     assert out.returncode == 0, out.stderr[-3000:]
     with open(tmp_path / "train" / "metrics.csv") as f:
         assert len(f.readlines()) == 3  # the evaluations at 0 and 320 env steps came back
+
+
+def test_cal_ql_online_bound_is_the_return_of_the_relabelled_path():
+    from egrpo_recipes.offline_rl import HINDSIGHT_OFFSET, offline_rl_sampler
+    from omegaconf import OmegaConf
+    from tensordict import TensorDict
+
+    g = 0.9
+    rows = TensorDict({
+        HINDSIGHT_OFFSET: torch.tensor([-1, -1, 0, 3, 1]),  # -1: the row kept its episode's goal
+        "next": {"terminated": torch.tensor([[True], [False], [True], [False], [False]]), "reward": torch.zeros(5, 1)},
+    }, [5])  # fmt: skip
+
+    class Buffer:
+        def __len__(self):
+            return 5
+
+        def sample(self, n):
+            return rows[:n].clone()
+
+    cfg = OmegaConf.create({"online": {"batch_size": 5}, "algo": {"offline_ratio": 0.0}, "low_level": {"gamma": g}})
+    batch = offline_rl_sampler(Buffer(), [None] * 10, cfg, torch.Generator(), "return_lower_bound")()
+    # reached: 0; kept goal, not reached: never (-1 / (1 - g)); relabelled D steps on: -(1 - g^D) / (1 - g)
+    expect = torch.tensor([0.0, -1 / (1 - g), 0.0, -(1 - g**3) / (1 - g), -1.0]).unsqueeze(-1)
+    torch.testing.assert_close(batch["return_lower_bound"], expect)

@@ -104,6 +104,9 @@ class HindsightReplayBuffer(HERReplayBuffer):
             (``("next", "achieved_goal")``: offset 0 is the goal reached by this step).
         generator: ``torch.Generator`` for the exponential offsets (``"future"``
             offsets draw from torch's global RNG, as HERReplayBuffer's do).
+        offset_key: where sampling writes each row's hindsight offset: the steps from the row
+            to the one that reached its relabelled goal (0: this step), -1 where the row keeps
+            its goal. ``None`` (default): not written. Cal-QL's return bound is exact from it.
         Other keyword arguments go to :class:`HERReplayBuffer` (``storage``,
         ``batch_size``, ``sampler``, ``transform``...).
     """
@@ -120,6 +123,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
         behavior_goal_key: NestedKey | None = "behavior_subgoal",
         achieved_goal_key: NestedKey = ("next", "achieved_goal"),
         generator: torch.Generator | None = None,
+        offset_key: NestedKey | None = None,
         **kwargs,
     ):
         if offsets not in ("exponential", "future"):
@@ -139,7 +143,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
         self.threshold, self.offsets = float(threshold), offsets
         self.offset_scale, self.zero_offset_prob = float(offset_scale), float(zero_offset_prob)
         self.generator = generator
-        self.behavior_goal_key = behavior_goal_key
+        self.behavior_goal_key, self.offset_key = behavior_goal_key, offset_key
         self._next_goal_key = ("next", *((goal_key,) if isinstance(goal_key, str) else goal_key))
 
     # ----------------------------------------------------------- the rules
@@ -181,8 +185,13 @@ class HindsightReplayBuffer(HERReplayBuffer):
         return ep_start, ep_end
 
     def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
+        return self._goal_sources(her_idx, ep_starts, ep_ends, storage_len)[0]
+
+    def _goal_sources(self, her_idx, ep_starts, ep_ends, storage_len) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the rows the relabelled goals come from, their offsets from ``her_idx``)."""
         span = (ep_ends - her_idx).clamp_min(0)  # steps left in the episode (ends unwrapped)
-        return (her_idx + self._draw_offsets(span)) % storage_len
+        offsets = self._draw_offsets(span)
+        return (her_idx + offsets) % storage_len, offsets
 
     def _draw_offsets(self, span: torch.Tensor) -> torch.Tensor:
         """Future offsets, each at most its ``span`` (the steps left in its episode)."""
@@ -217,7 +226,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
             if len(episode_ends) and n_her:
                 rows = idx[:n_her]
                 starts, ends = self._get_episode_range(rows, episode_ends)
-                source = self._sample_goal_indices(rows, starts, ends, len(self._storage))
+                source, offsets = self._goal_sources(rows, starts, ends, len(self._storage))
                 stored = getattr(self._storage, "_storage", None)  # a TensorStorage's TensorDict of rows
                 achieved = (
                     stored.get(self.achieved_goal_key)[source.to(goal.device)]
@@ -225,6 +234,11 @@ class HindsightReplayBuffer(HERReplayBuffer):
                     else self._storage.get(source).get(self.achieved_goal_key)  # another storage: HER's gather
                 )
                 goal[:n_her] = achieved
+            if self.offset_key is not None:
+                offset = torch.full(goal.shape[:1], -1, dtype=torch.long, device=goal.device)
+                if len(episode_ends) and n_her:
+                    offset[:n_her] = offsets.to(goal.device)
+                data.set(self.offset_key, offset)
             data.set(self.goal_key, goal)  # in place already, unless the batch is a lazy stack
             data.set(self._next_goal_key, goal)
             success = self._success(data)
@@ -335,11 +349,11 @@ class StepHindsightReplayBuffer(HindsightReplayBuffer):
         end = torch.where(same_env, first - env * self.stream_len, torch.full_like(position, self._written_steps() - 1))
         return position, end
 
-    def _sample_goal_indices(self, her_idx, ep_starts, ep_ends, storage_len):
+    def _goal_sources(self, her_idx, ep_starts, ep_ends, storage_len) -> tuple[torch.Tensor, torch.Tensor]:
         # ep_starts: the positions _get_episode_range found for these rows (HER passes them on)
         position, env = ep_starts, (torch.as_tensor(her_idx).long() % self.block) // self.steps
         offsets = self._draw_offsets((ep_ends - position).clamp_min(0))
-        return self._row(env, position + offsets)
+        return self._row(env, position + offsets), offsets
 
     # ------------------------------------------------------------ episodes
     def end_episodes(self) -> None:
