@@ -167,7 +167,9 @@ class PlainRIS:
                     t.lerp_(p, self.cfg.polyak)
 
 
-def bench_updates(n: int, windows: int, only_offline_rl: bool = False) -> dict[str, float]:
+def bench_updates(
+    n: int, windows: int, only_offline_rl: bool = False, only: list[str] | None = None
+) -> dict[str, float]:
     batch, hidden, depth = SIZES["cpu"]
     cfg = LowLevelConfig(hidden=hidden, depth=depth)
     ris_cfg = LowLevelConfig(hidden=hidden, depth=depth, actor_lr=1e-4, critic_lr=1e-3)  # conf/algo/ris.yaml
@@ -202,6 +204,11 @@ def bench_updates(n: int, windows: int, only_offline_rl: bool = False) -> dict[s
     if only_offline_rl:
         kinds = {}
     kinds.update(offline_rl_kinds(hidden, depth, b))
+    if only:
+        unknown = set(only) - set(kinds)
+        if unknown:
+            raise SystemExit(f"unknown --kinds {sorted(unknown)}; known: {list(kinds)}")
+        kinds = {k: v for k, v in kinds.items() if k in only}
     variants = {}
     for kind, (ours, plain, data) in kinds.items():
         # the learners add their bonus to the batch's reward in place: give each call its own copy
@@ -338,9 +345,10 @@ def main() -> None:
     p.add_argument("--benchmark", default="pointmaze_medium")
     p.add_argument("--windows", type=int, default=5)
     p.add_argument("--updates", type=int, default=30, help="updates per timing window")
+    p.add_argument("--kinds", nargs="+", help="only these updates (the table's first column, e.g. AWAC IQL)")
     args = p.parse_args()
     if args.part in ("updates", "offline_rl", "all"):
-        bench_updates(args.updates, args.windows, only_offline_rl=args.part == "offline_rl")
+        bench_updates(args.updates, args.windows, only_offline_rl=args.part == "offline_rl", only=args.kinds)
     if args.part in ("collect", "all"):
         bench_collect(args.benchmark, 8, 160, 2, args.windows)
 
