@@ -260,3 +260,34 @@ def test_success_at_zero_env_steps_is_the_offline_start(tmp_path):
     assert rows["iql"]["start_mean"] == pytest.approx(0.5) and rows["iql"]["final_mean"] == pytest.approx(0.8)
     assert rows["iql"]["start_mean_ci_low"] <= 0.5 <= rows["iql"]["start_mean_ci_high"]
     assert math.isnan(rows["awac"]["start_mean"]) and math.isnan(rows["awac"]["start_mean_ci_low"])
+
+
+def test_offline_phases_table_figure_and_archive(tmp_path, capsys):
+    import offline_rl_phases
+
+    def phase(name, rows, complete=True):
+        d = tmp_path / "phases" / name
+        d.mkdir(parents=True)
+        lines = ["updates,success_rate,progress,eval_episode_steps,eval_seconds"]
+        lines += [f"{u},{s},{s / 2},100,1.0" for u, s in rows]
+        (d / "offline_eval.csv").write_text("\n".join(lines) + "\n")
+        if complete:
+            (d / "offline_rl.json").write_text("{}")
+
+    phase("pointmaze_medium__iql__cpu__seed0", [(0, 0.2), (2500, 0.6), (5000, 0.4)])
+    phase("pointmaze_medium__cql__cpu__seed0", [(0, 0.0), (2500, 0.1)], complete=False)
+    phase("antmaze_umaze__iql__cpu__seed0", [(0, 0.0), (2500, 0.3)])
+    (tmp_path / "phases" / "pointmaze_medium__awac__cpu__seed0").mkdir()  # never evaluated: left out
+    tables = offline_rl_phases.main(["--root", str(tmp_path / "phases"), "--out", str(tmp_path / "out"),
+                                     "--archive", str(tmp_path / "archive")])  # fmt: skip
+    iql, cql = tables["pointmaze_medium"][1], tables["pointmaze_medium"][0]  # sorted by directory name
+    assert (iql["start"], iql["best"], iql["best_at"], iql["final"], iql["updates"]) == (0.2, 0.6, 2500, 0.4, 5000)
+    assert not cql["complete"] and "2,500 (running)" in capsys.readouterr().out
+    assert set(tables) == {"pointmaze_medium", "antmaze_umaze"}
+    assert (tmp_path / "out" / "pointmaze_medium__offline_success.png").stat().st_size > 5_000
+    assert (tmp_path / "archive" / "pointmaze_medium__iql__cpu__seed0" / "offline_rl.json").exists()
+    # the archive is a root the script reads again (a fresh clone redraws the figures from it)
+    again = offline_rl_phases.main(["--root", str(tmp_path / "archive"), "--out", str(tmp_path / "out2")])
+    assert again["pointmaze_medium"][1]["best"] == 0.6
+    with pytest.raises(SystemExit, match="no evaluated offline phase"):
+        offline_rl_phases.main(["--root", str(tmp_path / "out")])
