@@ -1,0 +1,101 @@
+"""The analyses of why EGR-PO helps (torchrl_egrpo.evaluation.analysis), on hand-built mazes, visits and values."""
+
+import numpy as np
+import pytest
+
+from torchrl_egrpo.envs.mazes import MazeLayout
+from torchrl_egrpo.evaluation.analysis import (
+    cell_coverage,
+    gradient_field,
+    half_cell_grid,
+    half_cell_index,
+    importance_map,
+    path_agreement,
+    value_spread_by_distance,
+    weighted_coverage,
+)
+
+# a corridor of four free cells, (1, 1) to (1, 4); cell centres at x = -1.5, -0.5, 0.5, 1.5 (y = 0)
+CORRIDOR = [[1, 1, 1, 1, 1, 1], [1, 0, 0, 0, 0, 1], [1, 1, 1, 1, 1, 1]]
+
+
+@pytest.fixture
+def corridor():
+    return MazeLayout(CORRIDOR)
+
+
+def test_importance_is_100_at_the_goal_and_0_at_the_farthest_free_half_cell(corridor):
+    goal = corridor.cell_center((1, 4))  # its half-cell: the top-right quarter, (1.75, 0.25)
+    points, weight = importance_map(corridor, goal)
+    assert points.shape == (16, 2) and weight.shape == (16,)  # 4 free cells x 4 quarters; walls are not cells
+    assert corridor.is_free(points).all()
+    assert weight.max() == 100.0 and weight[half_cell_index(corridor, goal[None])[0]] == 100.0
+    # along a straight corridor the maze distance between cells is the x distance: the far end's left
+    # quarters (x = -1.75) are 3.5 from the goal's half-cell (x = 1.75): importance 0; x = -1.25 is 3 away
+    left = points[:, 0] == -1.75
+    assert np.allclose(weight[left], 0.0) and weight.min() == 0.0
+    assert np.allclose(weight[points[:, 0] == -1.25], 100 * (1 - 3.0 / 3.5))
+    order = np.argsort(points[:, 0])
+    assert (np.diff(weight[order][::2]) >= -1e-9).all()  # nearer the goal, more important
+
+
+def test_half_cells_of_positions_and_walls(corridor):
+    c = corridor.cell_center((1, 2))
+    xy = np.array([c + [-0.3, 0.3], c + [0.3, 0.3], c + [-0.3, -0.3], c + [0.3, -0.3], [0.0, 1.0]])
+    idx = half_cell_index(corridor, xy)
+    assert idx[:4].tolist() == [4, 5, 6, 7] and idx[4] == -1  # cell (1, 2) is free cell 1; (0, 3) is a wall
+    assert np.allclose(half_cell_grid(corridor)[idx[:4]], c + 0.25 * np.array([[-1, 1], [1, 1], [-1, -1], [1, -1]]))
+
+
+def test_weighted_coverage_is_each_window_s_mean_importance(corridor):
+    goal = corridor.cell_center((1, 4))
+    at_goal, far = goal + [0.2, 0.2], corridor.cell_center((1, 1)) + [-0.2, 0.0]
+    positions = np.array([at_goal] * 4 + [far] * 4 + [at_goal, far] + [[0.0, 1.0]])
+    steps = np.array([0, 10, 500, 999, 1000, 1200, 1300, 1999, 2500, 2600, 2700])
+    rows = weighted_coverage(positions, steps, corridor, goal)
+    assert [r["env_steps"] for r in rows] == [1000, 2000, 3000]
+    assert [r["weighted_coverage"] for r in rows] == pytest.approx([100.0, 0.0, 50.0])
+    assert [r["visits"] for r in rows] == [4, 4, 2]  # the position in the wall is left out
+    with pytest.raises(ValueError, match="positions but"):
+        weighted_coverage(positions[:3], steps, corridor, goal)
+
+
+def test_cell_coverage_counts_cells_with_a_visit_near_their_centre(corridor):
+    c = [corridor.cell_center((1, k)) for k in range(1, 5)]
+    positions = np.array([c[0], c[1] + [0.4, 0.0], c[2] + [0.45, 0.45], c[0]])  # the third is 0.64 away
+    steps = np.array([10, 1500, 1600, 2900])
+    rows = cell_coverage(positions, steps, corridor)
+    assert [(r["env_steps"], r["cell_coverage"]) for r in rows] == [(1000, 0.25), (2000, 0.5), (3000, 0.5)]
+
+
+def test_value_spread_groups_by_distance_and_smooths():
+    values = [1.0, 3.0, 0.0, 0.0, 0.0, 7.0, 2.0, 6.0]
+    distances = [0.1, 0.9, 1.2, 1.5, 1.9, 2.5, 3.2, 3.7]  # bins of 1: [0, 1), [1, 2), [2, 3) (one state), [3, 4)
+    rows = value_spread_by_distance(values, distances, bin_width=1.0, smooth=2)
+    assert [r["distance"] for r in rows] == [0.5, 1.5, 3.5]  # a bin of one state has no spread: left out
+    assert [r["std"] for r in rows] == pytest.approx([1.0, 0.0, 2.0])
+    assert [r["count"] for r in rows] == [2, 3, 2] and rows[0]["mean"] == pytest.approx(2.0)
+    assert [r["std_smoothed"] for r in rows] == pytest.approx([0.5, 0.5, 1.0])  # windows [0, 1], [0, 1], [1, 2]
+    assert [r["std_smoothed"] for r in value_spread_by_distance(values, distances, 1.0, smooth=1)] == [1.0, 0.0, 2.0]
+    with pytest.raises(ValueError, match="bin_width"):
+        value_spread_by_distance(values, distances, bin_width=0.0)
+
+
+def test_gradient_field_of_a_linear_function():
+    points = np.random.default_rng(0).normal(size=(5, 2))
+    grad = gradient_field(lambda p: 3.0 * p[:, 0] - 2.0 * p[:, 1], points)
+    assert np.allclose(grad, [[3.0, -2.0]] * 5)
+
+
+@pytest.mark.parametrize("maze", ["umaze", "medium", "large"])
+def test_an_oracle_value_points_along_the_shortest_path_and_a_reversed_one_never(maze):
+    layout = MazeLayout.from_name(maze)
+    goal = layout.cell_center(layout.eval_tasks[0].goal)
+    points = half_cell_grid(layout)
+    oracle = gradient_field(lambda p: -layout.geodesic_distance(p, goal), points)
+    assert path_agreement(oracle, points, layout, goal) == 1.0
+    assert path_agreement(-oracle, points, layout, goal) == 0.0
+    assert path_agreement(np.zeros_like(points), points, layout, goal) == 0.0  # no arrow agrees with nothing
+    # straight at the goal, through the walls: right only where the maze allows it
+    straight = goal - points
+    assert 0.0 < path_agreement(straight, points, layout, goal) < 1.0
