@@ -56,6 +56,8 @@ ALGOS = ["egrpo", "sac_her", "explore", "sac", "sac_rnd", "gcsl", "egrpo_no_subg
 RESULTS = Path(__file__).parent / "results"
 ARCHIVE = RESULTS / "runs"
 RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")  # what read_run and the skip check read
+# kept too where a run has them: every step's achieved goal, what the exploration analyses read (~4 bytes a step)
+OPTIONAL_RUN_FILES = ("visits.npz",)
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -158,6 +160,9 @@ def _copy_run(src: Path, dest: Path) -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
         shutil.copy2(src / name, dest / name)
+    for name in OPTIONAL_RUN_FILES:
+        if (src / name).exists():
+            shutil.copy2(src / name, dest / name)
     return dest
 
 

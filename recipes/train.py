@@ -33,6 +33,7 @@ Writes to ``train_dir``: ``metrics.csv`` (one row per evaluation),
 ``summary.json`` (final success rate, env steps, wall time, config),
 ``learning_curve.png``, TorchRL logger output under ``logs/``, and
 ``checkpoint.pt`` (learner, optimiser, replay buffer, counters, RNG states)
+and ``visits.npz`` (every step's achieved goal, for the exploration analyses)
 every ``online.checkpoint_every`` env steps. Run again with the same
 arguments, it resumes from the last checkpoint: same step count, metrics
 appended, buffer restored; the envs start fresh episodes (an env's MuJoCo
@@ -60,6 +61,7 @@ from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
+from torchrl_egrpo.runs.visits import VISITS, VisitLog
 
 from .offline_rl import HINDSIGHT_OFFSET, offline_rl_sampler, pretrain_offline_rl, transition_data
 from .setup import (
@@ -102,8 +104,10 @@ class TrainLoop(OnlineLoop):
         self.pending = []  # evaluations running in the worker: their rows so far and weights
         self.rngs, self.logger, self.config, self.ckpt_path = rngs, logger, config, train_dir / CHECKPOINT
         self.episodes = {"n": 0, "success": 0}
+        self.visits = VisitLog()  # every step's achieved goal: the exploration analyses' input
 
     def store(self, data: TensorDictBase) -> None:
+        self.visits.add(data)
         done = data.get(("next", "done")).squeeze(-1)
         self.episodes["n"] += int(done.sum())
         self.episodes["success"] += int((done & data.get(("next", "success")).squeeze(-1)).sum())
@@ -179,6 +183,7 @@ class TrainLoop(OnlineLoop):
             "pending_evaluations": self.pending,  # evaluations still running in the worker: rows and weights
         }
         atomic_save(state, self.ckpt_path)
+        self.visits.save(self.ckpt_path.with_name(VISITS))
         write_metrics(self.metrics_path, self.rows)
 
     def close(self) -> None:
@@ -197,6 +202,7 @@ class TrainLoop(OnlineLoop):
                 gen.set_state(state["rng"][name])
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)
+        self.visits = VisitLog.load(self.ckpt_path.with_name(VISITS), self.env_steps)
         for item in state.get("pending_evaluations", []):  # unfinished at the checkpoint: evaluated again
             self.rows += [row for row in [self.start_evaluation(item["row"], item["weights"])] if row is not None]
 

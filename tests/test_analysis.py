@@ -132,12 +132,14 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
 
 def test_archive_keeps_finished_runs_and_restores_them_on_a_fresh_machine(sweep, tmp_path, capsys):
     archive, fresh = tmp_path / "archive", tmp_path / "fresh"
+    (sweep / "pointmaze_medium__egrpo__cpu__seed1" / "visits.npz").write_bytes(b"npz")  # kept where a run has it
     sample_efficiency.main(
         ["archive", "--root", str(sweep), "--archive", str(archive), "--seeds", "0-4,9", "--algos", "egrpo,sac"]
     )
     kept = sorted(p.name for p in archive.iterdir())
     assert len(kept) == 10 and "pointmaze_medium__sac__cpu__seed9" not in kept  # the partial run stays behind
     assert sorted(p.name for p in (archive / kept[0]).iterdir()) == ["config.yaml", "metrics.csv", "summary.json"]
+    assert (archive / "pointmaze_medium__egrpo__cpu__seed1" / "visits.npz").read_bytes() == b"npz"
     (fresh / "pointmaze_medium__egrpo__cpu__seed0").mkdir(parents=True)  # a run already here is not overwritten
     sample_efficiency.main(
         ["status", "--root", str(fresh), "--archive", str(archive), "--seeds", "0-4", "--algos", "egrpo,sac"]

@@ -55,6 +55,11 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     assert summary["env_steps"] == 320 and summary["updates"] == 320 - 80 and "config" in summary
     assert (train / "learning_curve.png").stat().st_size > 5_000
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists()  # the offline stage ran first
+    from torchrl_egrpo.envs import MazeLayout
+    from torchrl_egrpo.runs.visits import read_visits
+
+    visits, steps = read_visits(train)  # every step's achieved goal, for the exploration analyses
+    assert visits.shape == (320, 2) and steps[-1] == 320 and MazeLayout.from_name("umaze").is_free(visits).all()
 
     # runs written before M had one key (subgoal.num_samples) kept it under policy too: they still load and resume
     _to_old_layout(train, tmp_path / "pretrain")
@@ -70,6 +75,8 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     assert [int(r["env_steps"]) for r in _rows(train / "metrics.csv")] == [0, 320, 640]
     summary = json.loads((train / "summary.json").read_text())
     assert summary["env_steps"] == 640 and summary["updates"] == 640 - 80
+    more, _ = read_visits(train)
+    assert more.shape == (640, 2) and (more[:320] == visits).all()  # the first 320 kept, the next 320 appended
 
 
 def _to_old_layout(train_dir, run_dir):
@@ -109,6 +116,9 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
     steps = [int(r["env_steps"]) for r in _rows(tmp_path / "train" / "metrics.csv")]
     assert steps == sorted(set(steps)) and steps[0] == 0 and steps[-1] == 640  # nothing lost, nothing twice
     assert steps == list(range(0, 641, 160))
+    from torchrl_egrpo.runs.visits import read_visits
+
+    assert read_visits(tmp_path / "train")[0].shape == (640, 2)  # cut back to the checkpoint, then continued
 
 
 @pytest.mark.parametrize(

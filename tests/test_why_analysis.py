@@ -99,3 +99,26 @@ def test_an_oracle_value_points_along_the_shortest_path_and_a_reversed_one_never
     # straight at the goal, through the walls: right only where the maze allows it
     straight = goal - points
     assert 0.0 < path_agreement(straight, points, layout, goal) < 1.0
+
+
+def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_path):
+    import torch
+    from tensordict import TensorDict
+
+    from torchrl_egrpo.runs.visits import VisitLog, read_visits
+
+    def batch(t0):  # [2 envs, 3 steps]: env e's step t achieves (e, t)
+        env, t = torch.meshgrid(torch.arange(2.0), torch.arange(t0, t0 + 3.0), indexing="ij")
+        return TensorDict({"next": {"achieved_goal": torch.stack([env, t], -1)}}, [2, 3])
+
+    log = VisitLog()
+    log.add(batch(0))
+    log.add(batch(3))
+    assert len(log) == 12
+    log.save(tmp_path / "visits.npz")
+    goal, steps = read_visits(tmp_path)
+    assert goal[:4].tolist() == [[0, 0], [1, 0], [0, 1], [1, 1]] and steps.tolist() == list(range(1, 13))
+    assert len(VisitLog.load(tmp_path / "visits.npz", env_steps=6)) == 6  # a resume keeps the checkpoint's steps
+    assert len(VisitLog.load(tmp_path / "none.npz", env_steps=6)) == 0
+    with pytest.raises(KeyError, match="achieved_goal"):
+        log.add(TensorDict({}, [2]))
