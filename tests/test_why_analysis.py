@@ -51,7 +51,7 @@ def test_weighted_coverage_is_each_window_s_mean_importance(corridor):
     goal = corridor.cell_center((1, 4))
     at_goal, far = goal + [0.2, 0.2], corridor.cell_center((1, 1)) + [-0.2, 0.0]
     positions = np.array([at_goal] * 4 + [far] * 4 + [at_goal, far] + [[0.0, 1.0]])
-    steps = np.array([0, 10, 500, 999, 1000, 1200, 1300, 1999, 2500, 2600, 2700])
+    steps = np.array([1, 10, 500, 1000, 1001, 1200, 1300, 2000, 2500, 2600, 2700])  # env steps count from 1
     rows = weighted_coverage(positions, steps, corridor, goal)
     assert [r["env_steps"] for r in rows] == [1000, 2000, 3000]
     assert [r["weighted_coverage"] for r in rows] == pytest.approx([100.0, 0.0, 50.0])
@@ -122,3 +122,35 @@ def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_pa
     assert len(VisitLog.load(tmp_path / "none.npz", env_steps=6)) == 0
     with pytest.raises(KeyError, match="achieved_goal"):
         log.add(TensorDict({}, [2]))
+
+
+def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
+    import json
+    import os
+
+    from conftest import run_app
+    from egrpo_recipes.analyze import run
+
+    assert os.environ["MINARI_DATASETS_PATH"] == minari_root
+    for seed in (0, 1):
+        out = run_app("egrpo_recipes.train", "benchmark=pointmaze_umaze", "preset=tiny", "progress=false",
+                      f"seed={seed}", "pretrain_seed=0", "online.env_steps=320", f"run_dir={tmp_path / 'pretrain'}",
+                      f"train_dir={tmp_path / f'train{seed}'}")  # fmt: skip
+        assert out.returncode == 0, out.stderr[-2000:]
+    stage, runs, out = tmp_path / "pretrain", [tmp_path / "train0", tmp_path / "train1"], tmp_path / "figures"
+    rows = run(["value-error", "--run-dir", str(stage), "--out", str(out)])["rows"]
+    assert rows and all(r["std"] >= 0 for r in rows) and (out / "value_error.png").exists()
+    assert [r["distance"] for r in rows] == sorted(r["distance"] for r in rows)
+    shares = run(["guidance", "--run-dir", str(stage), "--out", str(out)])["agreement"]
+    assert set(shares) == {"without", "with"} and all(0 <= v <= 1 for v in shares.values())
+    assert json.loads((out / "guidance.json").read_text())["agreement"] == shares
+    cov = run(["coverage", *map(str, runs), "--out", str(out), "--window", "80", "--reps", "100"])["rows"]
+    assert [r["env_steps"] for r in cov] == [80, 160, 240, 320] and all(r["seeds"] == 2 for r in cov)
+    assert all(0 <= r["weighted_coverage"] <= 100 and 0 < r["cell_coverage"] <= 1 for r in cov)
+    assert all(a["cell_coverage"] <= b["cell_coverage"] for a, b in zip(cov, cov[1:]))  # since the start: grows
+    drawn = run(["visitation", *map(str, runs), "--out", str(out), "--states", "64"])
+    assert drawn["egrpo"]["states"] == 64 and (out / "visitation.png").stat().st_size > 5_000
+    with pytest.raises(SystemExit, match="visits.npz|not an egrpo-train run"):
+        run(["coverage", str(stage)])
+    with pytest.raises(SystemExit, match="--task 7"):
+        run(["guidance", "--run-dir", str(stage), "--task", "7"])

@@ -19,10 +19,14 @@ here each window is its own mean and only free cells count (``weighted_coverage`
 from __future__ import annotations
 
 from collections.abc import Callable
+from pathlib import Path
 
 import numpy as np
+import torch
+from tensordict import TensorDict
 
 from torchrl_egrpo.envs.mazes import MazeLayout
+from torchrl_egrpo.evaluation.diagnostics import one_subgoal, pointmaze_observation
 
 # the four quarters of a cell, as offsets from its centre in cell units: the half-cell grid
 _QUARTERS = np.array([[-0.25, 0.25], [0.25, 0.25], [-0.25, -0.25], [0.25, -0.25]])
@@ -58,7 +62,8 @@ def weighted_coverage(positions, env_steps, layout: MazeLayout, goal_xy, window:
 
     Args:
         positions: ``[N, >=2]`` visited positions (x, y first).
-        env_steps: ``[N]`` the env step at which each was visited.
+        env_steps: ``[N]`` the env step of each visit, counted from 1 (the first ``window`` steps are 1 to
+            ``window``).
 
     Returns one row per window that holds a visit: ``env_steps`` (the window's end), ``weighted_coverage``
     and ``visits``; positions in walls or off the map (a torso clipping a wall) are left out.
@@ -71,7 +76,7 @@ def weighted_coverage(positions, env_steps, layout: MazeLayout, goal_xy, window:
     _, weight = importance_map(layout, goal_xy)
     cell = half_cell_index(layout, positions)
     keep = cell >= 0
-    window_of, value = env_steps[keep] // window, weight[cell[keep]]
+    window_of, value = (env_steps[keep] - 1) // window, weight[cell[keep]]
     return [{"env_steps": int((w + 1) * window), "weighted_coverage": float(value[window_of == w].mean()),
              "visits": int((window_of == w).sum())} for w in np.unique(window_of)]  # fmt: skip
 
@@ -92,7 +97,7 @@ def cell_coverage(positions, env_steps, layout: MazeLayout, every: int = 1000) -
         first = np.minimum(first, steps)
     last = int(env_steps.max()) if len(env_steps) else 0
     ends = np.arange(every, last + every, every)
-    return [{"env_steps": int(e), "cell_coverage": float((first < e).mean())} for e in ends]
+    return [{"env_steps": int(e), "cell_coverage": float((first <= e).mean())} for e in ends]
 
 
 def value_spread_by_distance(values, distances, bin_width: float, smooth: int = 10) -> list[dict]:
@@ -122,16 +127,18 @@ def value_spread_by_distance(values, distances, bin_width: float, smooth: int = 
     return rows
 
 
-def gradient_field(fn: Callable[[np.ndarray], np.ndarray], points, eps: float = 1e-2) -> np.ndarray:
+def gradient_field(fn: Callable, points, eps: float = 1e-2, goals=None) -> np.ndarray:
     """The direction that raises ``fn`` at each point, by central differences in x and y: ``[N, 2]``.
 
-    ``fn`` maps ``[M, 2]`` positions to ``[M]`` values (V(., g) with the other state entries at rest, or the
-    exploration reward towards a subgoal).
+    ``fn`` maps ``[M, 2]`` positions to ``[M]`` values (V(., g) with the other state entries at rest); with
+    ``goals`` (``[N, d]``, one per point: pi_h's subgoal from that point) it is called as ``fn(positions,
+    goals)``, each point's goal held fixed while its position moves.
     """
     points = np.asarray(points, dtype=np.float64)
     steps = np.eye(2) * eps
     shifted = np.concatenate([points + steps[0], points - steps[0], points + steps[1], points - steps[1]])
-    v = np.asarray(fn(shifted), dtype=np.float64).reshape(4, len(points))
+    out = fn(shifted) if goals is None else fn(shifted, np.tile(np.asarray(goals), (4, 1)))
+    v = np.asarray(out, dtype=np.float64).reshape(4, len(points))
     return np.stack([v[0] - v[1], v[2] - v[3]], -1) / (2 * eps)
 
 
@@ -159,8 +166,116 @@ def path_agreement(arrows, points, layout: MazeLayout, goal_xy, max_degrees: flo
     return float(((norm > 0) & (cos >= np.cos(np.radians(max_degrees)))).mean())
 
 
+# ---------------------------------------------------------------- an offline stage's V and pi_h
+def value_of(value_fn, observation_fn: Callable = pointmaze_observation) -> Callable:
+    """``f(positions [M, 2], goals [M, 2] or [2]) -> V [M]``: a stage's ``value`` (a TensorDict of
+    ``observation`` and ``goal`` in, V out) on at-rest states at the positions."""
+
+    @torch.no_grad()
+    def f(xy, goals) -> np.ndarray:
+        xy = torch.as_tensor(np.asarray(xy), dtype=torch.float32)
+        g = torch.as_tensor(np.asarray(goals), dtype=torch.float32).reshape(-1, 2).expand(len(xy), 2)
+        td = TensorDict({"observation": observation_fn(xy), "goal": g}, [len(xy)])
+        return value_fn(td).reshape(-1).numpy()
+
+    return f
+
+
+def value_error(value_fn, layout: MazeLayout, goal_xy, *, observation_fn: Callable = pointmaze_observation,
+                smooth: int = 10) -> list[dict]:  # fmt: skip
+    """:func:`value_spread_by_distance` of V(., goal) on the half-cell grid (at-rest states), grouped by the
+    states' maze distance to the goal at half-cell resolution."""
+    points = half_cell_grid(layout)
+    values = value_of(value_fn, observation_fn)(points, goal_xy)
+    dist = layout.geodesic_distance(points, np.asarray(goal_xy, dtype=np.float64))
+    return value_spread_by_distance(values, dist, bin_width=0.5 * layout.scaling, smooth=smooth)
+
+
+def guidance_fields(value_fn, policy, layout: MazeLayout, goal_xy, *, observation_fn: Callable = pointmaze_observation,
+                    seed: int = 0, eps: float | None = None) -> dict:  # fmt: skip
+    """The two guidance fields on the half-cell grid, for the final goal ``goal_xy``:
+
+    - ``without``: the direction that raises V(., g), guidance from the final goal alone;
+    - ``with``: the direction that raises V(., g_sub), g_sub = pi_h(s, g) from each state s (one draw of
+      the stage's subgoal, from ``seed``): what raises the exploration reward r_g = tanh(0.5 (V(s', g_sub) -
+      V(s, g_sub))) in s'.
+
+    Returns the ``points``, both fields, the ``subgoals`` and each field's ``agreement`` with the shortest
+    path to the goal (:func:`path_agreement`).
+    """
+    points = half_cell_grid(layout)
+    goal = np.asarray(goal_xy, dtype=np.float64)
+    v = value_of(value_fn, observation_fn)
+    eps = 0.01 * layout.scaling if eps is None else eps
+    xy = torch.as_tensor(points, dtype=torch.float32)
+    g = torch.as_tensor(goal, dtype=torch.float32).reshape(1, 2).expand(len(xy), 2)
+    gen = torch.Generator().manual_seed(seed)
+    with torch.no_grad():
+        subgoals = one_subgoal(policy, observation_fn(xy), g, xy, generator=gen).numpy()
+    without = gradient_field(lambda p: v(p, goal), points, eps)
+    with_sub = gradient_field(v, points, eps, goals=subgoals)
+    return {
+        "points": points, "without": without, "with": with_sub, "subgoals": subgoals,
+        "agreement": {"without": path_agreement(without, points, layout, goal),
+                      "with": path_agreement(with_sub, points, layout, goal)},
+    }  # fmt: skip
+
+
+def plot_value_error(rows: list[dict], path: str | Path, title: str = "") -> Path:
+    """The std of V(., g) within each maze-distance group (dots) and its smoothed curve against the distance."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
+    d = [r["distance"] for r in rows]
+    ax.scatter(d, [r["std"] for r in rows], s=8, alpha=0.4, label="std of V in the group")
+    ax.plot(d, [r["std_smoothed"] for r in rows], c="tab:red", label="smoothed")
+    ax.set(xlabel="maze distance to the goal", ylabel="std of V(s, g)", title=title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
+def plot_guidance(fields: dict, layout: MazeLayout, goal_xy, path: str | Path, title: str = "") -> Path:
+    """The two fields of :func:`guidance_fields` as quiver plots over the maze, their agreement in the titles."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from torchrl_egrpo.data.summary import draw_maze
+
+    fig, axes = plt.subplots(1, 2, figsize=(12, 5), dpi=110)
+    p = fields["points"]
+    for ax, key, label in ((axes[0], "without", "grad V(., g): the final goal alone"),
+                           (axes[1], "with", "grad V(., pi_h(s, g)): towards the subgoal")):  # fmt: skip
+        draw_maze(ax, layout)
+        a = fields[key]
+        n = np.linalg.norm(a, axis=-1, keepdims=True)
+        u = np.divide(a, n, out=np.zeros_like(a), where=n > 0)  # directions only: V's scale varies along the maze
+        ax.quiver(p[:, 0], p[:, 1], u[:, 0], u[:, 1], angles="xy", scale_units="xy", scale=2.5 / layout.scaling,
+                  width=0.004, color="tab:blue")  # fmt: skip
+        ax.scatter(*np.asarray(goal_xy)[:2], marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
+        ax.set_title(f"{label}\nalong the shortest path (45 deg): {fields['agreement'][key]:.0%}", fontsize=9)
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return Path(path)
+
+
 __all__ = [
     "cell_coverage",
+    "guidance_fields",
+    "plot_guidance",
+    "plot_value_error",
+    "value_error",
+    "value_of",
     "gradient_field",
     "half_cell_grid",
     "half_cell_index",

@@ -1,0 +1,227 @@
+"""egrpo-analyze: the paper's analyses of why EGR-PO helps (Sec. 5.3), one subcommand per figure.
+
+    egrpo-analyze value-error --run-dir runs/pretrain/<stage>          # std of V(., g) against maze distance
+    egrpo-analyze guidance --run-dir runs/pretrain/<stage>             # grad V with and without subgoals
+    egrpo-analyze coverage runs/train/<run> [<run> ...]                # weighted and cell coverage per method
+    egrpo-analyze visitation runs/train/<run> [<run> ...]              # 512 visited states per method
+
+``value-error`` and ``guidance`` read an offline stage (egrpo-pretrain's run directory; its dataset is
+loaded, as egrpo-train does), on the benchmark's evaluation task ``--task`` (its goal). ``coverage`` and
+``visitation`` read online runs' ``visits.npz`` (every step's achieved goal; egrpo-train writes it with each
+checkpoint) and group the runs by method (``algo`` with its ``tag``). Each writes a PNG and the numbers
+behind it (CSV or JSON) to ``--out`` (default: the run directory, or the first run's parent).
+The functions are :mod:`torchrl_egrpo.evaluation.analysis`'s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from torchrl_egrpo.evaluation import analysis
+from torchrl_egrpo.evaluation.diagnostics import maze_observation_fn
+from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci
+from torchrl_egrpo.runs.visits import VISITS, read_visits
+
+
+def _write_csv(rows: list[dict], path: Path) -> Path:
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
+        writer.writeheader()
+        writer.writerows(rows)
+    return path
+
+
+def _stage(run_dir: Path, task: int):
+    from .stages import offline_stage
+
+    if not (run_dir / "config.yaml").exists():
+        raise SystemExit(f"{run_dir} is not an offline stage's run directory (no config.yaml)")
+    cfg = OmegaConf.load(run_dir / "config.yaml")
+    cfg.run_dir = str(run_dir)
+    stage, layout = offline_stage(cfg)
+    if layout is None:
+        raise SystemExit(f"{cfg.benchmark.name} is not a maze: these analyses need one")
+    if not 0 <= task < len(layout.eval_tasks):
+        raise SystemExit(f"--task {task}: {cfg.benchmark.name} has tasks 0-{len(layout.eval_tasks) - 1}")
+    observation_fn = maze_observation_fn(stage.data.observations.shape[-1])  # at rest: the ball's or the ant's
+    return cfg, stage, layout, layout.cell_center(layout.eval_tasks[task].goal), observation_fn
+
+
+def value_error(args) -> dict:
+    cfg, stage, layout, goal, obs_fn = _stage(args.run_dir, args.task)
+    rows = analysis.value_error(stage.value, layout, goal, observation_fn=obs_fn, smooth=args.smooth)
+    out = args.out or args.run_dir
+    out.mkdir(parents=True, exist_ok=True)
+    _write_csv(rows, out / "value_error.csv")
+    title = f"{cfg.benchmark.name}, task {args.task}: the spread of V(., g) by maze distance"
+    png = analysis.plot_value_error(rows, out / "value_error.png", title)
+    print(f"wrote {png} and {out / 'value_error.csv'} ({len(rows)} distance groups)")
+    return {"rows": rows}
+
+
+def guidance(args) -> dict:
+    cfg, stage, layout, goal, obs_fn = _stage(args.run_dir, args.task)
+    fields = analysis.guidance_fields(stage.value, stage.policy, layout, goal, observation_fn=obs_fn, seed=args.seed)
+    out = args.out or args.run_dir
+    out.mkdir(parents=True, exist_ok=True)
+    title = f"{cfg.benchmark.name}, task {args.task}: the direction that raises V, without and with subgoals"
+    png = analysis.plot_guidance(fields, layout, goal, out / "guidance.png", title)
+    result = {"benchmark": cfg.benchmark.name, "task": args.task, "goal": [float(v) for v in goal],
+              "points": len(fields["points"]), "agreement": fields["agreement"]}  # fmt: skip
+    (out / "guidance.json").write_text(json.dumps(result, indent=2))
+    a = fields["agreement"]
+    print(f"wrote {png}: along the shortest path without subgoals {a['without']:.0%}, with them {a['with']:.0%}")
+    return result
+
+
+def _runs_by_method(train_dirs: list[Path]) -> dict[str, list[tuple[Path, dict]]]:
+    groups: dict[str, list[tuple[Path, dict]]] = {}
+    for d in train_dirs:
+        if not (d / "config.yaml").exists() or not (d / VISITS).exists():
+            raise SystemExit(f"{d}: not an egrpo-train run with {VISITS} (runs write it since issue 26)")
+        cfg = OmegaConf.to_container(OmegaConf.load(d / "config.yaml"), resolve=False)
+        method = f"{cfg['algo']['name']}{cfg.get('tag') or ''}"
+        groups.setdefault(method, []).append((d, cfg))
+    return groups
+
+
+def _layout_and_goal(cfg: dict, task: int):
+    from .stages import maze_layout
+
+    layout = maze_layout(OmegaConf.create(cfg).benchmark)
+    if layout is None:
+        raise SystemExit(f"{cfg['benchmark']['name']} is not a maze: these analyses need one")
+    return layout, layout.cell_center(layout.eval_tasks[task].goal)
+
+
+def coverage(args) -> dict:
+    groups = _runs_by_method(args.train_dirs)
+    rows, curves = [], {}
+    for method, runs in groups.items():
+        per_seed = []
+        for d, cfg in runs:
+            layout, goal = _layout_and_goal(cfg, args.task)
+            visits, steps = read_visits(d)
+            weighted = analysis.weighted_coverage(visits, steps, layout, goal, window=args.window)
+            cells = analysis.cell_coverage(visits, steps, layout, every=args.window)
+            per_seed.append(({r["env_steps"]: r["weighted_coverage"] for r in weighted},
+                             {r["env_steps"]: r["cell_coverage"] for r in cells}))  # fmt: skip
+        ends = sorted(set.intersection(*(set(w) for w, _ in per_seed)))  # the windows every seed reached
+        for end in ends:
+            row = {"method": method, "env_steps": end, "seeds": len(per_seed)}
+            for name, idx in (("weighted_coverage", 0), ("cell_coverage", 1)):
+                x = np.array([seed[idx].get(end, np.nan) for seed in per_seed])
+                low, high = stratified_bootstrap_ci(x, mean, reps=args.reps)
+                row.update({name: float(x.mean()), f"{name}_ci_low": low, f"{name}_ci_high": high})
+            rows.append(row)
+        curves[method] = [r for r in rows if r["method"] == method]
+    out = args.out or args.train_dirs[0].parent
+    out.mkdir(parents=True, exist_ok=True)
+    _write_csv(rows, out / "coverage.csv")
+    _plot_coverage(curves, out / "coverage.png")
+    print(
+        f"wrote {out / 'coverage.png'} and {out / 'coverage.csv'} ({', '.join(f'{m}: {len(r)} seeds' for m, r in groups.items())})"
+    )
+    return {"rows": rows}
+
+
+def _plot_coverage(curves: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=110)
+    for i, (method, rows) in enumerate(curves.items()):
+        x = [r["env_steps"] for r in rows]
+        for ax, name in zip(axes, ("weighted_coverage", "cell_coverage")):
+            ax.plot(x, [r[name] for r in rows], color=plt.cm.tab10(i % 10), label=f"{method} ({rows[0]['seeds']})")
+            ax.fill_between(x, [r[f"{name}_ci_low"] for r in rows], [r[f"{name}_ci_high"] for r in rows],
+                            color=plt.cm.tab10(i % 10), alpha=0.15)  # fmt: skip
+    axes[0].set(xlabel="env steps", ylabel="mean importance of the visited states",
+                title="weighted coverage (each window of env steps)")  # fmt: skip
+    axes[1].set(xlabel="env steps", ylabel="share of free cells visited", title="cell coverage (since the start)",
+                ylim=(0, 1.02))  # fmt: skip
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def visitation(args) -> dict:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from torchrl_egrpo.data.summary import draw_maze
+
+    groups = _runs_by_method(args.train_dirs)
+    rng = np.random.default_rng(args.seed)
+    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4.2), dpi=110, squeeze=False)
+    drawn = {}
+    for ax, (method, runs) in zip(axes[0], groups.items()):
+        d, cfg = runs[0]  # one seed per panel, as the paper: the first given
+        layout, goal = _layout_and_goal(cfg, args.task)
+        visits, steps = read_visits(d)
+        keep = steps <= args.max_steps
+        pick = np.sort(rng.choice(int(keep.sum()), size=min(args.states, int(keep.sum())), replace=False))
+        draw_maze(ax, layout)
+        sc = ax.scatter(visits[keep][pick, 0], visits[keep][pick, 1], c=steps[keep][pick], s=5, cmap="viridis")
+        ax.scatter(*goal, marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
+        ax.set_title(f"{method} ({d.name})", fontsize=8)
+        fig.colorbar(sc, ax=ax, label="env step")
+        drawn[method] = {"run": str(d), "states": len(pick), "max_env_step": int(steps[keep].max())}
+    out = args.out or args.train_dirs[0].parent
+    out.mkdir(parents=True, exist_ok=True)
+    fig.suptitle(f"{args.states} states drawn uniformly from the first {args.max_steps:,} env steps", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "visitation.png")
+    plt.close(fig)
+    (out / "visitation.json").write_text(json.dumps(drawn, indent=2))
+    print(f"wrote {out / 'visitation.png'}")
+    return drawn
+
+
+def main(argv: list[str] | None = None) -> None:
+    run(argv)
+
+
+def run(argv: list[str] | None = None) -> dict:
+    """Parse ``argv`` and run its subcommand; returns what it computed (rows, shares)."""
+    p = argparse.ArgumentParser(prog="egrpo-analyze", description=__doc__.split("\n")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+    for name, help_ in (("value-error", "std of V(., g) against the maze distance to g"),
+                        ("guidance", "grad V with and without subgoals, and their agreement with the path")):  # fmt: skip
+        s = sub.add_parser(name, help=help_)
+        s.add_argument("--run-dir", type=Path, required=True, help="an offline stage (egrpo-pretrain's run_dir)")
+        s.add_argument("--smooth", type=int, default=10, help="bins in the moving average (the paper's 10)")
+        s.add_argument("--seed", type=int, default=0, help="pi_h's draws (guidance)")
+    for name, help_ in (("coverage", "weighted coverage and ExPLORe's cell coverage per method"),
+                        ("visitation", "states drawn from each method's run, coloured by env step")):  # fmt: skip
+        s = sub.add_parser(name, help=help_)
+        s.add_argument("train_dirs", type=Path, nargs="+", help="egrpo-train run directories")
+        s.add_argument("--window", type=int, default=1000, help="env steps per coverage window")
+        s.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
+        s.add_argument("--states", type=int, default=512)
+        s.add_argument("--max-steps", type=int, default=120_000, help="visitation: from the first N env steps")
+        s.add_argument("--seed", type=int, default=0)
+    for s in sub.choices.values():
+        s.add_argument("--task", type=int, default=0, help="the evaluation task whose goal is used")
+        s.add_argument("--out", type=Path, default=None)
+    args = p.parse_args(argv)
+    return {"value-error": value_error, "guidance": guidance, "coverage": coverage, "visitation": visitation}[
+        args.command
+    ](args)
+
+
+if __name__ == "__main__":
+    main()
