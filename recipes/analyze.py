@@ -38,13 +38,17 @@ def _write_csv(rows: list[dict], path: Path) -> Path:
 
 
 def _stage(run_dir: Path, task: int):
-    from .stages import offline_stage
+    """The stage in ``run_dir`` as its last checkpoint has it (never trained further here: a stage still in
+    training is read as it stands), its layout, the task's goal and the at-rest state of a position."""
+    from .stages import build_offline_stage, load_dataset
 
-    if not (run_dir / "config.yaml").exists():
-        raise SystemExit(f"{run_dir} is not an offline stage's run directory (no config.yaml)")
+    if not (run_dir / "config.yaml").exists() or not (run_dir / "checkpoint.pt").exists():
+        raise SystemExit(f"{run_dir} is not an offline stage's run directory (no config.yaml and checkpoint.pt)")
     cfg = OmegaConf.load(run_dir / "config.yaml")
-    cfg.run_dir = str(run_dir)
-    stage, layout = offline_stage(cfg)
+    td, layout = load_dataset(cfg)
+    stage = build_offline_stage(cfg, td)
+    step = int(stage.load(run_dir).get("step", 0))
+    print(f"{run_dir}: the offline stage at {step} updates")
     if layout is None:
         raise SystemExit(f"{cfg.benchmark.name} is not a maze: these analyses need one")
     if not 0 <= task < len(layout.eval_tasks):
