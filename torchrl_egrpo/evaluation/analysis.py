@@ -263,7 +263,7 @@ def plot_guidance(fields: dict, layout: MazeLayout, goal_xy, path: str | Path, t
         ax.scatter(*np.asarray(goal_xy)[:2], marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
         ax.set_title(f"{label}\nalong the shortest path (45 deg): {fields['agreement'][key]:.0%}", fontsize=9)
     fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.95))  # room for the title above the panels' own
     fig.savefig(path)
     plt.close(fig)
     return Path(path)
