@@ -37,7 +37,7 @@ def _write_csv(rows: list[dict], path: Path) -> Path:
     return path
 
 
-def _stage(run_dir: Path, task: int):
+def load_stage(run_dir: Path, task: int):
     """The stage in ``run_dir`` as its last checkpoint has it (never trained further here: a stage still in
     training is read as it stands), its layout, the task's goal and the at-rest state of a position."""
     from .stages import build_offline_stage, load_dataset
@@ -58,7 +58,7 @@ def _stage(run_dir: Path, task: int):
 
 
 def value_error(args) -> dict:
-    cfg, stage, layout, goal, obs_fn = _stage(args.run_dir, args.task)
+    cfg, stage, layout, goal, obs_fn = load_stage(args.run_dir, args.task)
     rows = analysis.value_error(stage.value, layout, goal, observation_fn=obs_fn, smooth=args.smooth)
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -70,7 +70,7 @@ def value_error(args) -> dict:
 
 
 def guidance(args) -> dict:
-    cfg, stage, layout, goal, obs_fn = _stage(args.run_dir, args.task)
+    cfg, stage, layout, goal, obs_fn = load_stage(args.run_dir, args.task)
     fields = analysis.guidance_fields(stage.value, stage.policy, layout, goal, observation_fn=obs_fn, seed=args.seed)
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
@@ -136,18 +136,19 @@ def coverage(args) -> dict:
 
 
 def _plot_coverage(curves: dict, path: Path) -> None:
-    import matplotlib
+    from matplotlib import colormaps
+    from matplotlib.figure import Figure  # no pyplot: a notebook's backend stays as it is
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), dpi=110)
+    fig = Figure(figsize=(11, 3.8), dpi=110)
+    axes = fig.subplots(1, 2)
     for i, (method, rows) in enumerate(curves.items()):
         x = [r["env_steps"] for r in rows]
         for ax, name in zip(axes, ("weighted_coverage", "cell_coverage")):
-            ax.plot(x, [r[name] for r in rows], color=plt.cm.tab10(i % 10), label=f"{method} ({rows[0]['seeds']})")
+            ax.plot(
+                x, [r[name] for r in rows], color=colormaps["tab10"](i % 10), label=f"{method} ({rows[0]['seeds']})"
+            )
             ax.fill_between(x, [r[f"{name}_ci_low"] for r in rows], [r[f"{name}_ci_high"] for r in rows],
-                            color=plt.cm.tab10(i % 10), alpha=0.15)  # fmt: skip
+                            color=colormaps["tab10"](i % 10), alpha=0.15)  # fmt: skip
     axes[0].set(xlabel="env steps", ylabel="mean importance of the visited states",
                 title="weighted coverage (each window of env steps)")  # fmt: skip
     axes[1].set(xlabel="env steps", ylabel="share of free cells visited", title="cell coverage (since the start)",
@@ -157,20 +158,17 @@ def _plot_coverage(curves: dict, path: Path) -> None:
         ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
 
 
 def visitation(args) -> dict:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: a notebook's backend stays as it is
 
     from torchrl_egrpo.data.summary import draw_maze
 
     groups = _runs_by_method(args.train_dirs)
     rng = np.random.default_rng(args.seed)
-    fig, axes = plt.subplots(1, len(groups), figsize=(5 * len(groups), 4.2), dpi=110, squeeze=False)
+    fig = Figure(figsize=(5 * len(groups), 4.2), dpi=110)
+    axes = fig.subplots(1, len(groups), squeeze=False)
     drawn = {}
     for ax, (method, runs) in zip(axes[0], groups.items()):
         d, cfg = runs[0]  # one seed per panel, as the paper: the first given
@@ -189,7 +187,6 @@ def visitation(args) -> dict:
     fig.suptitle(f"{args.states} states drawn uniformly from the first {args.max_steps:,} env steps", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "visitation.png")
-    plt.close(fig)
     (out / "visitation.json").write_text(json.dumps(drawn, indent=2))
     print(f"wrote {out / 'visitation.png'}")
     return drawn

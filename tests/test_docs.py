@@ -72,6 +72,7 @@ def test_notebooks_are_all_tested():
     assert sorted(p.name for p in (ROOT / "notebooks").glob("*.ipynb")) == [
         "01_pointmaze_walkthrough.ipynb",
         "02_sample_efficiency.ipynb",
+        "03_why_it_works.ipynb",
     ]
 
 
@@ -84,3 +85,14 @@ def test_sample_efficiency_notebook_runs_on_a_sweep(fake_sweep, monkeypatch):
     monkeypatch.setenv("EGRPO_SWEEP_ROOT", str(fake_sweep))
     monkeypatch.setenv("EGRPO_BENCHMARK", "pointmaze_medium")
     assert len(_execute("02_sample_efficiency.ipynb")) == 3  # aggregate curves, per-seed curves, steps to 0.5
+
+
+def test_why_it_works_notebook_runs_on_a_tiny_run_and_on_the_archive(tiny_run, monkeypatch, tmp_path):
+    monkeypatch.setenv("EGRPO_STAGE", str(tiny_run.parent / "pretrain"))
+    monkeypatch.setenv("EGRPO_RUNS", str(tiny_run))
+    monkeypatch.setenv("EGRPO_WINDOW", "80")
+    monkeypatch.setenv("EGRPO_OUT", str(tmp_path))
+    assert len(_execute("03_why_it_works.ipynb")) == 4  # value spread, guidance fields, coverage, visitation
+    monkeypatch.delenv("EGRPO_STAGE")
+    monkeypatch.delenv("EGRPO_RUNS")
+    assert len(_execute("03_why_it_works.ipynb")) == 2  # the archived value spreads and guidance shares

@@ -223,12 +223,10 @@ def guidance_fields(value_fn, policy, layout: MazeLayout, goal_xy, *, observatio
 
 def plot_value_error(rows: list[dict], path: str | Path, title: str = "") -> Path:
     """The std of V(., g) within each maze-distance group (dots) and its smoothed curve against the distance."""
-    import matplotlib
+    from matplotlib.figure import Figure  # no pyplot: a notebook's backend stays as it is
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 3.6), dpi=110)
+    fig = Figure(figsize=(5.5, 3.6), dpi=110)
+    ax = fig.subplots()
     d = [r["distance"] for r in rows]
     ax.scatter(d, [r["std"] for r in rows], s=8, alpha=0.4, label="std of V in the group")
     ax.plot(d, [r["std_smoothed"] for r in rows], c="tab:red", label="smoothed")
@@ -237,20 +235,17 @@ def plot_value_error(rows: list[dict], path: str | Path, title: str = "") -> Pat
     ax.legend(fontsize=7)
     fig.tight_layout()
     fig.savefig(path)
-    plt.close(fig)
     return Path(path)
 
 
 def plot_guidance(fields: dict, layout: MazeLayout, goal_xy, path: str | Path, title: str = "") -> Path:
     """The two fields of :func:`guidance_fields` as quiver plots over the maze, their agreement in the titles."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure  # no pyplot: a notebook's backend stays as it is
 
     from torchrl_egrpo.data.summary import draw_maze
 
-    fig, axes = plt.subplots(1, 2, figsize=(12, 5), dpi=110)
+    fig = Figure(figsize=(12, 5), dpi=110)
+    axes = fig.subplots(1, 2)
     p = fields["points"]
     for ax, key, label in ((axes[0], "without", "grad V(., g): the final goal alone"),
                            (axes[1], "with", "grad V(., pi_h(s, g)): towards the subgoal")):  # fmt: skip
@@ -265,7 +260,6 @@ def plot_guidance(fields: dict, layout: MazeLayout, goal_xy, path: str | Path, t
     fig.suptitle(title, fontsize=9)
     fig.tight_layout(rect=(0, 0, 1, 0.95))  # room for the title above the panels' own
     fig.savefig(path)
-    plt.close(fig)
     return Path(path)
 
 
