@@ -1,0 +1,42 @@
+#!/bin/bash
+# Issue 26's two experiments, one job per call, on PointMaze medium (the budget does not allow large-play:
+# its stage alone takes an hour per setting at one thread), cpu preset, through sample_efficiency.py so that
+# `aggregate` redraws them from the archive. Each setting has its own offline stage ($ROOT/stages/<tag>) and tag.
+#
+#   sweeps.sh data                    # the play variant's dataset (the diverse one is the default)
+#   sweeps.sh corruption <tag> <seed> # tag: full | play | frac10 | no_begin | no_medium | no_goal | seg2 | seg3 | seg4
+#   sweeps.sh k <k> <seed>            # k: 1 | 5 | 15 | 25 | 50 | 100 (the subgoal steps; medium's default is 25)
+#   sweeps.sh sac_her <seed>          # the reference line: no data at all
+#   sweeps.sh aggregate               # tables and curves of both sweeps
+#
+# Three seeds each (0-2), sharing each setting's stage (pretrain_seed 0). Estimated here: a medium stage
+# ~10 min, an online run of 20k env steps ~8 min, at one thread each with two jobs side by side.
+set -eu
+ROOT=${ROOT:-$HOME/exp/g26}
+SE="python benchmarks/sample_efficiency.py"
+run_egrpo() {  # tag seed overrides...
+  local tag=$1 seed=$2
+  shift 2
+  $SE run --benchmark pointmaze_medium --algos egrpo --seeds "$seed" --pretrain-seed 0 --tag "_$tag" \
+    --root "$ROOT/sweep" -- "run_dir=$ROOT/stages/$tag" "$@"
+}
+case $1 in
+  data) egrpo-data benchmark=pointmaze_medium preset=cpu dataset.variant=play progress=false ;;
+  corruption)
+    case $2 in
+      full) run_egrpo full "$3" ;;
+      play) run_egrpo play "$3" dataset.variant=play ;;
+      frac10) run_egrpo frac10 "$3" dataset.corruption.fraction=0.1 ;;
+      no_begin | no_medium | no_goal) run_egrpo "$2" "$3" "dataset.corruption.remove_region=${2#no_}" ;;
+      seg2 | seg3 | seg4) run_egrpo "$2" "$3" "dataset.corruption.segments=${2#seg}" ;;
+      *) echo "unknown corruption $2" >&2; exit 2 ;;
+    esac ;;
+  k) run_egrpo "k$2" "$3" "benchmark.subgoal_steps=$2" ;;
+  sac_her) $SE run --benchmark pointmaze_medium --algos sac_her --seeds "$2" --root "$ROOT/sweep" ;;
+  aggregate)
+    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" \
+      --algos egrpo_full,egrpo_play,egrpo_frac10,egrpo_no_begin,egrpo_no_medium,egrpo_no_goal,egrpo_seg2,egrpo_seg3,egrpo_seg4,sac_her
+    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps_k" \
+      --algos egrpo_k1,egrpo_k5,egrpo_k15,egrpo_k25,egrpo_k50,egrpo_k100,sac_her ;;
+  *) echo "unknown job $1" >&2; exit 2 ;;
+esac
