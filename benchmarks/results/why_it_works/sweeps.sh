@@ -7,6 +7,7 @@
 #   sweeps.sh corruption <tag> <seed> # tag: full | play | frac10 | no_begin | no_medium | no_goal | seg2 | seg3 | seg4
 #   sweeps.sh k <k> <seed>            # k: 1 | 5 | 15 | 25 | 50 | 100 (the subgoal steps; medium's default is 25)
 #   sweeps.sh sac_her <seed>          # the reference line: no data at all
+#   sweeps.sh stats                   # each corruption's transitions, trajectories and mean length (egrpo-data)
 #   sweeps.sh aggregate               # tables and curves of both sweeps
 #
 # Three seeds each (0-2), sharing each setting's stage (pretrain_seed 0). Estimated here: a medium stage
@@ -33,6 +34,17 @@ case $1 in
     esac ;;
   k) run_egrpo "k$2" "$3" "benchmark.subgoal_steps=$2" ;;
   sac_her) $SE run --benchmark pointmaze_medium --algos sac_her --seeds "$2" --root "$ROOT/sweep" ;;
+  stats)
+    for setting in full:"" play:dataset.variant=play frac10:dataset.corruption.fraction=0.1 \
+        no_begin:dataset.corruption.remove_region=begin no_medium:dataset.corruption.remove_region=medium \
+        no_goal:dataset.corruption.remove_region=goal seg2:dataset.corruption.segments=2 \
+        seg3:dataset.corruption.segments=3 seg4:dataset.corruption.segments=4; do
+      tag=${setting%%:*} over=${setting#*:}
+      egrpo-data benchmark=pointmaze_medium preset=cpu progress=false plot=false ${over:+"$over"} \
+        "hydra.run.dir=$ROOT/stats/$tag" > /dev/null
+      python -c "import json,sys; s=json.load(open(sys.argv[1])); print(f'| {sys.argv[2]} | {s[\"steps\"]} | {s[\"episodes\"]} | {s[\"steps\"] / s[\"episodes\"]:.0f} |')" \
+        "$ROOT/stats/$tag/summary.json" "$tag"
+    done ;;
   aggregate)
     $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" \
       --algos egrpo_full,egrpo_play,egrpo_frac10,egrpo_no_begin,egrpo_no_medium,egrpo_no_goal,egrpo_seg2,egrpo_seg3,egrpo_seg4,sac_her
