@@ -147,21 +147,26 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset,
         save()
         if evaluate is not None:
             evaluate.close()
-        summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": time.perf_counter() - t0,
-                   "final": rows[-1] if rows else {}}  # fmt: skip
-        if evaluated:
-            summary["offline_success_rate"] = evaluated[-1]["success_rate"]
-            summary["best_offline_success_rate"] = max(r["success_rate"] for r in evaluated)
-            summary["evaluations"] = evaluated
-        (run_dir / SUMMARY).write_text(json.dumps(summary, indent=2))
-        losses = [(k, k) for k in (rows[-1] if rows else {}) if k.startswith("loss_")]
-        title = f"{cfg.benchmark.name} {cfg.algo.name}: offline phase"
-        if rows and losses:
-            plot_curves(rows, run_dir / "offline_rl_curves.png", losses, x="updates", title=title)
-        if evaluated:
-            plot_curves(evaluated, run_dir / "offline_success.png", [("success_rate", "success rate")], x="updates",
-                        title=title, ylim=(-0.03, 1.03))  # fmt: skip
-        return summary
+        return write_phase_summary(cfg, run_dir, step, time.perf_counter() - t0, rows, evaluated)
+
+
+def write_phase_summary(cfg: DictConfig, run_dir: Path, step: int, seconds: float, rows: list[dict],
+                        evaluated: list[dict]) -> dict:  # fmt: skip
+    """``offline_rl.json`` (the last loss row, the evaluations) and the phase's curves, when it is done."""
+    summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": seconds, "final": rows[-1] if rows else {}}
+    if evaluated:
+        summary["offline_success_rate"] = evaluated[-1]["success_rate"]
+        summary["best_offline_success_rate"] = max(r["success_rate"] for r in evaluated)
+        summary["evaluations"] = evaluated
+    (run_dir / SUMMARY).write_text(json.dumps(summary, indent=2))
+    losses = [(k, k) for k in (rows[-1] if rows else {}) if k.startswith("loss_")]
+    title = f"{cfg.benchmark.name} {cfg.algo.name}: offline phase"
+    if rows and losses:
+        plot_curves(rows, run_dir / "offline_rl_curves.png", losses, x="updates", title=title)
+    if evaluated:
+        plot_curves(evaluated, run_dir / "offline_success.png", [("success_rate", "success rate")], x="updates",
+                    title=title, ylim=(-0.03, 1.03))  # fmt: skip
+    return summary
 
 
 def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, generator: torch.Generator,

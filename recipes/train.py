@@ -215,9 +215,8 @@ def run(cfg: DictConfig) -> dict:
     seed = int(cfg.seed)
     done = complete_summary(train_dir, config)
     if done is not None:
-        print(
-            f"{train_dir} is complete ({done['env_steps']} env steps, final success {done['final_success_rate']:.2f}): skipped."
-        )
+        print(f"{train_dir} is complete ({done['env_steps']} env steps, final success "
+              f"{done['final_success_rate']:.2f}): skipped.")  # fmt: skip
         return done
 
     stage, layout = stage_if_used(cfg)
@@ -259,7 +258,6 @@ def run(cfg: DictConfig) -> dict:
             learner.start_online(int(float(cfg.online.utd) * int(cfg.online.env_steps)))
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
         rngs["offline"] = offline.generator
-    if offline is not None:
         sample = offline_rl_sampler(buffer, offline, cfg, prior_gen, bound_key)
     else:
         sample = batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal)
