@@ -16,7 +16,6 @@ The functions are :mod:`torchrl_egrpo.evaluation.analysis`'s.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 from pathlib import Path
 
@@ -25,16 +24,8 @@ from omegaconf import OmegaConf
 
 from torchrl_egrpo.evaluation import analysis
 from torchrl_egrpo.evaluation.diagnostics import maze_observation_fn
-from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci
+from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci, write_csv
 from torchrl_egrpo.runs.visits import VISITS, read_visits
-
-
-def _write_csv(rows: list[dict], path: Path) -> Path:
-    with open(path, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(dict.fromkeys(k for r in rows for k in r)))
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
 
 
 def load_stage(run_dir: Path, task: int):
@@ -62,7 +53,7 @@ def value_error(args) -> dict:
     rows = analysis.value_error(stage.value, layout, goal, observation_fn=obs_fn, smooth=args.smooth)
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(rows, out / "value_error.csv")
+    write_csv(rows, out / "value_error.csv")
     title = f"{cfg.benchmark.name}, task {args.task}: the spread of V(., g) by maze distance"
     png = analysis.plot_value_error(rows, out / "value_error.png", title)
     print(f"wrote {png} and {out / 'value_error.csv'} ({len(rows)} distance groups)")
@@ -109,8 +100,8 @@ def coverage(args) -> dict:
     rows, curves = [], {}
     for method, runs in groups.items():
         per_seed = []
-        for d, cfg in runs:
-            layout, goal = _layout_and_goal(cfg, args.task)
+        layout, goal = _layout_and_goal(runs[0][1], args.task)  # one method's runs share their benchmark
+        for d, _ in runs:
             visits, steps = read_visits(d)
             weighted = analysis.weighted_coverage(visits, steps, layout, goal, window=args.window)
             cells = analysis.cell_coverage(visits, steps, layout, every=args.window)
@@ -127,7 +118,7 @@ def coverage(args) -> dict:
         curves[method] = [r for r in rows if r["method"] == method]
     out = args.out or args.train_dirs[0].parent
     out.mkdir(parents=True, exist_ok=True)
-    _write_csv(rows, out / "coverage.csv")
+    write_csv(rows, out / "coverage.csv")
     _plot_coverage(curves, out / "coverage.png")
     print(
         f"wrote {out / 'coverage.png'} and {out / 'coverage.csv'} ({', '.join(f'{m}: {len(r)} seeds' for m, r in groups.items())})"

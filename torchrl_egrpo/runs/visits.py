@@ -47,7 +47,8 @@ class VisitLog:
     def save(self, path: str | Path) -> Path:
         path = Path(path)
         tmp = path.with_name(path.stem + ".tmp.npz")
-        np.savez_compressed(tmp, achieved_goal=self.array())
+        self.parts = [self.array()]  # one block from here on: the next save does not join every batch again
+        np.savez_compressed(tmp, achieved_goal=self.parts[0])
         os.replace(tmp, path)
         return path
 
