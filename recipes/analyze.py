@@ -25,10 +25,10 @@ from omegaconf import OmegaConf
 from torchrl_egrpo.evaluation import analysis
 from torchrl_egrpo.evaluation.diagnostics import maze_observation_fn
 from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci, write_csv
-from torchrl_egrpo.runs.visits import VISITS, read_visits
+from torchrl_egrpo.runs.visits import VISITS, read_episode_goals, read_visits
 
 
-def load_stage(run_dir: Path, task: int):
+def load_stage(run_dir: Path, task: int | None):
     """The stage in ``run_dir`` as its last checkpoint has it (never trained further here: a stage still in
     training is read as it stands), its layout, the task's goal and the at-rest state of a position."""
     from .stages import build_offline_stage, load_dataset
@@ -42,6 +42,7 @@ def load_stage(run_dir: Path, task: int):
     print(f"{run_dir}: the offline stage at {step} updates")
     if layout is None:
         raise SystemExit(f"{cfg.benchmark.name} is not a maze: these analyses need one")
+    task = 0 if task is None else task
     if not 0 <= task < len(layout.eval_tasks):
         raise SystemExit(f"--task {task}: {cfg.benchmark.name} has tasks 0-{len(layout.eval_tasks) - 1}")
     observation_fn = maze_observation_fn(stage.data.observations.shape[-1])  # at rest: the ball's or the ant's
@@ -86,13 +87,23 @@ def _runs_by_method(train_dirs: list[Path]) -> dict[str, list[tuple[Path, dict]]
     return groups
 
 
-def _layout_and_goal(cfg: dict, task: int):
+def _layout_and_goal(cfg: dict, task: int | None):
     from .stages import maze_layout
 
     layout = maze_layout(OmegaConf.create(cfg).benchmark)
     if layout is None:
         raise SystemExit(f"{cfg['benchmark']['name']} is not a maze: these analyses need one")
+    task = 0 if task is None else task
+    if not 0 <= task < len(layout.eval_tasks):
+        raise SystemExit(f"--task {task}: {cfg['benchmark']['name']} has tasks 0-{len(layout.eval_tasks) - 1}")
     return layout, layout.cell_center(layout.eval_tasks[task].goal)
+
+
+def _coverage_goals(run_dir: Path, goal, task: int | None):
+    """The goal each visit is weighed against: its episode's (as the run logged it) unless ``--task`` names
+    one; runs that did not log their goals use the task's (task 0 by default)."""
+    episode_goals = read_episode_goals(run_dir) if task is None else None
+    return (goal, f"task {task or 0}'s goal") if episode_goals is None else (episode_goals, "each episode's goal")
 
 
 def coverage(args) -> dict:
@@ -103,7 +114,9 @@ def coverage(args) -> dict:
         layout, goal = _layout_and_goal(runs[0][1], args.task)  # one method's runs share their benchmark
         for d, _ in runs:
             visits, steps = read_visits(d)
-            weighted = analysis.weighted_coverage(visits, steps, layout, goal, window=args.window)
+            goals, against = _coverage_goals(d, goal, args.task)
+            print(f"{d}: {len(visits):,} visits, weighed against {against}")
+            weighted = analysis.weighted_coverage(visits, steps, layout, goals, window=args.window)
             cells = analysis.cell_coverage(visits, steps, layout, every=args.window)
             per_seed.append(({r["env_steps"]: r["weighted_coverage"] for r in weighted},
                              {r["env_steps"]: r["cell_coverage"] for r in cells}))  # fmt: skip
@@ -207,9 +220,13 @@ def run(argv: list[str] | None = None) -> dict:
         s.add_argument("--max-steps", type=int, default=120_000, help="visitation: from the first N env steps")
         s.add_argument("--seed", type=int, default=0)
     for s in sub.choices.values():
-        s.add_argument("--task", type=int, default=0, help="the evaluation task whose goal is used")
+        s.add_argument("--task", type=int, default=None,
+                       help="the evaluation task whose goal is used (default: task 0; coverage: each episode's "
+                            "own goal where the run logged it)")  # fmt: skip
         s.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
+    if args.task is None and args.command != "coverage":
+        args.task = 0
     return {"value-error": value_error, "guidance": guidance, "coverage": coverage, "visitation": visitation}[
         args.command
     ](args)

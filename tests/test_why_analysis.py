@@ -60,6 +60,23 @@ def test_weighted_coverage_is_each_window_s_mean_importance(corridor):
         weighted_coverage(positions[:3], steps, corridor, goal)
 
 
+def test_weighted_coverage_weighs_each_visit_by_its_own_episode_s_goal(corridor):
+    right, left = corridor.cell_center((1, 4)) + [0.2, 0.2], corridor.cell_center((1, 1)) + [-0.2, 0.2]
+    positions = np.array([right, right, left, left])  # each episode at its own goal, then at the other's (the
+    # two far ends: 3.5 apart, the farthest half-cells from each other)
+    goals = np.array([right, left, left, right])
+    rows = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, goals, window=2)
+    assert [r["weighted_coverage"] for r in rows] == pytest.approx([50.0, 50.0])
+    one = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, right, window=2)
+    assert [r["weighted_coverage"] for r in one] == pytest.approx([100.0, 0.0])  # one goal for all: differs
+    same = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, np.stack([right] * 4), window=2)
+    assert [r["weighted_coverage"] for r in same] == [r["weighted_coverage"] for r in one]
+    with pytest.raises(ValueError, match="4 positions but 3 goals"):
+        weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, goals[:3])
+    with pytest.raises(ValueError, match="1 goals lie in a wall"):
+        weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, np.array([right, left, left, [0.0, 1.0]]))
+
+
 def test_cell_coverage_counts_cells_with_a_visit_near_their_centre(corridor):
     c = [corridor.cell_center((1, k)) for k in range(1, 5)]
     positions = np.array([c[0], c[1] + [0.4, 0.0], c[2] + [0.45, 0.45], c[0]])  # the third is 0.64 away
@@ -105,11 +122,12 @@ def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_pa
     import torch
     from tensordict import TensorDict
 
-    from torchrl_egrpo.runs.visits import VisitLog, read_visits
+    from torchrl_egrpo.runs.visits import VisitLog, read_episode_goals, read_visits
 
-    def batch(t0):  # [2 envs, 3 steps]: env e's step t achieves (e, t)
+    def batch(t0):  # [2 envs, 3 steps]: env e's step t achieves (e, t), after env e's goal (10 e, -1)
         env, t = torch.meshgrid(torch.arange(2.0), torch.arange(t0, t0 + 3.0), indexing="ij")
-        return TensorDict({"next": {"achieved_goal": torch.stack([env, t], -1)}}, [2, 3])
+        goal = torch.stack([10 * env, -torch.ones_like(t)], -1)
+        return TensorDict({"next": {"achieved_goal": torch.stack([env, t], -1), "desired_goal": goal}}, [2, 3])
 
     log = VisitLog()
     log.add(batch(0))
@@ -118,7 +136,16 @@ def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_pa
     log.save(tmp_path / "visits.npz")
     goal, steps = read_visits(tmp_path)
     assert goal[:4].tolist() == [[0, 0], [1, 0], [0, 1], [1, 1]] and steps.tolist() == list(range(1, 13))
-    assert len(VisitLog.load(tmp_path / "visits.npz", env_steps=6)) == 6  # a resume keeps the checkpoint's steps
+    assert read_episode_goals(tmp_path)[:4].tolist() == [[0, -1], [10, -1], [0, -1], [10, -1]]
+    resumed = VisitLog.load(tmp_path / "visits.npz", env_steps=6)
+    assert len(resumed) == 6 and resumed.goals().shape == (6, 2)  # a resume keeps the checkpoint's steps
+    resumed.add(batch(6))
+    assert resumed.save(tmp_path / "visits.npz") and read_episode_goals(tmp_path).shape == (12, 2)
+    no_goal = VisitLog()  # an env without a desired goal: the positions alone
+    no_goal.add(TensorDict({"next": {"achieved_goal": torch.zeros(2, 3, 2)}}, [2, 3]))
+    (tmp_path / "alone").mkdir()
+    no_goal.save(tmp_path / "alone" / "visits.npz")
+    assert no_goal.goals() is None and read_episode_goals(tmp_path / "alone") is None
     assert len(VisitLog.load(tmp_path / "none.npz", env_steps=6)) == 0
     with pytest.raises(KeyError, match="achieved_goal"):
         log.add(TensorDict({}, [2]))
@@ -144,8 +171,13 @@ def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
     shares = run(["guidance", "--run-dir", str(stage), "--out", str(out)])["agreement"]
     assert set(shares) == {"without", "with"} and all(0 <= v <= 1 for v in shares.values())
     assert json.loads((out / "guidance.json").read_text())["agreement"] == shares
+    from torchrl_egrpo.runs.visits import read_episode_goals
+
+    assert read_episode_goals(runs[0]).shape == (320, 2)  # the env's desired goal, beside each visit
     cov = run(["coverage", *map(str, runs), "--out", str(out), "--window", "80", "--reps", "100"])["rows"]
     assert [r["env_steps"] for r in cov] == [80, 160, 240, 320] and all(r["seeds"] == 2 for r in cov)
+    task0 = run(["coverage", *map(str, runs), "--out", str(out), "--window", "80", "--reps", "100", "--task", "0"])
+    assert [r["env_steps"] for r in task0["rows"]] == [80, 160, 240, 320]
     assert all(0 <= r["weighted_coverage"] <= 100 and 0 < r["cell_coverage"] <= 1 for r in cov)
     assert all(a["cell_coverage"] <= b["cell_coverage"] for a, b in zip(cov, cov[1:]))  # since the start: grows
     drawn = run(["visitation", *map(str, runs), "--out", str(out), "--states", "64"])

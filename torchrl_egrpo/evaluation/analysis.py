@@ -64,19 +64,33 @@ def weighted_coverage(positions, env_steps, layout: MazeLayout, goal_xy, window:
         positions: ``[N, >=2]`` visited positions (x, y first).
         env_steps: ``[N]`` the env step of each visit, counted from 1 (the first ``window`` steps are 1 to
             ``window``).
+        goal_xy: one goal ``[2]`` for every visit, or each visit's own ``[N, >=2]`` (its episode's goal, on a
+            benchmark whose episodes cycle through several tasks: each visit is weighed by its distance to
+            the goal it was after).
 
     Returns one row per window that holds a visit: ``env_steps`` (the window's end), ``weighted_coverage``
     and ``visits``; positions in walls or off the map (a torso clipping a wall) are left out.
     """
     positions, env_steps = np.asarray(positions, dtype=np.float64), np.asarray(env_steps)
+    goal_xy = np.asarray(goal_xy, dtype=np.float64)
     if positions.shape[0] != env_steps.shape[0]:
         raise ValueError(f"{positions.shape[0]} positions but {env_steps.shape[0]} env steps")
+    if goal_xy.ndim == 2 and goal_xy.shape[0] != positions.shape[0]:
+        raise ValueError(f"{positions.shape[0]} positions but {goal_xy.shape[0]} goals")
     if window < 1:
         raise ValueError(f"window must be >= 1, got {window}")
-    _, weight = importance_map(layout, goal_xy)
     cell = half_cell_index(layout, positions)
+    if goal_xy.ndim == 1:
+        weight = importance_map(layout, goal_xy)[1][cell]
+    else:  # one importance map per distinct goal half-cell (a maze has a handful of tasks)
+        goal_cell = half_cell_index(layout, goal_xy)
+        if (goal_cell < 0).any():
+            raise ValueError(f"{int((goal_cell < 0).sum())} goals lie in a wall or off the map")
+        points, weight = half_cell_grid(layout), np.zeros(len(positions))
+        for g in np.unique(goal_cell):
+            weight[goal_cell == g] = importance_map(layout, points[g])[1][cell[goal_cell == g]]
     keep = cell >= 0
-    window_of, value = (env_steps[keep] - 1) // window, weight[cell[keep]]
+    window_of, value = (env_steps[keep] - 1) // window, weight[keep]
     return [{"env_steps": int((w + 1) * window), "weighted_coverage": float(value[window_of == w].mean()),
              "visits": int((window_of == w).sum())} for w in np.unique(window_of)]  # fmt: skip
 

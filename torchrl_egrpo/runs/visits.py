@@ -1,10 +1,13 @@
-"""Where an online run went: the achieved goal of every collected step, in the order of the env steps.
+"""Where an online run went: the achieved goal of every collected step, in the order of the env steps, and
+the goal its episode was given.
 
 The analyses of a run's exploration (weighted coverage every 1k env steps, ExPLORe's cell coverage, the state
 visitation maps: :mod:`torchrl_egrpo.evaluation.analysis`) need the visited states with their env step.
 The replay buffer has them, but only inside ``checkpoint.pt`` (tens of MB with the buffer). ``visits.npz``
 keeps just the goal-space positions, in float16 (to 0.03 m at 64 m), about 4 bytes per step, saved with
-each checkpoint and cut back to the checkpoint's env steps on a resume.
+each checkpoint and cut back to the checkpoint's env steps on a resume. The episode's goal (``desired_goal``)
+is kept beside them when the env has one: a benchmark with several tasks gives each episode its own goal,
+and the weighted coverage weighs each visit by its distance to that goal.
 
 Row ``i`` is the achieved goal after env step ``i + 1``; the steps of one collected batch ``[num_envs, T]``
 are ordered by time, then env (the env step within a batch is the collector's, up to ``num_envs``).
@@ -21,6 +24,7 @@ from tensordict import TensorDictBase
 
 VISITS = "visits.npz"
 KEY = ("next", "achieved_goal")
+GOAL_KEY = ("next", "desired_goal")  # the step's episode's goal (``next`` of the last step is still its own)
 
 
 class VisitLog:
@@ -28,6 +32,7 @@ class VisitLog:
 
     def __init__(self) -> None:
         self.parts: list[np.ndarray] = []
+        self.goal_parts: list[np.ndarray] = []  # empty when the env has no desired goal
 
     def __len__(self) -> int:
         return sum(len(p) for p in self.parts)
@@ -37,18 +42,27 @@ class VisitLog:
         goal = data.get(KEY, None)
         if goal is None:
             raise KeyError(f"the collected batch has no {KEY!r}: a visit log needs the achieved goal")
-        if data.ndim == 2:  # time first: rows in the order of the env steps
-            goal = goal.transpose(0, 1)
-        self.parts.append(goal.reshape(-1, goal.shape[-1]).to(torch.float16).cpu().numpy())
+        self.parts.append(_rows(goal, data.ndim))
+        desired = data.get(GOAL_KEY, None)
+        if desired is not None and len(self.goal_parts) == len(self.parts) - 1:  # kept only from the first step
+            self.goal_parts.append(_rows(desired, data.ndim))
 
     def array(self) -> np.ndarray:
         return np.concatenate(self.parts) if self.parts else np.zeros((0, 0), np.float16)
 
+    def goals(self) -> np.ndarray | None:
+        """The episode goal of every row, or ``None`` when the log has none for some rows."""
+        if not self.goal_parts or len(self.goal_parts) != len(self.parts):
+            return None
+        return np.concatenate(self.goal_parts)
+
     def save(self, path: str | Path) -> Path:
         path = Path(path)
         tmp = path.with_name(path.stem + ".tmp.npz")
+        goals = self.goals()
         self.parts = [self.array()]  # one block from here on: the next save does not join every batch again
-        np.savez_compressed(tmp, achieved_goal=self.parts[0])
+        self.goal_parts = [] if goals is None else [goals]
+        np.savez_compressed(tmp, achieved_goal=self.parts[0], **({} if goals is None else {"desired_goal": goals}))
         os.replace(tmp, path)
         return path
 
@@ -60,6 +74,8 @@ class VisitLog:
         if path.exists():
             with np.load(path) as f:
                 log.parts.append(f["achieved_goal"][:env_steps])
+                if "desired_goal" in f:
+                    log.goal_parts.append(f["desired_goal"][:env_steps])
         return log
 
 
@@ -70,4 +86,16 @@ def read_visits(run_dir: str | Path) -> tuple[np.ndarray, np.ndarray]:
     return goal, np.arange(1, len(goal) + 1)
 
 
-__all__ = ["VISITS", "VisitLog", "read_visits"]
+def read_episode_goals(run_dir: str | Path) -> np.ndarray | None:
+    """The goal of each visit's episode ``[N, d]`` (float64), or ``None`` for a run that did not log them."""
+    with np.load(Path(run_dir) / VISITS) as f:
+        return f["desired_goal"].astype(np.float64) if "desired_goal" in f else None
+
+
+def _rows(value: torch.Tensor, ndim: int) -> np.ndarray:
+    if ndim == 2:  # time first: rows in the order of the env steps
+        value = value.transpose(0, 1)
+    return value.reshape(-1, value.shape[-1]).to(torch.float16).cpu().numpy()
+
+
+__all__ = ["VISITS", "VisitLog", "read_episode_goals", "read_visits"]
