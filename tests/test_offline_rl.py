@@ -332,6 +332,37 @@ def test_pex_expansion_freezes_the_trained_actor_and_starts_a_new_one_once():
     assert torch.equal(learner.loss.offline_actor.state_dict()[next(iter(off))], off[next(iter(off))])
 
 
+def test_pex_before_its_expansion_has_iql_s_state_so_the_two_share_an_offline_phase():
+    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.modules.low_level import make_state_value_network
+
+    cfg = LowLevelConfig(hidden=16, depth=2)
+
+    def learner(kind, seed):
+        torch.manual_seed(seed)
+        actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
+        return make_offline_rl_learner(kind, actor, qnet, cfg, value=make_state_value_network(4, 2, cfg))
+
+    iql, pex = learner("iql", 0), learner("pex", 1)
+    for _ in range(2):
+        iql.update(_batch(32))
+    state = iql.state_dict()
+    assert pex.state_dict()["loss"].keys() == state["loss"].keys()  # pi_off and the flag only once expanded
+    pex.load_state_dict(state)  # an IQL phase continues as PEX's
+    assert all(torch.equal(v, state["loss"][k]) for k, v in pex.state_dict()["loss"].items())
+    pex.update(_batch(32))
+    learner("iql", 2).load_state_dict(pex.state_dict())  # and a PEX-written phase as IQL's
+    pex.start_online()
+    expanded = pex.state_dict()
+    assert any(k.startswith("offline_actor.") for k in expanded["loss"]) and bool(expanded["loss"]["expanded"])
+    again = learner("pex", 3)
+    again.load_state_dict(expanded)  # a resumed online run: expanded, with its pi_off
+    assert bool(again.loss.expanded)
+    assert all(torch.equal(v, expanded["loss"][k]) for k, v in again.state_dict()["loss"].items())
+    with pytest.raises(RuntimeError, match="Missing key"):
+        learner("iql", 4).load_state_dict({**state, "loss": {k: v for k, v in state["loss"].items() if "value" not in k}})
+
+
 def _spot(lam=0.5, density_updates=2, policy_delay=2, q=None):
     from torchrl_egrpo.objectives.spot import ActionVAE, SPOTLoss, make_deterministic_actor
 

@@ -3,6 +3,7 @@ dataset's actions, its resume and sharing, then the online stage with the same l
 
 import json
 import os
+from pathlib import Path
 
 import pytest
 import torch
@@ -89,6 +90,24 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
 def test_bad_offline_to_online_settings_are_refused(tmp_path, minari_root, override, message):
     out = _run(tmp_path, minari_root, "iql", override)
     assert out.returncode != 0 and message in out.stderr, out.stderr[-2000:]
+
+
+def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
+    from hydra import compose, initialize_config_dir
+
+    import egrpo_recipes
+
+    conf = str(Path(egrpo_recipes.__file__).parent / "conf")
+    with initialize_config_dir(conf, version_base="1.3"):
+        dirs = {a: compose("train", overrides=[f"algo={a}"]).offline_rl_dir for a in ("iql", "pex", "awac")}
+    assert dirs["pex"] == dirs["iql"] and "__iql__" in dirs["pex"] and "__awac__" in dirs["awac"]
+    assert _run(tmp_path, minari_root, "iql", "online.env_steps=0").returncode == 0
+    out = _run(tmp_path, minari_root, "pex", "online.env_steps=320", "train_dir=" + str(tmp_path / "pex"))
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert "Offline phase" not in out.stdout  # IQL's phase, loaded: no offline update of PEX's own
+    out = _run(tmp_path, minari_root, "pex", "online.env_steps=0", "algo.settings.expectile=0.8",
+               "train_dir=" + str(tmp_path / "other"))  # fmt: skip
+    assert out.returncode != 0 and "different algo" in out.stderr  # IQL's settings still count
 
 
 def test_pex_resumes_online_with_its_policy_set(tmp_path, minari_root):

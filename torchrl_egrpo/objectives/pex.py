@@ -94,6 +94,24 @@ class PEXLoss(GoalIQLLoss):
                                                        self.qvalue_network_params, self.inv_temperature)  # fmt: skip
         return self._policy
 
+    # Before the expansion PEX is IQL, and its state is IQL's: pi_off (a placeholder until then) and the flag
+    # are left out of the state dict, so that PEX and IQL runs share one offline phase's checkpoint.
+    _EXPANSION = ("offline_actor.", "expanded")
+
+    def state_dict(self, *args, destination=None, prefix: str = "", keep_vars: bool = False):
+        state = super().state_dict(*args, destination=destination, prefix=prefix, keep_vars=keep_vars)
+        if not bool(self.expanded):
+            for key in [k for k in state if k[len(prefix) :].startswith(self._EXPANSION)]:
+                del state[key]
+        return state
+
+    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
+        if not any(k.startswith(self._EXPANSION) for k in state_dict):  # IQL's state: not expanded yet
+            state_dict = dict(state_dict)
+            state_dict.update({f"offline_actor.{k}": v for k, v in self.offline_actor.state_dict().items()})
+            state_dict["expanded"] = torch.zeros((), dtype=torch.bool)
+        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+
     @torch.no_grad()
     def start_online(self, total_updates: int = 0) -> list[nn.Parameter]:
         """Freeze the trained actor as pi_off and start pi_on afresh; returns pi_on's parameters (whose

@@ -18,6 +18,8 @@ OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 # The offline phase of an offline-to-online baseline (algo.prior=actions): what must match for it to be continued
 # or shared across online seeds (offline_rl.updates may grow; its logging and checkpoint cadence may change).
 OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every", "eval_every")
+# algo.settings that act only online (PEX's choice between its two policies), not in the offline phase
+ONLINE_ONLY_SETTINGS = ("inv_temperature",)
 # Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
 # dataset_version -> dataset.id, spot_lambda -> algo.settings.lam), which count there.
 _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version", "spot_lambda")
@@ -135,13 +137,25 @@ def online_run_identity(config: dict) -> dict:
     return ident
 
 
+def offline_phase_algo(config: dict) -> dict:
+    """The part of the run's ``algo`` its offline phase depends on. ``algo.offline_phase`` names the loss the
+    phase trains (PEX's is IQL's: the two share one phase); the algo's name, the online batches' mix
+    (``offline_ratio``) and the settings of :data:`ONLINE_ONLY_SETTINGS` only act online."""
+    algo = algo_config(config)
+    phase = {k: v for k, v in algo.items() if k not in ("name", "learner", "offline_phase", "offline_ratio")}
+    phase["phase"] = algo.get("offline_phase") or algo.get("learner") or algo.get("name")
+    phase["settings"] = {k: v for k, v in (algo.get("settings") or {}).items() if k not in ONLINE_ONLY_SETTINGS}
+    return phase
+
+
 def offline_rl_identity(config: dict) -> dict:
     """What must match for an offline-to-online baseline's offline phase to be continued or shared: its seed
-    (``pretrain_seed`` when set), the benchmark and dataset, the algo, the networks and the phase's own settings."""
+    (``pretrain_seed`` when set), the benchmark and dataset, the phase's loss and settings
+    (:func:`offline_phase_algo`), the networks and the phase's own settings."""
     seed = config.get("pretrain_seed") if config.get("pretrain_seed") is not None else config.get("seed")
     phase = {k: v for k, v in (config.get("offline_rl") or {}).items() if k not in OFFLINE_RL_FREE}
     return {"seed": seed, "benchmark": section(config, "benchmark"), "dataset": config.get("dataset"),
-            "algo": algo_config(config), "low_level": config.get("low_level"), "offline_rl": phase}  # fmt: skip
+            "algo": offline_phase_algo(config), "low_level": config.get("low_level"), "offline_rl": phase}  # fmt: skip
 
 
 def check_same_offline_rl_run(run_dir: Path, stored: dict, config: dict) -> None:
@@ -188,8 +202,10 @@ __all__ = [
     "LEGACY_EGRPO",
     "OFFLINE_IDENTITY",
     "OFFLINE_RL_FREE",
+    "ONLINE_ONLY_SETTINGS",
     "algo_config",
     "changed_settings",
+    "offline_phase_algo",
     "check_same_online_run",
     "check_same_offline_rl_run",
     "check_same_offline_run",
