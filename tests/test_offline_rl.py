@@ -360,7 +360,9 @@ def test_pex_before_its_expansion_has_iql_s_state_so_the_two_share_an_offline_ph
     assert bool(again.loss.expanded)
     assert all(torch.equal(v, expanded["loss"][k]) for k, v in again.state_dict()["loss"].items())
     with pytest.raises(RuntimeError, match="Missing key"):
-        learner("iql", 4).load_state_dict({**state, "loss": {k: v for k, v in state["loss"].items() if "value" not in k}})
+        learner("iql", 4).load_state_dict(
+            {**state, "loss": {k: v for k, v in state["loss"].items() if "value" not in k}}
+        )
 
 
 def _spot(lam=0.5, density_updates=2, policy_delay=2, q=None):

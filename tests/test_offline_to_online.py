@@ -93,9 +93,8 @@ def test_bad_offline_to_online_settings_are_refused(tmp_path, minari_root, overr
 
 
 def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
-    from hydra import compose, initialize_config_dir
-
     import egrpo_recipes
+    from hydra import compose, initialize_config_dir
 
     conf = str(Path(egrpo_recipes.__file__).parent / "conf")
     with initialize_config_dir(conf, version_base="1.3"):
