@@ -1,6 +1,6 @@
 #!/bin/bash
 # Issue 25: the offline-to-online baselines, one job per call, through sample_efficiency.py (runs under
-# $ROOT/sweep, the offline phases under $ROOT/phase, shared by the seeds: pretrain_seed 0).
+# $ROOT/online, the offline phases under $ROOT/phase, shared by the seeds: pretrain_seed 0; PEX's is IQL's).
 #
 #   run.sh <benchmark> <algo> <seed> [overrides...]   # e.g. run.sh pointmaze_medium iql 0
 #   run.sh <benchmark> <algo> 0 online.env_steps=0    # the offline phase and its evaluations only
@@ -18,11 +18,12 @@ case $1 in
   phases)
     python benchmarks/offline_rl_phases.py --root "$ROOT/phase" --out "$HERE" --archive "$HERE/phases" ;;
   aggregate)
-    python benchmarks/sample_efficiency.py aggregate --benchmark "$2" --root "$ROOT/sweep" --out "$HERE" \
+    python benchmarks/sample_efficiency.py aggregate --benchmark "$2" --root "$ROOT/online" --out "$HERE" \
       --algos egrpo,sac_her,iql,awac,cql,cal_ql,pex,spot ;;
   *)
     b=$1 a=$2 s=$3
     shift 3
-    python benchmarks/sample_efficiency.py run --benchmark "$b" --root "$ROOT/sweep" --algos "$a" --seeds "$s" \
-      --pretrain-seed 0 -- "offline_rl_dir=$ROOT/phase/\${run_benchmark}__\${algo.name}__\${preset.name}__seed\${seed}" "$@" ;;
+    python benchmarks/sample_efficiency.py run --benchmark "$b" --root "$ROOT/online" --algos "$a" --seeds "$s" \
+      --pretrain-seed 0 -- \
+      "offline_rl_dir=$ROOT/phase/\${run_benchmark}__\${oc.select:algo.offline_phase,\${algo.name}}__\${preset.name}__seed\${seed}" "$@" ;;
 esac
