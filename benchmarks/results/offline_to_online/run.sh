@@ -7,6 +7,8 @@
 #   run.sh phases                                     # the phases' table and figure (offline_rl_phases.py)
 #   run.sh aggregate <benchmark>                      # the online curves with EGR-PO and SAC+HER (archived runs)
 #
+# The offline_rl_dir override is quoted for Hydra: its comma would otherwise start a sweep.
+#
 # What the issue asks: PointMaze medium 5 seeds at 20k env steps, large 3 seeds at 30k (the cpu budgets),
 # AntMaze umaze 3 seeds; algos iql awac cql cal_ql pex spot. Measured here at one thread beside another job:
 # an offline phase of 20k updates takes 7-8 min (IQL, AWAC), ~15 min (SPOT, with its VAE) and ~75 min (CQL,
@@ -25,5 +27,5 @@ case $1 in
     shift 3
     python benchmarks/sample_efficiency.py run --benchmark "$b" --root "$ROOT/online" --algos "$a" --seeds "$s" \
       --pretrain-seed 0 -- \
-      "offline_rl_dir=$ROOT/phase/\${run_benchmark}__\${oc.select:algo.offline_phase,\${algo.name}}__\${preset.name}__seed\${seed}" "$@" ;;
+      "offline_rl_dir='$ROOT/phase/\${run_benchmark}__\${oc.select:algo.offline_phase,\${algo.name}}__\${preset.name}__seed\${seed}'" "$@" ;;
 esac
