@@ -365,6 +365,23 @@ def test_pex_before_its_expansion_has_iql_s_state_so_the_two_share_an_offline_ph
         )
 
 
+def test_the_offline_phase_s_identity_is_the_phase_s_loss_and_settings():
+    from torchrl_egrpo.runs.identity import offline_rl_identity
+
+    def config(name, **algo):
+        settings = {"expectile": 0.9, "temperature": 10.0, **algo.pop("settings", {})}
+        return {"seed": 0, "algo": {"name": name, "learner": name, "prior": "actions", "settings": settings, **algo}}
+
+    iql = offline_rl_identity(config("iql", offline_ratio="proportional"))
+    pex = offline_rl_identity(config("pex", offline_phase="iql", offline_ratio=0.5, settings={"inv_temperature": 10.0}))
+    assert pex == iql  # the mix of the online batches and PEX's choice act online only
+    assert offline_rl_identity(config("pex", settings={"inv_temperature": 3.0})) == iql  # runs from before the key
+    assert offline_rl_identity(config("iql", settings={"expectile": 0.8})) != iql
+    assert offline_rl_identity(config("awac")) != iql and offline_rl_identity(config("cal_ql")) != offline_rl_identity(
+        config("cql")
+    )
+
+
 def _spot(lam=0.5, density_updates=2, policy_delay=2, q=None):
     from torchrl_egrpo.objectives.spot import ActionVAE, SPOTLoss, make_deterministic_actor
 

@@ -66,7 +66,12 @@ def test_weighted_coverage_weighs_each_visit_by_its_own_episode_s_goal(corridor)
     # two far ends: 3.5 apart, the farthest half-cells from each other)
     goals = np.array([right, left, left, right])
     rows = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, goals, window=2)
-    assert [r["weighted_coverage"] for r in rows] == pytest.approx([50.0, 50.0])
+    # each goal counts as its cell's centre, whose half-cell is the top-right quarter: x = 1.75 (right) and
+    # -1.25 (left), 3.0 apart; the left end's outer quarter (x = -1.75) is 0.5 from the left goal, of 3.0
+    assert [r["weighted_coverage"] for r in rows] == pytest.approx([50.0, 100 * (1 - 0.5 / 3.0) / 2])
+    JITTER = np.array([[-0.4, -0.4], [0.4, -0.4], [0.4, -0.4], [-0.4, -0.4]])  # each still in its goal's cell
+    jittered = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, goals + JITTER, window=2)
+    assert [r["weighted_coverage"] for r in jittered] == [r["weighted_coverage"] for r in rows]  # same cells
     one = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, right, window=2)
     assert [r["weighted_coverage"] for r in one] == pytest.approx([100.0, 0.0])  # one goal for all: differs
     same = weighted_coverage(positions, np.array([1, 2, 3, 4]), corridor, np.stack([right] * 4), window=2)
@@ -149,6 +154,11 @@ def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_pa
     assert len(VisitLog.load(tmp_path / "none.npz", env_steps=6)) == 0
     with pytest.raises(KeyError, match="achieved_goal"):
         log.add(TensorDict({}, [2]))
+    empty = VisitLog()  # a run saved at 0 env steps, then resumed with a budget: it logs from its first step
+    empty.save(tmp_path / "empty.npz")
+    resumed = VisitLog.load(tmp_path / "empty.npz", env_steps=0)
+    resumed.add(batch(0))
+    assert resumed.goals().shape == (6, 2) and resumed.save(tmp_path / "empty.npz")
 
 
 def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):

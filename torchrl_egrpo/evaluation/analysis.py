@@ -66,7 +66,8 @@ def weighted_coverage(positions, env_steps, layout: MazeLayout, goal_xy, window:
             ``window``).
         goal_xy: one goal ``[2]`` for every visit, or each visit's own ``[N, >=2]`` (its episode's goal, on a
             benchmark whose episodes cycle through several tasks: each visit is weighed by its distance to
-            the goal it was after).
+            the goal it was after). Each visit's goal counts as its cell's centre, as a task's goal does
+            (gymnasium-robotics' reset jitters the goal within its cell).
 
     Returns one row per window that holds a visit: ``env_steps`` (the window's end), ``weighted_coverage``
     and ``visits``; positions in walls or off the map (a torso clipping a wall) are left out.
@@ -82,13 +83,13 @@ def weighted_coverage(positions, env_steps, layout: MazeLayout, goal_xy, window:
     cell = half_cell_index(layout, positions)
     if goal_xy.ndim == 1:
         weight = importance_map(layout, goal_xy)[1][cell]
-    else:  # one importance map per distinct goal half-cell (a maze has a handful of tasks)
-        goal_cell = half_cell_index(layout, goal_xy)
+    else:  # one importance map per goal cell (a maze has a handful of tasks)
+        goal_cell = layout.cell_ids(goal_xy[:, :2])
         if (goal_cell < 0).any():
             raise ValueError(f"{int((goal_cell < 0).sum())} goals lie in a wall or off the map")
-        points, weight = half_cell_grid(layout), np.zeros(len(positions))
-        for g in np.unique(goal_cell):
-            weight[goal_cell == g] = importance_map(layout, points[g])[1][cell[goal_cell == g]]
+        weight = np.zeros(len(positions))
+        for g in np.unique(goal_cell):  # the goal at its cell's centre, as one task's goal: the reset's noise
+            weight[goal_cell == g] = importance_map(layout, layout.centers[g])[1][cell[goal_cell == g]]
     keep = cell >= 0
     window_of, value = (env_steps[keep] - 1) // window, weight[keep]
     return [{"env_steps": int((w + 1) * window), "weighted_coverage": float(value[window_of == w].mean()),

@@ -99,18 +99,23 @@ class PEXLoss(GoalIQLLoss):
     _EXPANSION = ("offline_actor.", "expanded")
 
     def state_dict(self, *args, destination=None, prefix: str = "", keep_vars: bool = False):
-        state = super().state_dict(*args, destination=destination, prefix=prefix, keep_vars=keep_vars)
+        if args:  # torch's deprecated positional form: (destination, prefix, keep_vars)
+            destination, prefix, keep_vars = (list(args) + [destination, prefix, keep_vars][len(args) :])[:3]
+        state = super().state_dict(destination=destination, prefix=prefix, keep_vars=keep_vars)
         if not bool(self.expanded):
-            for key in [k for k in state if k[len(prefix) :].startswith(self._EXPANSION)]:
+            own = tuple(prefix + name for name in self._EXPANSION)
+            for key in [k for k in state if k.startswith(own)]:
                 del state[key]
         return state
 
-    def load_state_dict(self, state_dict, strict: bool = True, assign: bool = False):
-        if not any(k.startswith(self._EXPANSION) for k in state_dict):  # IQL's state: not expanded yet
-            state_dict = dict(state_dict)
-            state_dict.update({f"offline_actor.{k}": v for k, v in self.offline_actor.state_dict().items()})
-            state_dict["expanded"] = torch.zeros((), dtype=torch.bool)
-        return super().load_state_dict(state_dict, strict=strict, assign=assign)
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        # torch's per-module load step (so a parent module's load_state_dict gets here too): an IQL state, or
+        # PEX's own before its expansion, has no pi_off and no flag: they are filled in as not expanded yet
+        if not any(k.startswith(tuple(prefix + name for name in self._EXPANSION)) for k in state_dict):
+            for key, value in self.offline_actor.state_dict().items():
+                state_dict[f"{prefix}offline_actor.{key}"] = value
+            state_dict[prefix + "expanded"] = torch.zeros((), dtype=torch.bool)
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     @torch.no_grad()
     def start_online(self, total_updates: int = 0) -> list[nn.Parameter]:

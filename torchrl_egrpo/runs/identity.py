@@ -80,6 +80,10 @@ def algo_config(config: dict) -> dict:
     algo = dict(config.get("algo") or {})
     if set(algo) == {"name"} and algo["name"] == "egrpo":
         algo.update(LEGACY_EGRPO)
+    if algo.get("name") == "pex" and "offline_phase" not in algo:
+        algo["offline_phase"] = (
+            "iql"  # runs from before 2026-12-20: PEX's phase was IQL's loss in a directory of its own
+        )
     if algo.get("guidance") and "guide_goal" not in algo:
         algo["guide_goal"] = "relabelled"  # runs from before 2026-12-17 fitted Q_g on the relabelled goal
     return algo

@@ -60,9 +60,10 @@ class VisitLog:
         path = Path(path)
         tmp = path.with_name(path.stem + ".tmp.npz")
         goals = self.goals()
-        self.parts = [self.array()]  # one block from here on: the next save does not join every batch again
-        self.goal_parts = [] if goals is None else [goals]
-        np.savez_compressed(tmp, achieved_goal=self.parts[0], **({} if goals is None else {"desired_goal": goals}))
+        rows = self.array()
+        self.parts = [rows] if len(rows) else []  # one block from here on: the next save does not join them again
+        self.goal_parts = [] if goals is None or not len(rows) else [goals]
+        np.savez_compressed(tmp, achieved_goal=rows, **({} if goals is None else {"desired_goal": goals}))
         os.replace(tmp, path)
         return path
 
@@ -73,9 +74,10 @@ class VisitLog:
         path = Path(path)
         if path.exists():
             with np.load(path) as f:
-                log.parts.append(f["achieved_goal"][:env_steps])
-                if "desired_goal" in f:
-                    log.goal_parts.append(f["desired_goal"][:env_steps])
+                if len(f["achieved_goal"][:env_steps]):  # a log saved at 0 env steps holds nothing to go on from
+                    log.parts.append(f["achieved_goal"][:env_steps])
+                    if "desired_goal" in f:
+                        log.goal_parts.append(f["desired_goal"][:env_steps])
         return log
 
 
