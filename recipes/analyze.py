@@ -173,22 +173,27 @@ def visitation(args) -> dict:
     rng = np.random.default_rng(args.seed)
     fig = Figure(figsize=(5 * len(groups), 4.2), dpi=110)
     axes = fig.subplots(1, len(groups), squeeze=False)
-    drawn = {}
+    drawn, last = {}, 0
     for ax, (method, runs) in zip(axes[0], groups.items()):
         d, cfg = runs[0]  # one seed per panel, as the paper: the first given
-        layout, goal = _layout_and_goal(cfg, args.task)
+        layout, _ = _layout_and_goal(cfg, args.task)
+        tasks = range(len(layout.eval_tasks)) if args.task is None else [args.task]  # every task's goal by default
+        goals = np.array([layout.cell_center(layout.eval_tasks[t].goal) for t in tasks])
         visits, steps = read_visits(d)
         keep = steps <= args.max_steps
         pick = np.sort(rng.choice(int(keep.sum()), size=min(args.states, int(keep.sum())), replace=False))
         draw_maze(ax, layout)
         sc = ax.scatter(visits[keep][pick, 0], visits[keep][pick, 1], c=steps[keep][pick], s=5, cmap="viridis")
-        ax.scatter(*goal, marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
+        ax.scatter(goals[:, 0], goals[:, 1], marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
         ax.set_title(f"{method} ({d.name})", fontsize=8)
         fig.colorbar(sc, ax=ax, label="env step")
         drawn[method] = {"run": str(d), "states": len(pick), "max_env_step": int(steps[keep].max())}
+        last = max(last, int(steps[keep].max()))
     out = args.out or args.train_dirs[0].parent
     out.mkdir(parents=True, exist_ok=True)
-    fig.suptitle(f"{args.states} states drawn uniformly from the first {args.max_steps:,} env steps", fontsize=9)
+    fig.suptitle(
+        f"{args.states} states drawn uniformly from the first {last:,} env steps (stars: the goals)", fontsize=9
+    )
     fig.tight_layout()
     fig.savefig(out / "visitation.png")
     (out / "visitation.json").write_text(json.dumps(drawn, indent=2))
@@ -222,10 +227,10 @@ def run(argv: list[str] | None = None) -> dict:
     for s in sub.choices.values():
         s.add_argument("--task", type=int, default=None,
                        help="the evaluation task whose goal is used (default: task 0; coverage: each episode's "
-                            "own goal where the run logged it)")  # fmt: skip
+                            "own goal where the run logged it; visitation: every task's goal)")  # fmt: skip
         s.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
-    if args.task is None and args.command != "coverage":
+    if args.task is None and args.command not in ("coverage", "visitation"):
         args.task = 0
     return {"value-error": value_error, "guidance": guidance, "coverage": coverage, "visitation": visitation}[
         args.command

@@ -95,4 +95,6 @@ def test_why_it_works_notebook_runs_on_a_tiny_run_and_on_the_archive(tiny_run, m
     assert len(_execute("03_why_it_works.ipynb")) == 4  # value spread, guidance fields, coverage, visitation
     monkeypatch.delenv("EGRPO_STAGE")
     monkeypatch.delenv("EGRPO_RUNS")
-    assert len(_execute("03_why_it_works.ipynb")) == 2  # the archived value spreads and guidance shares
+    archived = len(list(Path(__file__).parents[1].glob("benchmarks/results/why_it_works/*/coverage.csv")))
+    # the archived value spreads and guidance shares, then one figure per archived coverage (with its visitation)
+    assert len(_execute("03_why_it_works.ipynb")) == 2 + archived and archived >= 1
