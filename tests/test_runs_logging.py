@@ -6,6 +6,7 @@ import json
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -59,7 +60,12 @@ def test_wandb_logger_offline(tmp_path, monkeypatch, env_mode):
     runs = list((run_dir / "wandb").glob("offline-run-*"))
     assert len(runs) == 1, list(run_dir.rglob("*"))
     (records,) = runs[0].glob("run-*.wandb")  # what `wandb sync` uploads: config and history in one file
-    data = records.read_bytes()
+    deadline = time.monotonic() + 30  # W&B's service process may still be writing it after finish() returns
+    while True:
+        data = records.read_bytes()
+        if (b'{"name":"egrpo"}' in data and b"eval/success_rate" in data) or time.monotonic() > deadline:
+            break
+        time.sleep(0.2)
     assert b'{"name":"egrpo"}' in data and b"eval/success_rate" in data
 
 
