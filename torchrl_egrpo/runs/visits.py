@@ -74,8 +74,9 @@ class VisitLog:
         path = Path(path)
         if path.exists():
             with np.load(path) as f:
-                if len(f["achieved_goal"][:env_steps]):  # a log saved at 0 env steps holds nothing to go on from
-                    log.parts.append(f["achieved_goal"][:env_steps])
+                rows = f["achieved_goal"][:env_steps]  # each f[...] decompresses the array again: read once
+                if len(rows):  # a log saved at 0 env steps holds nothing to go on from
+                    log.parts.append(rows)
                     if "desired_goal" in f:
                         log.goal_parts.append(f["desired_goal"][:env_steps])
         return log
