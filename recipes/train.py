@@ -108,6 +108,8 @@ class TrainLoop(OnlineLoop):
 
     def store(self, data: TensorDictBase) -> None:
         self.visits.add(data)
+        if "pex_choice" in data.keys():  # PEX: how often its behaviour step took the online policy's action
+            self.batch_means.add({"pex_online_share": float(data.get("pex_choice").float().mean())})
         done = data.get(("next", "done")).squeeze(-1)
         self.episodes["n"] += int(done.sum())
         self.episodes["success"] += int((done & data.get(("next", "success")).squeeze(-1)).sum())

@@ -104,6 +104,10 @@ def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
     out = _run(tmp_path, minari_root, "pex", "online.env_steps=320", "train_dir=" + str(tmp_path / "pex"))
     assert out.returncode == 0, out.stderr[-3000:]
     assert "Offline phase" not in out.stdout  # IQL's phase, loaded: no offline update of PEX's own
+    rows = (tmp_path / "pex" / "metrics.csv").read_text().splitlines()
+    header, last = rows[0].split(","), rows[-1].split(",")
+    share = float(last[header.index("pex_online_share")])  # how often the behaviour step took pi_on's action
+    assert 0.0 < share < 1.0, share  # a fresh pi_on against a trained pi_off: both are picked, Q decides
     out = _run(tmp_path, minari_root, "pex", "online.env_steps=0", "algo.settings.expectile=0.8",
                "train_dir=" + str(tmp_path / "other"))  # fmt: skip
     assert out.returncode != 0 and "different algo" in out.stderr  # IQL's settings still count

@@ -134,7 +134,8 @@ class OnlineLoop:
         self.metrics_path, self.progress, self.desc = Path(metrics_path), progress, desc
         self.env_steps, self.rows, self.wall_before = 0, [], 0.0
         self.means = RunningMeans()
-        self.lags = RunningMeans()  # the behaviour policy's lag, in updates, per collected batch
+        # per collected batch: the behaviour policy's lag in updates, and what the app's store() adds (batch_means)
+        self.batch_means = RunningMeans(prefix="")
         self._bar = None  # the progress bar of run()
         self.t_start: float | None = None  # this sitting's start
         self.t_loop: float | None = None  # when its collection started
@@ -183,10 +184,10 @@ class OnlineLoop:
         return self.wall_before + (time.perf_counter() - self.t_start if self.t_start is not None else 0.0)
 
     def loop_metrics(self) -> dict:
-        """The loop's own metrics since the last call: ``policy_lag``, the mean number of updates the
-        policy that collected a batch was behind the learner when the batch was stored (0 with ``"sync"``)."""
-        lag = self.lags.pop().get("train/policy_lag")
-        return {} if lag is None else {"policy_lag": lag}
+        """The means over the batches collected since the last call: ``policy_lag``, the number of updates the
+        policy that collected a batch was behind the learner when the batch was stored (0 with ``"sync"``), and
+        whatever :meth:`store` added to ``self.batch_means``."""
+        return self.batch_means.pop()
 
     def make_collector(self, env: EnvBase | Callable[[], EnvBase], policy, *, total_frames: int, random_frames: int):
         """TorchRL's collector for ``self.collector`` (``env``: the env, or for the multi-process
@@ -251,10 +252,10 @@ class OnlineLoop:
             data = data.reshape(-1, data.shape[-1])
         if POLICY_UPDATES in data.keys():
             version = data.get(POLICY_UPDATES)
-            self.lags.add({"policy_lag": float(self.learner.updates - version.float().mean())})
+            self.batch_means.add({"policy_lag": float(self.learner.updates - version.float().mean())})
             data = data.exclude(POLICY_UPDATES)
         elif self.collector == "sync":
-            self.lags.add({"policy_lag": 0.0})
+            self.batch_means.add({"policy_lag": 0.0})
         self.store(data)
         before = self.env_steps
         self.env_steps += data.numel()
