@@ -56,6 +56,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl_egrpo.envs import find_subgoal_transform
 from torchrl_egrpo.evaluation import euclidean
 from torchrl_egrpo.learners.loop import OnlineLoop
+from torchrl_egrpo.objectives.pex import CHOICE_KEY as PEX_CHOICE
 from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
@@ -108,8 +109,8 @@ class TrainLoop(OnlineLoop):
 
     def store(self, data: TensorDictBase) -> None:
         self.visits.add(data)
-        if "pex_choice" in data.keys():  # PEX: how often its behaviour step took the online policy's action
-            self.batch_means.add({"pex_online_share": float(data.get("pex_choice").float().mean())})
+        if PEX_CHOICE in data.keys():  # PEX: how often its behaviour step took the online policy's action
+            self.batch_means.add({"pex_online_share": float(data.get(PEX_CHOICE).float().mean())})
         done = data.get(("next", "done")).squeeze(-1)
         self.episodes["n"] += int(done.sum())
         self.episodes["success"] += int((done & data.get(("next", "success")).squeeze(-1)).sum())

@@ -21,6 +21,9 @@ from torchrl.envs.utils import ExplorationType, exploration_type, set_exploratio
 
 from torchrl_egrpo.objectives.iql import GoalIQLLoss
 
+# the collected key that says which policy acted (0: pi_off, 1: pi_on); the online loop logs its mean
+CHOICE_KEY = "pex_choice"
+
 
 class PolicyExpansion(TensorDictModuleBase):
     """The policy set {pi_off, pi_on}, choosing between their actions by their value (see the module docstring).
@@ -38,7 +41,7 @@ class PolicyExpansion(TensorDictModuleBase):
         self.inv_temperature = float(inv_temperature)
         self.generator = generator
         self.in_keys = sorted(set(offline_actor.in_keys) | set(online_actor.in_keys), key=str)
-        self.out_keys = ["action", "pex_choice"]
+        self.out_keys = ["action", CHOICE_KEY]
 
     def min_q(self, tensordict: TensorDictBase, action: torch.Tensor) -> torch.Tensor:
         values = []
@@ -66,7 +69,7 @@ class PolicyExpansion(TensorDictModuleBase):
         else:
             choice = torch.multinomial(probs.reshape(-1, 2), 1, generator=self.generator).reshape(probs.shape[:-1])
         tensordict.set("action", torch.where((choice == 1).unsqueeze(-1), a_on, a_off))
-        tensordict.set("pex_choice", choice.unsqueeze(-1))
+        tensordict.set(CHOICE_KEY, choice.unsqueeze(-1))
         return tensordict
 
 
@@ -132,4 +135,4 @@ class PEXLoss(GoalIQLLoss):
         return list(self.actor_network.parameters())
 
 
-__all__ = ["PEXLoss", "PolicyExpansion"]
+__all__ = ["CHOICE_KEY", "PEXLoss", "PolicyExpansion"]
