@@ -51,6 +51,7 @@ from torchrl_egrpo.learners.offline import OfflineStage
 from torchrl_egrpo.learners.online import OFFLINE_RL_LOSSES, make_offline_rl_learner, make_online_learner
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks, make_state_value_network
 from torchrl_egrpo.modules.normalization import Normalizer
+from torchrl_egrpo.objectives.pex import CHOICE_KEY as PEX_CHOICE
 from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
 from torchrl_egrpo.objectives.rnd import RNDBonus
 from torchrl_egrpo.objectives.spot import ActionVAE, make_deterministic_actor
@@ -276,7 +277,8 @@ def evaluate_tasks(env, policy, *, max_steps: int, distance, seed: int) -> dict:
     generator = getattr(find_subgoal_transform(env).policy, "generator", None)
     if generator is not None:
         generator.manual_seed(seed)
-    metrics, _ = evaluate_success(env, policy, max_steps, distance=distance)
+    # PEX: the share of the evaluation's steps whose action its online policy gave (the argmax's pick)
+    metrics, _ = evaluate_success(env, policy, max_steps, distance=distance, step_means=(PEX_CHOICE,))
     return metrics
 
 

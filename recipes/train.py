@@ -158,6 +158,7 @@ class TrainLoop(OnlineLoop):
             "eval_episode_steps": m["episode_steps"],
             **{k: row.pop(k) for k in ("train_success_rate", "guide_coef", "wall_time")},
             "eval_seconds": seconds,
+            **({"eval_pex_online_share": m[PEX_CHOICE]} if PEX_CHOICE in m else {}),
             **row,
         }
         for key, value in row.items():

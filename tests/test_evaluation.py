@@ -94,3 +94,24 @@ def test_the_evaluation_stops_once_every_first_episode_ended_with_torchrls_first
     for key in (("next", "achieved_goal"), "action", ("next", "done"), ("next", "success")):
         assert torch.equal(rollout.get(key), full.get(key)[:, :12]), key
     env.close()
+
+
+def test_step_means_average_what_the_policy_wrote_over_the_first_episodes():
+    """A policy that flags its first 3 of 6 steps: the flag's mean is 0.5; a key the rollout lacks is left out."""
+    from tensordict import TensorDictBase
+
+    from torchrl_egrpo.envs.goal_env import make_goal_env
+    from torchrl_egrpo.evaluation import evaluate_success
+
+    env = make_goal_env("pointmaze_umaze", num_envs=2, seed=0, max_episode_steps=6)
+    calls = []
+
+    def policy(td: TensorDictBase) -> TensorDictBase:
+        td = env.rand_action(td)
+        td.set("flag", torch.full((2, 1), float(len(calls) < 3)))
+        calls.append(1)
+        return td
+
+    metrics, rollout = evaluate_success(env, policy, 20, distance=None, step_means=("flag", "absent"))
+    assert rollout.shape == (2, 6) and metrics["flag"] == pytest.approx(0.5) and "absent" not in metrics
+    env.close()

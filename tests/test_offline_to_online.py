@@ -108,6 +108,8 @@ def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
     header, last = rows[0].split(","), rows[-1].split(",")
     share = float(last[header.index("pex_online_share")])  # how often the behaviour step took pi_on's action
     assert 0.0 < share < 1.0, share  # a fresh pi_on against a trained pi_off: both are picked, Q decides
+    for row in rows[1:]:  # every evaluation says how often its argmax took pi_on's action
+        assert 0.0 <= float(row.split(",")[header.index("eval_pex_online_share")]) <= 1.0
     out = _run(tmp_path, minari_root, "pex", "online.env_steps=0", "algo.settings.expectile=0.8",
                "train_dir=" + str(tmp_path / "other"))  # fmt: skip
     assert out.returncode != 0 and "different algo" in out.stderr  # IQL's settings still count

@@ -4,7 +4,7 @@ towards it the policy got (``progress``), which still tells methods apart on tas
 from __future__ import annotations
 
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 import torch
@@ -93,6 +93,7 @@ def evaluate_success(
     max_steps: int,
     exploration: ExplorationType = ExplorationType.DETERMINISTIC,
     distance: Distance | None = euclidean,
+    step_means: Sequence[str] = (),
 ) -> tuple[dict, TensorDictBase]:
     """Run one episode in each of ``env``'s batched copies, with deterministic actions by default.
 
@@ -103,7 +104,8 @@ def evaluate_success(
     of the first episode (the maze envs terminate on success). Returns the
     metrics (``success_rate``, ``episode_steps`` mean, ``episodes``, per-episode ``successes``,
     and ``progress``: the mean of :func:`goal_progress` under ``distance``, nan
-    when ``distance`` is None or the env has no goal keys) and the rollout
+    when ``distance`` is None or the env has no goal keys), the mean of each ``step_means`` key the rollout
+    has over the first episodes' steps (what the policy wrote each step: which policy acted, say), and the rollout
     ``[num_envs, T]`` of :func:`first_episodes`: it ends when every copy has ended its first
     episode (or at ``max_steps``), and only the first episode of each copy is meaningful after
     its first ``done``.
@@ -131,6 +133,9 @@ def evaluate_success(
         "successes": reached,  # [num_envs] bool, per episode (for CIs over episodes)
         "progress": progress,
     }
+    for key in step_means:
+        if key in rollout.keys():
+            metrics[key] = rollout.get(key).reshape(first.shape).float()[first].mean().item()
     return metrics, rollout
 
 
