@@ -220,6 +220,11 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     assert "policy.mode=diff" not in lines[-1] and "pretrain.updates" in lines[-1]
     assert "value.gamma (now 0.999)" in lines[1] and "policy.advantage=steps" not in lines[1]
     assert "policy.mode=diff" in quality_shortfalls(bad, settings={"policy.mode": "abs"})[-1]
+    # pi_h's learning rate: named with its value below 1e-3, in every subgoal line; not once it is 1e-3
+    lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings={"policy.lr": 3e-4})
+    assert all("policy.lr=1e-3 (pi_h under-trained; now 0.0003)" in line for line in lines[1:])
+    lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings={"policy.lr": 1e-3})
+    assert not any("policy.lr" in line for line in lines)
 
 
 CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs

@@ -39,7 +39,7 @@ policy:                       # pi_h: paper Sec. 4.1, Eqs. 4-7 (schedule App. A.
   diffusion_steps: 5          # N
   beta_min: 0.1
   beta_max: 10.0
-  lr: 3.0e-4
+  lr: ${preset.pretrain.policy_lr}   # paper 3e-4 (the cpu preset: a benchmark may set its own, cpu_policy_lr)
   alpha: 0.5                  # paper; the official code uses 1.0
   beta: 1.0
   awr: x0                     # x0 (official: AWR on full-chain samples) | eps (ELBO surrogate)

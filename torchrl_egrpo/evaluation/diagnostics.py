@@ -214,10 +214,12 @@ def quality_shortfalls(
     The knobs are the ones measured to move each number: the update budget and the value's learning
     rate and target speed for its ranking, ``value.gamma`` for the far bins (V's horizon is about
     1 / (1 - gamma) steps; or AWR's advantage in steps, ``policy.advantage=steps``), and
-    ``policy.mode=diff`` with more updates for subgoals outside free space.
-    Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise).
-    ``settings`` (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ...}``, any subset) are the
-    run's own: a knob already turned (``diff``, ``steps``) is not named again, and gamma is named with its value.
+    ``policy.mode=diff`` with more updates for subgoals outside free space; for every subgoal share, pi_h's
+    learning rate (1e-3 against the paper's 3e-4 lifted every share and bin on PointMaze ultra at 20k updates:
+    pi_h is under-trained at a small budget). Bins with fewer than ``min_pairs`` pairs are not judged (one miss
+    there is noise). ``settings`` (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ...,
+    "policy.lr": ...}``, any subset) are the run's own: a knob already turned (``diff``, ``steps``, a learning
+    rate of 1e-3 or more) is not named again, and gamma and the learning rate are named with their values.
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
     settings = settings or {}
@@ -225,10 +227,13 @@ def quality_shortfalls(
     far_knobs = [f"{gamma} (V is flat beyond its horizon) or pretrain.updates"]
     if settings.get("policy.advantage") != "steps":
         far_knobs.append("set policy.advantage=steps")
-    free_knob = (
-        "raise pretrain.updates"
-        if settings.get("policy.mode") == "diff"
-        else "policy.mode=diff, or raise pretrain.updates"
+    lr = settings.get("policy.lr")
+    lr_knobs = [] if lr is not None and lr >= 1e-3 else [
+        "set policy.lr=1e-3 (pi_h under-trained" + (f"; now {lr:g})" if lr is not None else ")")
+    ]  # fmt: skip
+    far_knobs += lr_knobs
+    free_knob = ", or ".join(
+        ([] if settings.get("policy.mode") == "diff" else ["policy.mode=diff"]) + ["raise pretrain.updates", *lr_knobs]
     )
     out = []
     rho = result.get("value_spearman")
@@ -243,7 +248,7 @@ def quality_shortfalls(
         if result[key] < targets[key] or low:
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
-            knob = ", or ".join(far_knobs) if only_far else "pretrain.updates"
+            knob = ", or ".join(far_knobs if only_far else ["pretrain.updates", *lr_knobs])
             out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): raise {knob}")
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:

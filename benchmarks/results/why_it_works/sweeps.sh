@@ -5,7 +5,7 @@
 #
 #   sweeps.sh data                    # the play variant's dataset (the diverse one is the default)
 #   sweeps.sh corruption <tag> <seed> # tag: full | play | frac10 | no_begin | no_medium | no_goal | seg2 | seg3 | seg4
-#   sweeps.sh k <k> <seed>            # k: 1 | 5 | 15 | 25 | 50 | 100 (the subgoal steps; medium's default is 25)
+#   sweeps.sh k <k> <seed>            # k: 1 | 5 | 15 | 50 | 100 (the subgoal steps; medium's default, 25, is `egrpo`)
 #   sweeps.sh sac_her <seed>          # the reference line: no data at all
 #   sweeps.sh stats                   # each corruption's transitions, trajectories and mean length (egrpo-data)
 #   sweeps.sh aggregate               # tables and curves of both sweeps
@@ -48,7 +48,8 @@ case $1 in
   aggregate)
     $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" \
       --algos egrpo_full,egrpo_play,egrpo_frac10,egrpo_no_begin,egrpo_no_medium,egrpo_no_goal,egrpo_seg2,egrpo_seg3,egrpo_seg4,sac_her
-    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps_k" \
-      --algos egrpo_k1,egrpo_k5,egrpo_k15,egrpo_k25,egrpo_k50,egrpo_k100,sac_her ;;
+    # k = 25 is medium's default: its row is the default EGR-PO runs (archived, seeds 0-2 of 5), the same budget
+    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps_k" --seeds 0-2 \
+      --algos egrpo_k1,egrpo_k5,egrpo_k15,egrpo,egrpo_k50,egrpo_k100,sac_her ;;
   *) echo "unknown job $1" >&2; exit 2 ;;
 esac

@@ -11,6 +11,7 @@ pretrain:                   # a few minutes on 2 cores
   value_depth: 3
   policy_hidden: 256
   policy_depth: 2
+  policy_lr: ${oc.select:benchmark.cpu_policy_lr,3.0e-4}   # pi_h's: a benchmark may set its own (cpu_policy_lr); paper 3e-4
   # Few updates on a CPU: a 10x faster target (0.05) lets V propagate across the maze within them,
   # and a larger value learning rate; both measured on pointmaze_medium (BENCHMARKS.md).
   value_polyak: 0.05

@@ -12,6 +12,7 @@ pretrain:
   value_depth: 2
   policy_hidden: 128
   policy_depth: 2
+  policy_lr: 3.0e-4         # pi_h's (paper)
   value_polyak: 0.05        # the cpu preset's: V must cross the maze within few updates
   value_lr: 1.0e-3
   value_gamma: 0.99

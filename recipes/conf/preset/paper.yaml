@@ -11,6 +11,7 @@ pretrain:                   # paper / official sizes (GPU-scale)
   value_depth: 3
   policy_hidden: 512
   policy_depth: 3
+  policy_lr: 3.0e-4         # pi_h's (paper)
   value_polyak: 0.005
   value_lr: 3.0e-4
   value_gamma: 0.99

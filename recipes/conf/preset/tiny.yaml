@@ -11,6 +11,7 @@ pretrain:
   value_depth: 2
   policy_hidden: 32
   policy_depth: 2
+  policy_lr: 3.0e-4         # pi_h's (paper)
   value_polyak: 0.005
   value_lr: 3.0e-4
   value_gamma: 0.99
