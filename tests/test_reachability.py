@@ -248,6 +248,7 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
     assert [scaled[m]["cpu_pretrain_updates"] for m in ("umaze", "medium", "large")] == [6000, 20000, 60000]
     assert [scaled[m]["subgoal_mode"] for m in ("umaze", "medium", "large", "giant")] == ["abs", "abs", "diff", "diff"]
     assert [scaled[m]["cpu_value_gamma"] for m in ("umaze", "medium", "large")] == [0.99, 0.99, 0.999]
+    assert {scaled[m]["cpu_policy_lr"] for m in MAZE_MAPS} == {3e-4}  # 1e-3 helped ultra at 20k only, not at 80k
 
     corridor = MazeLayout(CORRIDOR)
     assert corridor.diameter == 32
@@ -257,6 +258,12 @@ def test_a_custom_map_gets_offline_settings_scaled_to_its_size():
     assert custom["pretrain"]["updates"] == 169000 == scaled_offline_defaults(corridor)["cpu_pretrain_updates"]
     assert custom["policy"]["mode"] == "diff" and custom["value"]["gamma"] == 0.999
     assert own["value"]["gamma"] == 0.99  # medium's own: the paper's
+    # ultra's own settings (20k, diff, 0.999, pi_h's lr 1e-3) do not pass to a map of one's own on its base
+    on_ultra = _pretrain_config(
+        "benchmark=pointmaze_ultra", "benchmark.maze=corridor", f"benchmark.maze_map={CORRIDOR}"
+    )
+    assert (on_ultra["pretrain"]["updates"], on_ultra["policy"]["lr"]) == (169000, 3e-4)
+    assert _pretrain_config("benchmark=pointmaze_ultra")["policy"]["lr"] == 1e-3
     # the same map under AntMaze (4 m cells): the same cell diameter, the same settings
     ant = _pretrain_config("benchmark=antmaze_umaze", "benchmark.maze=corridor", f"benchmark.maze_map={CORRIDOR}")
     assert ant["pretrain"]["updates"] == 169000 and ant["policy"]["mode"] == "diff"

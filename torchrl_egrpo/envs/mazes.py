@@ -377,11 +377,14 @@ def scaled_offline_defaults(layout: MazeLayout) -> dict:
     in ``abs``, and ``diff`` is not measured there). V's discount is 0.999 from D = 15 too, 0.99
     (the paper's) below: on large (D = 19) 0.999 was better offline in every distance bin and
     online (BENCHMARKS.md); a 0.99 value flattens beyond about 10 m of maze, and a longer map has
-    more of its pairs there. (Giant, D = 31, gained offline too; ultra, D = 22, did not.)
+    more of its pairs there. (Giant, D = 31, gained offline too; ultra, D = 22, did not with ``abs``, and did
+    with ``diff``.) pi_h's learning rate stays the paper's 3e-4: 1e-3 helped ultra at 20k updates (its cpu
+    default, below the rule's budget), not at the rule's 80k (BENCHMARKS.md).
     """
     d = layout.diameter
     return {
         "cpu_pretrain_updates": max(5000, math.ceil(165 * d * d / 1000) * 1000),
         "subgoal_mode": "diff" if d >= 15 else "abs",
         "cpu_value_gamma": 0.999 if d >= 15 else 0.99,
+        "cpu_policy_lr": 3e-4,
     }

@@ -14,8 +14,12 @@ subgoal_steps: 50           # k (paper App. B: 50 on AntMaze-Ultra, whose map th
 offline_obs_dims: [0, 1]
 cpu_online_env_steps: 30000  # the cpu preset's online budget here (default 200000), as on large
 cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,20000,${benchmark.name},${benchmark.maze_map}}   # the cpu preset's offline updates (preset default 20000)
-subgoal_mode: ${egrpo_for_map:subgoal_mode,abs,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
-cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.99,${benchmark.name},${benchmark.maze_map}}   # V's discount at the cpu preset (paper 0.99)
+subgoal_mode: ${egrpo_for_map:subgoal_mode,diff,${benchmark.name},${benchmark.maze_map}}   # pi_h's subgoal mode (abs | diff)
+cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.999,${benchmark.name},${benchmark.maze_map}}   # V's discount at the cpu preset (paper 0.99)
+cpu_policy_lr: ${egrpo_for_map:cpu_policy_lr,1.0e-3,${benchmark.name},${benchmark.maze_map}}   # pi_h's learning rate at the cpu preset (paper 3e-4)
+# ultra: diff, 0.999 and pi_h's lr 1e-3 at 20k updates (BENCHMARKS.md, "Offline stage at long horizons"): subgoals
+# closer 73.8% against 65.3% for abs / 0.99 / 3e-4, reachable 70.0% against 53.8%; online (3 seeds, 30k env steps)
+# 0.63 final success against 0.53, as much as an 80k-update stage gave.
 # On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).
 spot_lambda: 0.025         # SPOT's density weight on a large maze (SPOT, CORL: 0.25 / 0.05 / 0.025 small / medium / large)
