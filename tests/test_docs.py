@@ -92,9 +92,12 @@ def test_why_it_works_notebook_runs_on_a_tiny_run_and_on_the_archive(tiny_run, m
     monkeypatch.setenv("EGRPO_RUNS", str(tiny_run))
     monkeypatch.setenv("EGRPO_WINDOW", "80")
     monkeypatch.setenv("EGRPO_OUT", str(tmp_path))
-    assert len(_execute("03_why_it_works.ipynb")) == 4  # value spread, guidance fields, coverage, visitation
+    results = Path(__file__).parents[1] / "benchmarks" / "results" / "why_it_works"
+    sweeps = len(list(results.glob("sweeps*/pointmaze_medium__cpu__summary.csv")))  # drawn from the archive in both
+    # value spread, guidance fields, coverage, visitation, then the archived sweeps
+    assert len(_execute("03_why_it_works.ipynb")) == 4 + sweeps
     monkeypatch.delenv("EGRPO_STAGE")
     monkeypatch.delenv("EGRPO_RUNS")
-    archived = len(list(Path(__file__).parents[1].glob("benchmarks/results/why_it_works/*/coverage.csv")))
-    # the archived value spreads and guidance shares, then one figure per archived coverage (with its visitation)
-    assert len(_execute("03_why_it_works.ipynb")) == 2 + archived and archived >= 1
+    archived = len(list(results.glob("*/coverage.csv")))
+    # the archived value spreads and guidance shares, one figure per archived coverage (with its visitation), sweeps
+    assert len(_execute("03_why_it_works.ipynb")) == 2 + archived + sweeps and archived >= 1

@@ -356,8 +356,9 @@ def test_giant_and_ultra_cpu_defaults():
     ultra = _config("benchmark=pointmaze_ultra", "preset=cpu", "algo=egrpo")
     assert (giant["policy"]["mode"], giant["value"]["gamma"], giant["pretrain"]["updates"]) == ("diff", 0.999, 20000)
     assert (ultra["policy"]["mode"], ultra["value"]["gamma"], ultra["pretrain"]["updates"]) == ("diff", 0.999, 20000)
-    assert (ultra["policy"]["lr"], giant["policy"]["lr"]) == (1e-3, 3e-4)  # pi_h's: ultra's own at the cpu preset
+    assert ultra["policy"]["lr"] == giant["policy"]["lr"] == 1e-3  # pi_h's: their own at the cpu preset
     assert _config("benchmark=pointmaze_ultra", "preset=paper")["policy"]["lr"] == 3e-4  # the paper's
+    assert _config("benchmark=pointmaze_large", "preset=cpu")["policy"]["lr"] == 3e-4
     assert giant["online"]["env_steps"] == ultra["online"]["env_steps"] == 30000
     assert _config("benchmark=pointmaze_giant", "preset=paper")["value"]["gamma"] == 0.99  # the paper's
 
