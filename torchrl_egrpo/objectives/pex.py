@@ -21,7 +21,7 @@ from torchrl.envs.utils import ExplorationType, exploration_type, set_exploratio
 
 from torchrl_egrpo.objectives.iql import GoalIQLLoss
 
-# the collected key that says which policy acted (0: pi_off, 1: pi_on); the online loop logs its mean
+# the key that says which policy acted (0: pi_off, 1: pi_on); the online loop and the evaluations log its mean
 CHOICE_KEY = "pex_choice"
 
 
