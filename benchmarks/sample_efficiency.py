@@ -262,7 +262,9 @@ def main(argv=None):
     p.add_argument("--algos", type=lambda s: s.split(","), default=ALGOS)
     p.add_argument("--seeds", type=parse_seeds, default=parse_seeds("0-4"))
     p.add_argument("--pretrain-seed", type=int, default=None, help="share one offline stage across seeds (see README)")
-    p.add_argument("--tag", default="", help="a variant's label (e.g. _k25 with -- subgoal.interval=25)")
+    p.add_argument(
+        "--tag", default="", help="a variant's label (e.g. _k15 with -- benchmark.subgoal_steps=15 run_dir=<its stage>)"
+    )
     p.add_argument(
         "--launcher", default="basic", help="Hydra launcher: basic | joblib | submitit_slurm | submitit_local | ray"
     )

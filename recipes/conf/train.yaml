@@ -10,7 +10,7 @@ defaults:
   - algo: egrpo
 
 train_dir: runs/train/${run_benchmark}__${algo.name}${tag}__${preset.name}__seed${seed}
-tag: ""                      # a variant's label after the algo's name (no '__'), e.g. tag=_k25 with subgoal.interval=25
+tag: ""                      # a variant's label after the algo's name (no '__'), e.g. tag=_k15 with benchmark.subgoal_steps=15
 pretrain_seed: null          # the offline stage's seed (null: the run's seed); a sweep may share one
 # the offline-to-online baselines (algo.prior=actions: iql, awac, cql, cal_ql, pex, spot): their offline phase on the dataset's actions,
 # shared like the offline stage (pretrain_seed); then the same loss goes on online. PEX's phase is IQL's (algo.offline_phase)
