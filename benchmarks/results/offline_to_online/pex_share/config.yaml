@@ -29,6 +29,7 @@ preset:
     value_depth: 3
     policy_hidden: 256
     policy_depth: 2
+    policy_lr: 0.0003
     value_polyak: 0.05
     value_lr: 0.001
     value_gamma: 0.99
@@ -66,7 +67,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium
-run_dir: /root/exp/wt2/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
+run_dir: /root/exp/wt/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 device: auto
@@ -122,7 +123,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g25/pex_share/pointmaze_medium__pex__cpu__seed0
+train_dir: /root/exp/g25/online/pointmaze_medium__pex__cpu__seed0
 tag: ''
 pretrain_seed: 0
 offline_rl_dir: /root/exp/g25/phase/pointmaze_medium__iql__cpu__seed0
