@@ -1,13 +1,13 @@
 """The offline stage's quality by maze distance, for several pretrained runs and subgoal query settings.
 
     python benchmarks/offline_quality.py ~/exp/g24/runs/large_g0.99_u20000 ~/exp/g24/runs/large_g0.999_u20000 \
-        --select mean path --out benchmarks/results/offline_quality/large
+        --select mean path [--support data points] --out benchmarks/results/offline_quality/large
 
 Loads each ``egrpo-pretrain`` run directory (its ``config.yaml`` and ``checkpoint.pt``; the dataset from the
 Minari store, ``MINARI_DATASETS_PATH``) and measures, with the run's own maze and the same pairs for every
 setting: value Spearman against the maze distance, and pi_h's subgoals closer to the goal, in free space
 and reachable (within what the data covers in k steps of s) by the pair's maze distance, for each
-``subgoal.select`` given. Writes ``quality.json``, ``quality.md`` (one table row per run and setting) and
+``subgoal.select`` and ``subgoal.support`` given (``--support``: the run's own when left out). Writes ``quality.json``, ``quality.md`` (one table row per run and setting) and
 ``quality.png`` (both shares against the distance) to ``--out`` and prints the table. The runs' own
 ``diagnostics.json`` are left as they are.
 """
@@ -24,16 +24,18 @@ from omegaconf import OmegaConf, open_dict
 from torchrl_egrpo.evaluation.diagnostics import data_reach, maze_observation_fn, subgoal_quality, value_spearman
 
 
-def measure(run_dir: Path, selects: list[str], n_pairs: int) -> list[dict]:
+def measure(run_dir: Path, selects: list[str], n_pairs: int, supports: list[str | None] | None = None) -> list[dict]:
     cfg = OmegaConf.load(run_dir / "config.yaml")
     td, layout = load_dataset(cfg)
     if layout is None:
         raise ValueError(f"{run_dir}: not a maze benchmark")
     rows, spear, reach = [], None, None
-    for select in selects:  # select is a construction setting of pi_h: a stage per setting, the same weights
+    supports = supports or [cfg.subgoal.get("support", "data")]
+    # select and support are construction settings of pi_h: a stage per setting, the same weights
+    for select, support in ((se, su) for se in selects for su in supports):
         with open_dict(cfg):
             cfg.subgoal.select = select
-            cfg.subgoal.support = cfg.subgoal.get("support", "data")
+            cfg.subgoal.support = support
             cfg.device = "cpu"
         stage = build_offline_stage(cfg, td)
         stage.load(run_dir)
@@ -66,14 +68,14 @@ def table(rows: list[dict]) -> str:
         for b in r["subgoal_closer_by_distance"]:
             spans[b["from"]] = f"{b['from']:g}+" if b["to"] is None else f"{b['from']:g}-{b['to']:g}"
     edges = sorted(spans)
-    head = ["run", "select", "Spearman", "closer", "reachable", "free"]
+    head = ["run", "select", "support", "Spearman", "closer", "reachable", "free"]
     lines = ["| " + " | ".join(head + [f"closer / reachable, {spans[e]} m" for e in edges]) + " |"]
     lines.append("|" + " --- |" * (len(head) + len(edges)))
     for r in rows:
         bins = {b["from"]: b for b in r["subgoal_closer_by_distance"]}
         cells = [f"{bins[e]['closer']:.0%} / {bins[e]['reachable']:.0%}" if e in bins else "-" for e in edges]
         lines.append(
-            f"| {r['run']} | {r['select']} | {r['value_spearman']:.3f} | {r['subgoal_closer']:.1%} | "
+            f"| {r['run']} | {r['select']} | {r['support']} | {r['value_spearman']:.3f} | {r['subgoal_closer']:.1%} | "
             f"{r['subgoal_reachable']:.1%} | {r['subgoal_free']:.1%} | " + " | ".join(cells) + " |"
         )
     return "\n".join(lines)
@@ -90,7 +92,7 @@ def plot(rows: list[dict], path: Path) -> None:
     for i, r in enumerate(rows):
         bins = r["subgoal_closer_by_distance"]
         x = [b["from"] if b["to"] is None else (b["from"] + b["to"]) / 2 for b in bins]
-        label = f"{r['run']} ({r['select']})"
+        label = f"{r['run']} ({r['select']}, {r['support']})"
         axes[0].plot(x, [b["closer"] for b in bins], "-o", c=f"C{i}", ms=3, label=label)
         axes[1].plot(x, [b["reachable"] for b in bins], "--o", c=f"C{i}", ms=3, label=label)
     for ax, title in zip(axes, ("closer to the goal", "reachable (within the data's k-step reach)")):
@@ -109,10 +111,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", type=Path, nargs="+")
     parser.add_argument("--select", nargs="+", default=["mean"], choices=["mean", "path"])
+    parser.add_argument("--support", nargs="+", choices=["data", "points", "none"])
     parser.add_argument("--pairs", type=int, default=4000)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()
-    rows = [row for run in args.runs for row in measure(run, args.select, args.pairs)]
+    supports = None if args.support is None else [None if s == "none" else s for s in args.support]
+    rows = [row for run in args.runs for row in measure(run, args.select, args.pairs, supports)]
     text = table(rows)
     print(text)
     if args.out:

@@ -19,6 +19,7 @@ from torchrl_egrpo.evaluation.diagnostics import (
     subgoal_quality,
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
+from torchrl_egrpo.modules.diffusion import NearestPoint
 
 
 def _transitions(episodes: list[np.ndarray], observation_fn=pointmaze_observation) -> TensorDict:
@@ -186,8 +187,51 @@ def test_the_support_is_rebuilt_with_the_policy_not_saved(tmp_path):
     again.load(tmp_path)
     assert torch.equal(again.policy.support[0], stage.policy.support[0])
     assert torch.equal(stage.policy.with_generator(torch.Generator()).support[1], stage.policy.support[1])
-    with pytest.raises(ValueError, match="'data' or null"):
+    with pytest.raises(ValueError, match="'data', 'points' or null"):
         _stage_on(layout, pointmaze_observation, support="box")
+
+
+def test_nearest_point_on_hand_computed_queries():
+    near = NearestPoint(torch.tensor([[0.0, 0.0], [2.0, 0.0], [0.0, 3.0]]))
+    x = torch.tensor([[0.9, 0.2], [1.1, -0.5], [0.4, 2.0], [10.0, 10.0]])
+    assert torch.equal(near(x), torch.tensor([[0.0, 0.0], [2.0, 0.0], [0.0, 3.0], [0.0, 3.0]]))
+    # a per-query candidate is taken where it is nearer than every point: (1.2, 0.2) is 0.2 from it, 0.82 from (2, 0)
+    keep = torch.tensor([[5.0, 5.0], [1.2, 0.2], [5.0, 5.0], [9.0, 9.5]])
+    assert torch.equal(near(x, keep=keep), torch.tensor([[0.0, 0.0], [1.2, 0.2], [0.0, 3.0], [9.0, 9.5]]))
+    assert near(x.reshape(2, 2, 2)).shape == (2, 2, 2)  # any batch shape
+    with pytest.raises(ValueError, match="queries of size 3"):
+        near(torch.zeros(4, 3))
+    with pytest.raises(ValueError, match="non-empty finite"):
+        NearestPoint(torch.tensor([[0.0, float("nan")]]))
+
+
+@torch.no_grad()
+@pytest.mark.parametrize("maze", sorted(MAZE_MAPS))
+def test_points_support_puts_every_subgoal_on_a_data_state_or_its_goal_never_in_a_wall(maze):
+    layout = MazeLayout.from_name(maze)
+    rng = np.random.default_rng(2)
+    s = torch.as_tensor(random_free_positions(layout, 300, rng)).float()
+    g = torch.as_tensor(random_free_positions(layout, 300, rng)).float()
+    for mode in ("abs", "diff"):
+        stages = {}
+        for support in ("points", "data"):
+            stages[support] = _stage_on(layout, pointmaze_observation, support=support)
+            stages[support].policy.mode = mode  # untrained: subgoals scattered over the box, walls included
+        sub = stages["points"].policy.subgoal(pointmaze_observation(s), g, s)
+        ag = stages["points"].data.achieved_goals
+        on_data = ((sub[:, None] - ag[None]).abs().sum(-1).amin(-1) == 0) | (sub == g).all(-1)
+        assert on_data.all()
+        assert layout.is_free(sub.numpy()).all()  # the data's states are all in free space here
+        boxed = stages["data"].policy.subgoal(pointmaze_observation(s), g, s).numpy()
+        assert not layout.is_free(boxed).all()  # the box alone lets some into walls: the test can fail
+
+
+def test_points_support_is_shared_by_copies_and_not_saved():
+    stage = _stage_on(MazeLayout.from_name("umaze"), pointmaze_observation, support="points")
+    assert isinstance(stage.policy.support_points, NearestPoint)
+    assert stage.policy.with_generator(torch.Generator()).support_points is stage.policy.support_points
+    assert not any("support" in k for k in stage.policy.state_dict())
+    assert np.array_equal(stage.policy.support_points.points, stage.data.achieved_goals.numpy())
 
 
 def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():

@@ -158,9 +158,10 @@ def _subgoal_policy(
     **query,
 ) -> DiffusionSubgoalPolicy:
     """pi_h (paper Sec. 4.1, Eq. 4); its output normaliser fitted on subgoals drawn from the data, its
-    subgoals clamped to the box of the data's achieved goals (``support="data"``) or not (``None``)."""
-    if support not in ("data", None):
-        raise ValueError(f"subgoal support must be 'data' or null (None), got {support!r}")
+    subgoals clamped to the box of the data's achieved goals (``support="data"``), then also moved onto the
+    nearest of them (``"points"``), or left as they are (``None``)."""
+    if support not in ("data", "points", None):
+        raise ValueError(f"subgoal support must be 'data', 'points' or null (None), got {support!r}")
     box = None if support is None else (data.achieved_goals.amin(0), data.achieved_goals.amax(0))
     probe = data.sample_high_level(min(20_000, 50 * data.num_rows))
     target = probe["subgoal"] - probe["achieved_goal"] if cfg.mode == "diff" else probe["subgoal"]
@@ -184,6 +185,7 @@ def _subgoal_policy(
         num_samples=num_samples,
         clip_denoised=cfg.clip_denoised,
         support=box,
+        support_points=data.achieved_goals if support == "points" else None,
         generator=torch.Generator().manual_seed(seed),
         **query,
     )
@@ -229,8 +231,9 @@ class OfflineStage:
         ``num_samples`` is M, the pi_h samples averaged per subgoal query (official: 32). It
         is not a training setting: the offline stage's updates do not depend on it, only its
         queries (the diagnostics, the online stage's subgoals) do. So is ``support``: ``"data"``
-        clamps every subgoal pi_h returns to the box of the dataset's achieved goals, ``None`` leaves
-        them as the chain gives them. And ``select``: how a query's M samples become one subgoal,
+        clamps every subgoal pi_h returns to the box of the dataset's achieved goals, ``"points"`` then moves
+        it onto the nearest of them (or the query's goal, where nearer), ``None`` leaves them as the chain
+        gives them. And ``select``: how a query's M samples become one subgoal,
         their ``"mean"`` or the ``"path"`` pick by V (:class:`DiffusionSubgoalPolicy`; ``goal_dims``,
         the observation entries that are the achieved goal, is what it needs besides V).
         """

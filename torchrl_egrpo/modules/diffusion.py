@@ -23,7 +23,9 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import torch
+from scipy.spatial import cKDTree
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from tensordict.utils import NestedKey
@@ -33,7 +35,47 @@ from torchrl_egrpo.modules.networks import Mish, ObservationSelect, mlp
 from torchrl_egrpo.modules.noise import randn
 from torchrl_egrpo.modules.normalization import Normalizer
 
-__all__ = ["VPSchedule", "sinusoidal_embedding", "SubgoalDenoiser", "DiffusionSubgoalPolicy", "value_to_steps"]
+__all__ = [
+    "VPSchedule",
+    "sinusoidal_embedding",
+    "SubgoalDenoiser",
+    "DiffusionSubgoalPolicy",
+    "NearestPoint",
+    "value_to_steps",
+]
+
+
+class NearestPoint:
+    """The nearest of a fixed point set (e.g. the dataset's achieved goals) to each query, by Euclidean distance.
+
+    A subgoal projected onto it lies where the data has been: in free space on a maze (its states never
+    are inside walls), which a box clamp does not ensure. scipy's KD-tree answers the queries (a batch of
+    a few thousand against a million points in milliseconds); the queries move to the CPU and back.
+    ``keep`` (optional, ``[*batch, d]``) are per-query candidates taken instead wherever they are nearer,
+    e.g. the query's own goal, which the data may never have reached.
+    """
+
+    def __init__(self, points: torch.Tensor | np.ndarray):
+        points = np.asarray(torch.as_tensor(points, dtype=torch.float32).cpu())
+        if points.ndim != 2 or len(points) == 0 or not np.isfinite(points).all():
+            raise ValueError(f"support points must be a non-empty finite [N, d] array, got shape {points.shape}")
+        self.points, self.tree = points, cKDTree(points)
+
+    @property
+    def dim(self) -> int:
+        return self.points.shape[1]
+
+    def __call__(self, x: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
+        if x.shape[-1] != self.dim:
+            raise ValueError(f"queries of size {x.shape[-1]} against {self.dim}-d support points")
+        flat = x.detach().reshape(-1, self.dim).cpu().double().numpy()
+        dist, index = self.tree.query(flat)
+        near = torch.as_tensor(self.points[index], dtype=x.dtype, device=x.device).reshape(x.shape)
+        if keep is None:
+            return near
+        keep = keep.to(x.device, x.dtype).expand_as(x)
+        nearer = (x - keep).norm(dim=-1) < torch.as_tensor(dist, dtype=x.dtype, device=x.device).reshape(x.shape[:-1])
+        return torch.where(nearer.unsqueeze(-1), keep, near)
 
 
 class VPSchedule(nn.Module):
@@ -243,6 +285,11 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             itself lies outside. (Clamping each sample first would pull the samples of a barely
             trained pi_h to the box's corners, and their mean to its centre.) :meth:`sample`
             returns the chain's samples as they are.
+        support_points: the dataset's achieved goals (``[N, goal_dim]``, or a :class:`NearestPoint` of them): the
+            subgoal becomes the nearest of them, or the query's goal where that is nearer (after the box clamp).
+            A subgoal then lies where the data has been: never inside a wall, which a box does not ensure (a
+            diffusion sample near a wall lands in it as readily as beside it). ``None`` (default, the paper's)
+            leaves the subgoal where the mean (or the pick) is.
         select: how the M samples of a query become one subgoal: ``"mean"`` (official) or ``"path"``,
             the sample on the shortest estimated way, argmin_j d(s, g_j) + d(s_j, g), where s_j is s
             with its goal entries (``goal_dims``) set to g_j and d the steps V implies: V is the
@@ -278,6 +325,7 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         generator: torch.Generator | None = None,
         clip_denoised: float | None = 5.0,
         support: tuple[torch.Tensor, torch.Tensor] | None = None,
+        support_points: torch.Tensor | NearestPoint | None = None,
         select: str = "mean",
         value_fn: Callable[[TensorDictBase], torch.Tensor] | None = None,
         goal_dims: Sequence[int] | None = None,
@@ -312,6 +360,11 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
                 raise ValueError(f"support must be (low, high) of shape ({self.subgoal_dim},) with low <= high")
         self.register_buffer("support_low", low, persistent=False)
         self.register_buffer("support_high", high, persistent=False)
+        if support_points is not None and not isinstance(support_points, NearestPoint):
+            support_points = NearestPoint(support_points)
+        if support_points is not None and support_points.dim != self.subgoal_dim:
+            raise ValueError(f"support points of size {support_points.dim}, subgoals of size {self.subgoal_dim}")
+        self.support_points = support_points  # not a buffer either: the data's, rebuilt with the policy
 
     @property
     def support(self) -> tuple[torch.Tensor, torch.Tensor] | None:
@@ -333,6 +386,7 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             generator=generator,
             clip_denoised=self.clip_denoised,
             support=self.support,
+            support_points=self.support_points,  # the same tree: not rebuilt per copy
             select=self.select,
             value_fn=self.value_fn,
             goal_dims=self.goal_dims,
@@ -424,19 +478,22 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         num_samples: int | None = None,
         generator: torch.Generator | None = None,
     ) -> torch.Tensor:
-        """One subgoal per input, ``[*batch, goal_dim]``: the M samples' mean or the ``"path"`` pick."""
+        """One subgoal per input, ``[*batch, goal_dim]``: the M samples' mean or the ``"path"`` pick, in the support."""
         samples = self.sample(observation, goal, achieved_goal, num_samples=num_samples, generator=generator)
         sub = samples.mean(-2) if self.select == "mean" else self.shortest_path_sample(observation, goal, samples)
-        return self.clamp_to_support(sub, goal)
+        return self.to_support(sub, goal)
 
-    def clamp_to_support(self, subgoal: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    def to_support(self, subgoal: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
         """``subgoal`` inside :attr:`support`, widened to hold ``goal`` (a task goal the data never reached
-        stays proposable); as it is without a support."""
-        if self.support_low is None:
-            return subgoal
-        low, high = self.support_low.to(subgoal.device), self.support_high.to(subgoal.device)
+        stays proposable), then onto the nearest of :attr:`support_points` (or ``goal``, where nearer); as it
+        is without either."""
         goal = goal.to(subgoal.device)
-        return torch.clamp(subgoal, torch.minimum(low, goal), torch.maximum(high, goal))
+        if self.support_low is not None:
+            low, high = self.support_low.to(subgoal.device), self.support_high.to(subgoal.device)
+            subgoal = torch.clamp(subgoal, torch.minimum(low, goal), torch.maximum(high, goal))
+        if self.support_points is not None:
+            subgoal = self.support_points(subgoal, keep=goal)
+        return subgoal
 
     def steps(self, value: torch.Tensor) -> torch.Tensor:
         """The steps to the goal V implies (:func:`value_to_steps` with V's ``gamma``)."""

@@ -4,7 +4,8 @@
 # `aggregate` redraws them from the archive. Each setting has its own offline stage ($ROOT/stages/<tag>) and tag.
 #
 #   sweeps.sh data                    # the play variant's dataset (the diverse one is the default)
-#   sweeps.sh corruption <tag> <seed> # tag: full | play | frac10 | no_begin | no_medium | no_goal | seg2 | seg3 | seg4
+#   sweeps.sh corruption <tag> <seed> # tag: play | frac10 | no_begin | no_medium | no_goal | seg2 | seg3 | seg4
+#                                     # (the full data is medium's default: its row is the default EGR-PO runs)
 #   sweeps.sh k <k> <seed>            # k: 1 | 5 | 15 | 50 | 100 (the subgoal steps; medium's default, 25, is `egrpo`)
 #   sweeps.sh sac_her <seed>          # the reference line: no data at all
 #   sweeps.sh stats                   # each corruption's transitions, trajectories and mean length (egrpo-data)
@@ -25,7 +26,6 @@ case $1 in
   data) egrpo-data benchmark=pointmaze_medium preset=cpu dataset.variant=play progress=false ;;
   corruption)
     case $2 in
-      full) run_egrpo full "$3" ;;
       play) run_egrpo play "$3" dataset.variant=play ;;
       frac10) run_egrpo frac10 "$3" dataset.corruption.fraction=0.1 ;;
       no_begin | no_medium | no_goal) run_egrpo "$2" "$3" "dataset.corruption.remove_region=${2#no_}" ;;
@@ -46,8 +46,9 @@ case $1 in
         "$ROOT/stats/$tag/summary.json" "$tag"
     done ;;
   aggregate)
-    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" \
-      --algos egrpo_full,egrpo_play,egrpo_frac10,egrpo_no_begin,egrpo_no_medium,egrpo_no_goal,egrpo_seg2,egrpo_seg3,egrpo_seg4,sac_her
+    # the full data is medium's default: its row is the default EGR-PO runs (archived, seeds 0-2 of 5)
+    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" --seeds 0-2 \
+      --algos egrpo,egrpo_play,egrpo_frac10,egrpo_no_begin,egrpo_no_medium,egrpo_no_goal,egrpo_seg2,egrpo_seg3,egrpo_seg4,sac_her
     # k = 25 is medium's default: its row is the default EGR-PO runs (archived, seeds 0-2 of 5), the same budget
     $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps_k" --seeds 0-2 \
       --algos egrpo_k1,egrpo_k5,egrpo_k15,egrpo,egrpo_k50,egrpo_k100,sac_her ;;
