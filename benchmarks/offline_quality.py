@@ -82,19 +82,24 @@ def table(rows: list[dict]) -> str:
 
 
 def plot(rows: list[dict], path: Path) -> None:
-    """Closer (solid) and reachable (dashed) against the pair's maze distance, one colour per run and setting."""
+    """Closer and reachable against the pair's maze distance: a colour per run, a line style per query setting."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), dpi=110, sharey=True)
-    for i, r in enumerate(rows):
+    runs = list(dict.fromkeys(r["run"] for r in rows))
+    settings = list(dict.fromkeys((r["select"], r["support"]) for r in rows))
+    cmap = plt.get_cmap("tab10" if len(runs) <= 10 else "tab20")
+    for r in rows:
         bins = r["subgoal_closer_by_distance"]
         x = [b["from"] if b["to"] is None else (b["from"] + b["to"]) / 2 for b in bins]
         label = f"{r['run']} ({r['select']}, {r['support']})"
-        axes[0].plot(x, [b["closer"] for b in bins], "-o", c=f"C{i}", ms=3, label=label)
-        axes[1].plot(x, [b["reachable"] for b in bins], "--o", c=f"C{i}", ms=3, label=label)
+        j = settings.index((r["select"], r["support"]))
+        style = {"c": cmap(runs.index(r["run"])), "ls": ["-", "--", ":", "-."][j % 4], "marker": "os^d"[j % 4]}
+        axes[0].plot(x, [b["closer"] for b in bins], ms=3, label=label, **style)
+        axes[1].plot(x, [b["reachable"] for b in bins], ms=3, label=label, **style)
     for ax, title in zip(axes, ("closer to the goal", "reachable (within the data's k-step reach)")):
         ax.axhline(0.9, c="k", lw=0.6, ls=":")
         ax.set_xlabel("maze distance d(s, g) (bin centre; last bin: its start)")

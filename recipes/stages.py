@@ -299,7 +299,7 @@ def print_diagnostics(result: dict, run_dir: Path, cfg: DictConfig | None = None
         print(f"Subgoals closer, by maze distance (m): {format_by_distance(bins)}")
         if "reachable" in bins[0]:
             print(f"Subgoals reachable, by maze distance (m): {format_by_distance(bins, 'reachable')}")
-    keys = ("policy.mode", "policy.advantage", "value.gamma", "policy.lr")  # the knobs the warnings name
+    keys = ("policy.mode", "policy.advantage", "value.gamma", "policy.lr", "subgoal.support")  # the knobs named
     settings = {k: OmegaConf.select(cfg, k) for k in keys} if cfg is not None else {}
     settings = {k: v for k, v in settings.items() if v is not None}
     for line in quality_shortfalls(result, settings=settings) if "subgoal_closer_by_distance" in result else []:

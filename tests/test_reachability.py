@@ -269,6 +269,12 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     assert all("policy.lr=1e-3 (pi_h under-trained; now 0.0003)" in line for line in lines[1:])
     lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings={"policy.lr": 1e-3})
     assert not any("policy.lr" in line for line in lines)
+    # the support first, in every subgoal line, until it is points
+    lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins})
+    assert all("set subgoal.support=points" in line for line in lines[1:]) and "support" not in lines[0]
+    assert lines[-1].startswith("subgoals in free space 80.0% < 95%: set subgoal.support=points")
+    lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings={"subgoal.support": "points"})
+    assert not any("support" in line for line in lines)
 
 
 CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs

@@ -216,10 +216,13 @@ def quality_shortfalls(
     1 / (1 - gamma) steps; or AWR's advantage in steps, ``policy.advantage=steps``), and
     ``policy.mode=diff`` with more updates for subgoals outside free space; for every subgoal share, pi_h's
     learning rate (1e-3 against the paper's 3e-4 lifted every share and bin on PointMaze ultra at 20k updates:
-    pi_h is under-trained at a small budget). Bins with fewer than ``min_pairs`` pairs are not judged (one miss
-    there is noise). ``settings`` (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ...,
-    "policy.lr": ...}``, any subset) are the run's own: a knob already turned (``diff``, ``steps``, a learning
-    rate of 1e-3 or more) is not named again, and gamma and the learning rate are named with their values.
+    pi_h is under-trained at a small budget); and, first, the subgoal's support: moved onto the nearest data
+    state (``subgoal.support=points``), no subgoal is inside a wall, and on PointMaze giant and ultra at 20k
+    updates the share closer rose by 12-20 points, to 87-94%. Bins with fewer than ``min_pairs`` pairs are not
+    judged (one miss there is noise). ``settings`` (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma":
+    ..., "policy.lr": ..., "subgoal.support": ...}``, any subset) are the run's own: a knob already turned
+    (``diff``, ``steps``, a learning rate of 1e-3 or more, ``points``) is not named again, and gamma and the
+    learning rate are named with their values.
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
     settings = settings or {}
@@ -231,9 +234,12 @@ def quality_shortfalls(
     lr_knobs = [] if lr is not None and lr >= 1e-3 else [
         "set policy.lr=1e-3 (pi_h under-trained" + (f"; now {lr:g})" if lr is not None else ")")
     ]  # fmt: skip
+    support = [] if settings.get("subgoal.support") == "points" else ["set subgoal.support=points (a query setting)"]
     far_knobs += lr_knobs
     free_knob = ", or ".join(
-        ([] if settings.get("policy.mode") == "diff" else ["policy.mode=diff"]) + ["raise pretrain.updates", *lr_knobs]
+        support
+        + ([] if settings.get("policy.mode") == "diff" else ["policy.mode=diff"])
+        + ["raise pretrain.updates", *lr_knobs]
     )
     out = []
     rho = result.get("value_spearman")
@@ -249,7 +255,8 @@ def quality_shortfalls(
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
             knob = ", or ".join(far_knobs if only_far else ["pretrain.updates", *lr_knobs])
-            out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): raise {knob}")
+            first = f"{support[0]}, or " if support else ""
+            out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): {first}raise {knob}")
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:
         out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: {free_knob}")
