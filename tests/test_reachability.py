@@ -1,5 +1,6 @@
 """Subgoals that are reachable, not only closer; subgoals inside the data's support; the quality warnings."""
 
+import pickle
 from pathlib import Path
 
 import numpy as np
@@ -232,6 +233,8 @@ def test_points_support_is_shared_by_copies_and_not_saved():
     assert stage.policy.with_generator(torch.Generator()).support_points is stage.policy.support_points
     assert not any("support" in k for k in stage.policy.state_dict())
     assert np.array_equal(stage.policy.support_points.points, stage.data.achieved_goals.numpy())
+    x = torch.randn(7, 2)  # an evaluation worker gets a pickled copy: the tree travels with it
+    assert torch.equal(pickle.loads(pickle.dumps(stage.policy.support_points))(x), stage.policy.support_points(x))
 
 
 def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
