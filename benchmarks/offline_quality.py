@@ -116,7 +116,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", type=Path, nargs="+")
     parser.add_argument("--select", nargs="+", default=["mean"], choices=["mean", "path"])
-    parser.add_argument("--support", nargs="+", choices=["data", "points", "none"])
+    parser.add_argument("--support", nargs="+", choices=["data", "points", "reachable", "none"])
     parser.add_argument("--pairs", type=int, default=4000)
     parser.add_argument("--out", type=Path)
     args = parser.parse_args()

@@ -20,7 +20,7 @@ from torchrl_egrpo.evaluation.diagnostics import (
     subgoal_quality,
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
-from torchrl_egrpo.modules.diffusion import NearestPoint
+from torchrl_egrpo.modules.diffusion import NearestPoint, ReachableFrom
 
 
 def _transitions(episodes: list[np.ndarray], observation_fn=pointmaze_observation) -> TensorDict:
@@ -188,7 +188,7 @@ def test_the_support_is_rebuilt_with_the_policy_not_saved(tmp_path):
     again.load(tmp_path)
     assert torch.equal(again.policy.support[0], stage.policy.support[0])
     assert torch.equal(stage.policy.with_generator(torch.Generator()).support[1], stage.policy.support[1])
-    with pytest.raises(ValueError, match="'data', 'points' or null"):
+    with pytest.raises(ValueError, match="'data', 'points', 'reachable' or null"):
         _stage_on(layout, pointmaze_observation, support="box")
 
 
@@ -206,6 +206,27 @@ def test_nearest_point_on_hand_computed_queries():
         NearestPoint(torch.tensor([[0.0, float("nan")]]))
 
 
+def test_reachable_from_keeps_to_the_states_the_data_reaches_from_the_origin():
+    # two episodes: along y = 0 (states 0-2) and along x = 0 (states 3-5)
+    points = torch.tensor([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [0.0, 1.0], [0.0, 2.0], [0.0, 3.0]])
+    final = torch.tensor([2, 2, 2, 5, 5, 5])
+    x, origin = torch.tensor([[2.0, 0.1]]), torch.tensor([[0.0, 0.9]])  # the origin's nearest data state is 3
+    assert torch.equal(NearestPoint(points)(x), torch.tensor([[2.0, 0.0]]))  # any state: the other episode's
+    one = ReachableFrom(points, final, horizon=1, neighbours=1)  # candidates: states 3 and 4
+    assert torch.equal(one(x, origin=origin), torch.tensor([[0.0, 1.0]]))
+    assert torch.equal(one(torch.tensor([[0.0, 5.0]]), origin=origin), torch.tensor([[0.0, 2.0]]))  # 1 step ahead
+    far = ReachableFrom(points, final, horizon=10, neighbours=1)  # clipped at the episode's end, never past it
+    assert torch.equal(far(torch.tensor([[0.0, 5.0]]), origin=origin), torch.tensor([[0.0, 3.0]]))
+    both = ReachableFrom(points, final, horizon=1, neighbours=2)  # states 3 and 0 start paths: 0, 1, 3, 4
+    assert torch.equal(both(x, origin=torch.tensor([[0.0, 0.5]])), torch.tensor([[1.0, 0.0]]))
+    keep = torch.tensor([[1.9, 0.1]])  # the query's goal, nearer than every candidate
+    assert torch.equal(one(x, keep=keep, origin=origin), keep)
+    with pytest.raises(ValueError, match="needs the query's own state"):
+        one(x)
+    with pytest.raises(ValueError, match="episode's last index"):
+        ReachableFrom(points, torch.tensor([2, 2, 1, 5, 5, 5]), horizon=1)
+
+
 @torch.no_grad()
 @pytest.mark.parametrize("maze", sorted(MAZE_MAPS))
 def test_points_support_puts_every_subgoal_on_a_data_state_or_its_goal_never_in_a_wall(maze):
@@ -218,11 +239,14 @@ def test_points_support_puts_every_subgoal_on_a_data_state_or_its_goal_never_in_
         for support in ("points", "data"):
             stages[support] = _stage_on(layout, pointmaze_observation, support=support)
             stages[support].policy.mode = mode  # untrained: subgoals scattered over the box, walls included
-        sub = stages["points"].policy.subgoal(pointmaze_observation(s), g, s)
-        ag = stages["points"].data.achieved_goals
-        on_data = ((sub[:, None] - ag[None]).abs().sum(-1).amin(-1) == 0) | (sub == g).all(-1)
-        assert on_data.all()
-        assert layout.is_free(sub.numpy()).all()  # the data's states are all in free space here
+        stages["reachable"] = _stage_on(layout, pointmaze_observation, support="reachable")
+        stages["reachable"].policy.mode = mode
+        for support in ("points", "reachable"):
+            sub = stages[support].policy.subgoal(pointmaze_observation(s), g, s)
+            ag = stages[support].data.achieved_goals
+            on_data = ((sub[:, None] - ag[None]).abs().sum(-1).amin(-1) == 0) | (sub == g).all(-1)
+            assert on_data.all()
+            assert layout.is_free(sub.numpy()).all()  # the data's states are all in free space here
         boxed = stages["data"].policy.subgoal(pointmaze_observation(s), g, s).numpy()
         assert not layout.is_free(boxed).all()  # the box alone lets some into walls: the test can fail
 
@@ -235,6 +259,13 @@ def test_points_support_is_shared_by_copies_and_not_saved():
     assert np.array_equal(stage.policy.support_points.points, stage.data.achieved_goals.numpy())
     x = torch.randn(7, 2)  # an evaluation worker gets a pickled copy: the tree travels with it
     assert torch.equal(pickle.loads(pickle.dumps(stage.policy.support_points))(x), stage.policy.support_points(x))
+    reach = _stage_on(MazeLayout.from_name("umaze"), pointmaze_observation, support="reachable").policy
+    assert isinstance(reach.support_points, ReachableFrom) and reach.in_keys[2] == "achieved_goal"  # in abs mode too
+    assert reach.with_generator(torch.Generator()).in_keys == reach.in_keys
+    td = TensorDict(
+        {"observation": torch.zeros(3, 4), "goal": torch.ones(3, 2), "achieved_goal": torch.zeros(3, 2)}, [3]
+    )
+    assert reach(td)["subgoal"].shape == (3, 2)
 
 
 def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
@@ -272,12 +303,17 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     assert all("policy.lr=1e-3 (pi_h under-trained; now 0.0003)" in line for line in lines[1:])
     lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings={"policy.lr": 1e-3})
     assert not any("policy.lr" in line for line in lines)
-    # the support first, in every subgoal line, until it is points
+    # the support first, in every subgoal line, until it is reachable (points: for the closer and free shares)
     lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins})
-    assert all("set subgoal.support=points" in line for line in lines[1:]) and "support" not in lines[0]
-    assert lines[-1].startswith("subgoals in free space 80.0% < 95%: set subgoal.support=points")
-    lines = quality_shortfalls({**bad, "subgoal_closer_by_distance": bins}, settings={"subgoal.support": "points"})
-    assert not any("support" in line for line in lines)
+    assert all("set subgoal.support=reachable" in line for line in lines[1:]) and "support" not in lines[0]
+    assert lines[-1].startswith("subgoals in free space 80.0% < 95%: set subgoal.support=reachable")
+    with_reach = {**bad, "subgoal_reachable": 0.5, "subgoal_closer_by_distance": bins}
+    lines = quality_shortfalls(with_reach, settings={"subgoal.support": "points"})
+    assert [line.split(" ")[1] for line in lines] == ["Spearman", "closer", "reachable", "in"]
+    assert [("support" in line) for line in lines] == [False, False, True, False]  # the reachable line only
+    assert not any(
+        "support" in line for line in quality_shortfalls(with_reach, settings={"subgoal.support": "reachable"})
+    )
 
 
 CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs

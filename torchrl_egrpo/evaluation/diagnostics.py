@@ -217,11 +217,13 @@ def quality_shortfalls(
     ``policy.mode=diff`` with more updates for subgoals outside free space; for every subgoal share, pi_h's
     learning rate (1e-3 against the paper's 3e-4 lifted every share and bin on PointMaze ultra at 20k updates:
     pi_h is under-trained at a small budget); and, first, the subgoal's support: moved onto the nearest data
-    state (``subgoal.support=points``), no subgoal is inside a wall, and on PointMaze giant and ultra at 20k
-    updates the share closer rose by 12-20 points, to 87-94%. Bins with fewer than ``min_pairs`` pairs are not
-    judged (one miss there is noise). ``settings`` (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma":
-    ..., "policy.lr": ..., "subgoal.support": ...}``, any subset) are the run's own: a knob already turned
-    (``diff``, ``steps``, a learning rate of 1e-3 or more, ``points``) is not named again, and gamma and the
+    state the data reaches from s in k steps (``subgoal.support=reachable``), no subgoal is inside a wall or
+    on the far side of one; on PointMaze ultra at 20k updates the share closer rose from 74% to 93% and the share
+    reachable from 70% to 97% (``points``, onto the nearest of all the data's states, gives the first and not the
+    second). Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``
+    (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ..., "policy.lr": ..., "subgoal.support":
+    ...}``, any subset) are the run's own: a knob already turned (``diff``, ``steps``, a learning rate of 1e-3 or
+    more, ``reachable``; ``points`` for the closer and free shares) is not named again, and gamma and the
     learning rate are named with their values.
     """
     targets = {**QUALITY_TARGETS, **(targets or {})}
@@ -234,10 +236,14 @@ def quality_shortfalls(
     lr_knobs = [] if lr is not None and lr >= 1e-3 else [
         "set policy.lr=1e-3 (pi_h under-trained" + (f"; now {lr:g})" if lr is not None else ")")
     ]  # fmt: skip
-    support = [] if settings.get("subgoal.support") == "points" else ["set subgoal.support=points (a query setting)"]
+    now = settings.get("subgoal.support")
+    support = {  # per share: the support that fixes it, unless the run has it
+        share: [] if now in moved else ["set subgoal.support=reachable (a query setting)"]
+        for share, moved in (("closer", ("points", "reachable")), ("reachable", ("reachable",)))
+    }
     far_knobs += lr_knobs
     free_knob = ", or ".join(
-        support
+        support["closer"]
         + ([] if settings.get("policy.mode") == "diff" else ["policy.mode=diff"])
         + ["raise pretrain.updates", *lr_knobs]
     )
@@ -255,7 +261,7 @@ def quality_shortfalls(
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
             knob = ", or ".join(far_knobs if only_far else ["pretrain.updates", *lr_knobs])
-            first = f"{support[0]}, or " if support else ""
+            first = "".join(f"{k}, or " for k in support[share])
             out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): {first}raise {knob}")
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:

@@ -21,7 +21,15 @@ from tensordict.nn import TensorDictModule
 
 from torchrl_egrpo.data.goal_sampling import GoalConditionedDataset
 from torchrl_egrpo.learners.optim import adam
-from torchrl_egrpo.modules import DiffusionSubgoalPolicy, GoalValueNetwork, Normalizer, SubgoalDenoiser, VPSchedule
+from torchrl_egrpo.modules import (
+    DiffusionSubgoalPolicy,
+    GoalValueNetwork,
+    NearestPoint,
+    Normalizer,
+    ReachableFrom,
+    SubgoalDenoiser,
+    VPSchedule,
+)
 from torchrl_egrpo.modules.networks import ObservationSelect
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
@@ -148,6 +156,17 @@ def _value_loss(data: GoalConditionedDataset, cfg: ValueConfig, goal_norm: Norma
     ).to(device)
 
 
+def _support_points(data: GoalConditionedDataset, support: str | None) -> NearestPoint | None:
+    """The point set ``support`` moves subgoals onto: every state of the data, or those reachable in k steps."""
+    if support == "points":
+        return NearestPoint(data.achieved_goals)
+    if support != "reachable":
+        return None
+    final = torch.arange(len(data.achieved_goals))  # each state's episode's last state (the last ones: themselves)
+    final[data.row_state] = data.row_final_state
+    return ReachableFrom(data.achieved_goals, final, horizon=data.subgoal_steps)
+
+
 def _subgoal_policy(
     data: GoalConditionedDataset,
     cfg: PolicyConfig,
@@ -159,9 +178,10 @@ def _subgoal_policy(
 ) -> DiffusionSubgoalPolicy:
     """pi_h (paper Sec. 4.1, Eq. 4); its output normaliser fitted on subgoals drawn from the data, its
     subgoals clamped to the box of the data's achieved goals (``support="data"``), then also moved onto the
-    nearest of them (``"points"``), or left as they are (``None``)."""
-    if support not in ("data", "points", None):
-        raise ValueError(f"subgoal support must be 'data', 'points' or null (None), got {support!r}")
+    nearest of them (``"points"``) or of those the data reaches from the query's state in k steps
+    (``"reachable"``), or left as they are (``None``)."""
+    if support not in ("data", "points", "reachable", None):
+        raise ValueError(f"subgoal support must be 'data', 'points', 'reachable' or null (None), got {support!r}")
     box = None if support is None else (data.achieved_goals.amin(0), data.achieved_goals.amax(0))
     probe = data.sample_high_level(min(20_000, 50 * data.num_rows))
     target = probe["subgoal"] - probe["achieved_goal"] if cfg.mode == "diff" else probe["subgoal"]
@@ -185,7 +205,7 @@ def _subgoal_policy(
         num_samples=num_samples,
         clip_denoised=cfg.clip_denoised,
         support=box,
-        support_points=data.achieved_goals if support == "points" else None,
+        support_points=_support_points(data, support),
         generator=torch.Generator().manual_seed(seed),
         **query,
     )

@@ -1,5 +1,7 @@
 from torchrl_egrpo.modules.diffusion import (
     DiffusionSubgoalPolicy,
+    NearestPoint,
+    ReachableFrom,
     SubgoalDenoiser,
     VPSchedule,
     sinusoidal_embedding,
@@ -25,7 +27,9 @@ __all__ = [
     "LengthNormalizedGoalEncoder",
     "LowLevelConfig",
     "Mish",
+    "NearestPoint",
     "Normalizer",
+    "ReachableFrom",
     "SubgoalDenoiser",
     "VPSchedule",
     "ensemble_forward",

@@ -41,6 +41,7 @@ __all__ = [
     "SubgoalDenoiser",
     "DiffusionSubgoalPolicy",
     "NearestPoint",
+    "ReachableFrom",
     "value_to_steps",
 ]
 
@@ -75,6 +76,53 @@ class NearestPoint:
             return near
         keep = keep.to(x.device, x.dtype).expand_as(x)
         nearer = (x - keep).norm(dim=-1) < torch.as_tensor(dist, dtype=x.dtype, device=x.device).reshape(x.shape[:-1])
+        return torch.where(nearer.unsqueeze(-1), keep, near)
+
+
+class ReachableFrom(NearestPoint):
+    """The nearest of the data states the data reaches from near an origin within ``horizon`` steps.
+
+    For an origin o (the query's state), the candidates are the ``horizon + 1`` states from each of the
+    ``neighbours`` data states nearest o, along their own episodes (up to each episode's last state):
+    the data's subgoals of o, pi_h's own training targets (paper App. A.2: the state k steps ahead in
+    the trajectory) for states like o. A query ``x`` moved onto them is where the data has gone from o
+    in k steps, so on the side of a wall that o reaches, which the nearest of all the data's states
+    (:class:`NearestPoint`) is not. ``keep`` is taken where nearer, as there.
+
+    Args:
+        points: the state table, ``[N, d]`` (an episode's states at consecutive indices).
+        final: each state's episode's last index, ``[N]``.
+        horizon: the steps ahead (k, the subgoal steps).
+        neighbours: how many data states near the origin start a candidate path.
+    """
+
+    def __init__(self, points, final, horizon: int, neighbours: int = 32):
+        super().__init__(points)
+        final = np.asarray(torch.as_tensor(final).cpu(), dtype=np.int64)
+        if final.shape != (len(self.points),) or (final < np.arange(len(final))).any() or (final >= len(final)).any():
+            raise ValueError("final must give each state's episode's last index, at or after the state's own")
+        if horizon < 1 or neighbours < 1:
+            raise ValueError(f"horizon and neighbours must be >= 1, got {horizon} and {neighbours}")
+        self.final, self.horizon, self.neighbours = final, int(horizon), min(int(neighbours), len(self.points))
+
+    def __call__(self, x: torch.Tensor, keep: torch.Tensor | None = None, *, origin: torch.Tensor | None = None):
+        if origin is None:
+            raise ValueError("the reachable support needs the query's own state (origin: its achieved goal)")
+        if x.shape[-1] != self.dim or origin.shape != x.shape:
+            raise ValueError(f"queries {tuple(x.shape)} and origins {tuple(origin.shape)} against {self.dim}-d states")
+        flat = x.detach().reshape(-1, self.dim).cpu().double().numpy()
+        start = origin.detach().reshape(-1, self.dim).cpu().double().numpy()
+        _, near = self.tree.query(start, self.neighbours)  # [B, n]
+        near = near.reshape(len(start), -1)
+        path = near[..., None] + np.arange(self.horizon + 1)  # [B, n, H + 1], clipped at each episode's end
+        cand = np.minimum(path, self.final[near][..., None]).reshape(len(start), -1)
+        dist = ((self.points[cand] - flat[:, None]) ** 2).sum(-1)  # [B, n (H + 1)]
+        best = cand[np.arange(len(cand)), dist.argmin(-1)]
+        near = torch.as_tensor(self.points[best], dtype=x.dtype, device=x.device).reshape(x.shape)
+        if keep is None:
+            return near
+        keep = keep.to(x.device, x.dtype).expand_as(x)
+        nearer = (x - keep).norm(dim=-1) < (x - near).norm(dim=-1)
         return torch.where(nearer.unsqueeze(-1), keep, near)
 
 
@@ -288,8 +336,9 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         support_points: the dataset's achieved goals (``[N, goal_dim]``, or a :class:`NearestPoint` of them): the
             subgoal becomes the nearest of them, or the query's goal where that is nearer (after the box clamp).
             A subgoal then lies where the data has been: never inside a wall, which a box does not ensure (a
-            diffusion sample near a wall lands in it as readily as beside it). ``None`` (default, the paper's)
-            leaves the subgoal where the mean (or the pick) is.
+            diffusion sample near a wall lands in it as readily as beside it). A :class:`ReachableFrom` keeps it
+            to the states the data reaches from the query's state within k steps (reads ``achieved_goal``).
+            ``None`` (default, the paper's) leaves the subgoal where the mean (or the pick) is.
         select: how the M samples of a query become one subgoal: ``"mean"`` (official) or ``"path"``,
             the sample on the shortest estimated way, argmin_j d(s, g_j) + d(s_j, g), where s_j is s
             with its goal entries (``goal_dims``) set to g_j and d the steps V implies: V is the
@@ -348,7 +397,8 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         self.__dict__["value_fn"] = value_fn  # not a submodule: V belongs to its loss (and moves with it)
         self.denoiser, self.schedule, self.target_normalizer = denoiser, schedule, target_normalizer
         self.mode, self.num_samples, self.generator, self.clip_denoised = mode, num_samples, generator, clip_denoised
-        default_in = ["observation", "goal"] + (["achieved_goal"] if mode == "diff" else [])
+        reads_state = mode == "diff" or isinstance(support_points, ReachableFrom)
+        default_in = ["observation", "goal"] + (["achieved_goal"] if reads_state else [])
         self.in_keys = list(in_keys) if in_keys is not None else default_in
         self.out_keys = list(out_keys) if out_keys is not None else ["subgoal"]
         self.subgoal_dim = target_normalizer.loc.numel()
@@ -481,17 +531,22 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         """One subgoal per input, ``[*batch, goal_dim]``: the M samples' mean or the ``"path"`` pick, in the support."""
         samples = self.sample(observation, goal, achieved_goal, num_samples=num_samples, generator=generator)
         sub = samples.mean(-2) if self.select == "mean" else self.shortest_path_sample(observation, goal, samples)
-        return self.to_support(sub, goal)
+        return self.to_support(sub, goal, achieved_goal)
 
-    def to_support(self, subgoal: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    def to_support(
+        self, subgoal: torch.Tensor, goal: torch.Tensor, achieved_goal: torch.Tensor | None = None
+    ) -> torch.Tensor:
         """``subgoal`` inside :attr:`support`, widened to hold ``goal`` (a task goal the data never reached
-        stays proposable), then onto the nearest of :attr:`support_points` (or ``goal``, where nearer); as it
-        is without either."""
+        stays proposable), then onto the nearest of :attr:`support_points` (or ``goal``, where nearer; of the
+        states reachable from ``achieved_goal``, the query's own, for a :class:`ReachableFrom`); as it is
+        without either."""
         goal = goal.to(subgoal.device)
         if self.support_low is not None:
             low, high = self.support_low.to(subgoal.device), self.support_high.to(subgoal.device)
             subgoal = torch.clamp(subgoal, torch.minimum(low, goal), torch.maximum(high, goal))
-        if self.support_points is not None:
+        if isinstance(self.support_points, ReachableFrom):
+            subgoal = self.support_points(subgoal, keep=goal, origin=achieved_goal)
+        elif self.support_points is not None:
             subgoal = self.support_points(subgoal, keep=goal)
         return subgoal
 
@@ -520,6 +575,6 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs, goal = tensordict.get(self.in_keys[0]), tensordict.get(self.in_keys[1])
-        ag = tensordict.get(self.in_keys[2]) if self.mode == "diff" else None
+        ag = tensordict.get(self.in_keys[2]) if len(self.in_keys) > 2 else None
         tensordict.set(self.out_keys[0], self.subgoal(obs, goal, ag))
         return tensordict
