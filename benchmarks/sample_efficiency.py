@@ -272,6 +272,11 @@ def main(argv=None):
     p.add_argument("--root", type=Path, default=Path("runs/train"))
     p.add_argument("--out", type=Path, default=RESULTS)
     p.add_argument("--archive", type=Path, default=ARCHIVE, help="committed copies of finished runs")
+    p.add_argument(
+        "--any-dataset",
+        action="store_true",
+        help="keep runs on any prior dataset (a sweep over the data itself, e.g. play against diverse)",
+    )
     p.add_argument("--threshold", type=float, default=0.5)
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
     p.add_argument("--dry-run", action="store_true", help="print the sweep command only")
@@ -282,6 +287,8 @@ def main(argv=None):
     args = p.parse_args(argv[: argv.index("--")] if "--" in argv else argv)
     args.overrides = overrides
     args.dataset, args.run_benchmark = sweep_ids(args)
+    if args.any_dataset:
+        args.dataset = None
     if args.command == "archive":
         archive(args)
         return

@@ -177,6 +177,11 @@ def test_runs_on_another_dataset_version_are_not_this_sweep_s(tmp_path, capsys):
         "egrpo/pointmaze/medium-diverse-cpu-v9",
     ]
 
+    # a sweep over the data itself (play against diverse) keeps them all, and restores the archived one too
+    sample_efficiency.main(["status", *flags, "--any-dataset"])
+    printed = capsys.readouterr().out
+    assert "restored 1" in printed and "complete    3  egrpo/0 egrpo/1 egrpo/2" in printed
+
 
 def test_runs_without_prior_data_hold_for_every_dataset_version(tmp_path, capsys):
     """SAC+HER reads no dataset (algo.prior: none): its runs from before a new dataset version are

@@ -47,7 +47,8 @@ case $1 in
     done ;;
   aggregate)
     # the full data is medium's default: its row is the default EGR-PO runs (archived, seeds 0-2 of 5)
-    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" --seeds 0-2 \
+    # --any-dataset: the play runs are on another dataset id, and belong to this sweep
+    $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" --seeds 0-2 --any-dataset \
       --algos egrpo,egrpo_play,egrpo_frac10,egrpo_no_begin,egrpo_no_medium,egrpo_no_goal,egrpo_seg2,egrpo_seg3,egrpo_seg4,sac_her
     # k = 25 is medium's default: its row is the default EGR-PO runs (archived, seeds 0-2 of 5), the same budget
     $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps_k" --seeds 0-2 \
