@@ -66,16 +66,22 @@ class NearestPoint:
     def dim(self) -> int:
         return self.points.shape[1]
 
-    def __call__(self, x: torch.Tensor, keep: torch.Tensor | None = None) -> torch.Tensor:
+    def __call__(
+        self, x: torch.Tensor, keep: torch.Tensor | None = None, *, origin: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """The nearest point to each query (``origin``, the query's own state, is for :class:`ReachableFrom`)."""
         if x.shape[-1] != self.dim:
             raise ValueError(f"queries of size {x.shape[-1]} against {self.dim}-d support points")
-        flat = x.detach().reshape(-1, self.dim).cpu().double().numpy()
-        dist, index = self.tree.query(flat)
+        _, index = self.tree.query(x.detach().reshape(-1, self.dim).cpu().double().numpy())
+        return self._or_keep(x, index, keep)
+
+    def _or_keep(self, x: torch.Tensor, index: np.ndarray, keep: torch.Tensor | None) -> torch.Tensor:
+        """The points at ``index`` (one per query), or ``keep`` where it is nearer to the query."""
         near = torch.as_tensor(self.points[index], dtype=x.dtype, device=x.device).reshape(x.shape)
         if keep is None:
             return near
         keep = keep.to(x.device, x.dtype).expand_as(x)
-        nearer = (x - keep).norm(dim=-1) < torch.as_tensor(dist, dtype=x.dtype, device=x.device).reshape(x.shape[:-1])
+        nearer = (x - keep).norm(dim=-1) < (x - near).norm(dim=-1)
         return torch.where(nearer.unsqueeze(-1), keep, near)
 
 
@@ -117,13 +123,7 @@ class ReachableFrom(NearestPoint):
         path = near[..., None] + np.arange(self.horizon + 1)  # [B, n, H + 1], clipped at each episode's end
         cand = np.minimum(path, self.final[near][..., None]).reshape(len(start), -1)
         dist = ((self.points[cand] - flat[:, None]) ** 2).sum(-1)  # [B, n (H + 1)]
-        best = cand[np.arange(len(cand)), dist.argmin(-1)]
-        near = torch.as_tensor(self.points[best], dtype=x.dtype, device=x.device).reshape(x.shape)
-        if keep is None:
-            return near
-        keep = keep.to(x.device, x.dtype).expand_as(x)
-        nearer = (x - keep).norm(dim=-1) < (x - near).norm(dim=-1)
-        return torch.where(nearer.unsqueeze(-1), keep, near)
+        return self._or_keep(x, cand[np.arange(len(cand)), dist.argmin(-1)], keep)
 
 
 class VPSchedule(nn.Module):
@@ -544,10 +544,8 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
         if self.support_low is not None:
             low, high = self.support_low.to(subgoal.device), self.support_high.to(subgoal.device)
             subgoal = torch.clamp(subgoal, torch.minimum(low, goal), torch.maximum(high, goal))
-        if isinstance(self.support_points, ReachableFrom):
+        if self.support_points is not None:
             subgoal = self.support_points(subgoal, keep=goal, origin=achieved_goal)
-        elif self.support_points is not None:
-            subgoal = self.support_points(subgoal, keep=goal)
         return subgoal
 
     def steps(self, value: torch.Tensor) -> torch.Tensor:
