@@ -2,11 +2,14 @@
 
     egrpo-analyze value-error --run-dir runs/pretrain/<stage>          # std of V(., g) against maze distance
     egrpo-analyze guidance --run-dir runs/pretrain/<stage>             # grad V with and without subgoals
+    egrpo-analyze guidance --run-dir <stage> --set subgoal.support=reachable   # the same stage, another query
     egrpo-analyze coverage runs/train/<run> [<run> ...]                # weighted and cell coverage per method
     egrpo-analyze visitation runs/train/<run> [<run> ...]              # 512 visited states per method
 
 ``value-error`` and ``guidance`` read an offline stage (egrpo-pretrain's run directory; its dataset is
-loaded, as egrpo-train does), on the benchmark's evaluation task ``--task`` (its goal). ``coverage`` and
+loaded, as egrpo-train does), on the benchmark's evaluation task ``--task`` (its goal), with the stage's
+query settings or others (``--set subgoal.support=points``: any ``subgoal.*`` key, as egrpo-train takes
+them for the same stage). ``coverage`` and
 ``visitation`` read online runs' ``visits.npz`` (every step's achieved goal; egrpo-train writes it with each
 checkpoint) and group the runs by method (``algo`` with its ``tag``). Each writes a PNG and the numbers
 behind it (CSV or JSON) to ``--out`` (default: the run directory, or the first run's parent).
@@ -28,14 +31,26 @@ from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci, w
 from torchrl_egrpo.runs.visits import VISITS, read_episode_goals, read_visits
 
 
-def load_stage(run_dir: Path, task: int | None):
+def query_settings(cfg, settings: list[str]):
+    """``cfg`` with ``settings`` (``subgoal.<key>=<value>``, Hydra's syntax) merged in. Only the query's keys:
+    the others define the stage's weights, which its checkpoint fixes."""
+    for item in settings:
+        key, sep, _ = item.partition("=")
+        if not sep or not key.startswith("subgoal.") or OmegaConf.select(cfg, key, default="<absent>") == "<absent>":
+            known = ", ".join(f"subgoal.{k}" for k in cfg.get("subgoal", {}))
+            raise SystemExit(f"--set {item!r}: give a query setting as KEY=VALUE, one of {known}")
+    return OmegaConf.merge(cfg, OmegaConf.from_dotlist(settings)) if settings else cfg
+
+
+def load_stage(run_dir: Path, task: int | None, settings: list[str] = ()):
     """The stage in ``run_dir`` as its last checkpoint has it (never trained further here: a stage still in
-    training is read as it stands), its layout, the task's goal and the at-rest state of a position."""
+    training is read as it stands), queried with ``settings``; its layout, the task's goal and the at-rest
+    state of a position."""
     from .stages import build_offline_stage, load_dataset
 
     if not (run_dir / "config.yaml").exists() or not (run_dir / "checkpoint.pt").exists():
         raise SystemExit(f"{run_dir} is not an offline stage's run directory (no config.yaml and checkpoint.pt)")
-    cfg = OmegaConf.load(run_dir / "config.yaml")
+    cfg = query_settings(OmegaConf.load(run_dir / "config.yaml"), list(settings))
     td, layout = load_dataset(cfg)
     stage = build_offline_stage(cfg, td)
     step = int(stage.load(run_dir).get("step", 0))
@@ -62,14 +77,15 @@ def value_error(args) -> dict:
 
 
 def guidance(args) -> dict:
-    cfg, stage, layout, goal, obs_fn = load_stage(args.run_dir, args.task)
+    cfg, stage, layout, goal, obs_fn = load_stage(args.run_dir, args.task, args.set)
     fields = analysis.guidance_fields(stage.value, stage.policy, layout, goal, observation_fn=obs_fn, seed=args.seed)
     out = args.out or args.run_dir
     out.mkdir(parents=True, exist_ok=True)
     title = f"{cfg.benchmark.name}, task {args.task}: the direction that raises V, without and with subgoals"
     png = analysis.plot_guidance(fields, layout, goal, out / "guidance.png", title)
     result = {"benchmark": cfg.benchmark.name, "task": args.task, "goal": [float(v) for v in goal],
-              "points": len(fields["points"]), "agreement": fields["agreement"]}  # fmt: skip
+              "points": len(fields["points"]), "agreement": fields["agreement"],
+              "subgoal": OmegaConf.to_container(cfg.subgoal, resolve=True)}  # fmt: skip
     (out / "guidance.json").write_text(json.dumps(result, indent=2))
     a = fields["agreement"]
     print(f"wrote {png}: along the shortest path without subgoals {a['without']:.0%}, with them {a['with']:.0%}")
@@ -215,6 +231,13 @@ def run(argv: list[str] | None = None) -> dict:
         s.add_argument("--run-dir", type=Path, required=True, help="an offline stage (egrpo-pretrain's run_dir)")
         s.add_argument("--smooth", type=int, default=10, help="bins in the moving average (the paper's 10)")
         s.add_argument("--seed", type=int, default=0, help="pi_h's draws (guidance)")
+    sub.choices["guidance"].add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="subgoal.KEY=VALUE",
+        help="pi_h queried with another setting than the stage's (repeatable), e.g. subgoal.support=reachable",
+    )
     for name, help_ in (("coverage", "weighted coverage and ExPLORe's cell coverage per method"),
                         ("visitation", "states drawn from each method's run, coloured by env step")):  # fmt: skip
         s = sub.add_parser(name, help=help_)

@@ -181,6 +181,14 @@ def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
     shares = run(["guidance", "--run-dir", str(stage), "--out", str(out)])["agreement"]
     assert set(shares) == {"without", "with"} and all(0 <= v <= 1 for v in shares.values())
     assert json.loads((out / "guidance.json").read_text())["agreement"] == shares
+    # another query of the same weights: V's field is the same, pi_h's subgoals now data states
+    moved = run(
+        ["guidance", "--run-dir", str(stage), "--out", str(tmp_path / "points"), "--set", "subgoal.support=points"]
+    )
+    assert moved["agreement"]["without"] == shares["without"] and moved["subgoal"]["support"] == "points"
+    for bad in ("policy.hidden=[8]", "subgoal.supprt=points", "subgoal.support"):
+        with pytest.raises(SystemExit, match="query setting"):
+            run(["guidance", "--run-dir", str(stage), "--set", bad])
     from torchrl_egrpo.runs.visits import read_episode_goals
 
     assert read_episode_goals(runs[0]).shape == (320, 2)  # the env's desired goal, beside each visit
