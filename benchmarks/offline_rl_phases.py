@@ -3,7 +3,7 @@
     python benchmarks/offline_rl_phases.py --root runs/pretrain_rl
     python benchmarks/offline_rl_phases.py --root ~/phases --archive benchmarks/results/offline_to_online/phases
 
-Reads every phase under ``--root`` (``egrpo-train algo=iql|awac|cql|cal_ql|pex|spot``'s ``offline_rl_dir``,
+Reads every phase under ``--root`` (``egrpo-train algo=iql|bc|awac|cql|cal_ql|pex|spot``'s ``offline_rl_dir``,
 named ``<benchmark>__<algo>__<preset>__seed<s>``) that evaluated itself (``offline_rl.eval_every`` > 0:
 ``offline_eval.csv``). Prints a table per benchmark (success before any update, its best and where, at the
 end, and the updates done), draws ``<out>/<benchmark>__offline_success.png`` (success vs updates, one line

@@ -64,7 +64,7 @@ from .offline_rl import check_offline_rl
 from .stages import load_dataset, maze_layout, maze_map, offline_config, offline_stage
 
 ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris",
-         "iql", "awac", "cql", "cal_ql", "pex", "spot")  # fmt: skip
+         "iql", "bc", "awac", "cql", "cal_ql", "pex", "spot")  # fmt: skip
 PRIORS, GOALS, LEARNERS, RND_INPUTS = (
     ("none", "observations", "transitions", "actions"),
     ("subgoal", "final"),

@@ -166,6 +166,19 @@ def test_iql_losses_on_hand_values():
     assert (weights == 100).any() and (weights < 1).any()  # both ends of the weights are exercised
 
 
+def test_iql_at_zero_temperature_is_behaviour_cloning():
+    actor, _ = _actor()
+    td = _batch(64)
+    loc, scale = actor.module[0](td)["loc"], actor.module[0](td)["scale"]
+    nll = -tanh_normal_log_prob(td["action"], loc, scale).mean()
+    for lean in (True, False):  # our lean path and torchrl's own forward
+        loss = GoalIQLLoss(actor, _hand_q(1.5, -2.0), _value(-1.0), temperature=0.0, lean=lean)
+        loss.make_value_estimator(gamma=0.9)
+        assert loss(td.clone())["loss_actor"].item() == pytest.approx(nll.item(), rel=1e-4)  # every weight 1
+    with pytest.raises(ValueError, match="temperature >= 0"):
+        GoalIQLLoss(actor, _hand_q(1.5, -2.0), _value(-1.0), temperature=-1.0)
+
+
 def test_iql_needs_the_goal_under_next_and_q_inputs_the_actor_has():
     actor, qnet = _actor()
     loss = GoalIQLLoss(actor, qnet, _value(0.0))

@@ -25,7 +25,8 @@ def _run(tmp_path, minari_root, algo, *args):
 @pytest.mark.parametrize(
     "algo, term",
     [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"),
-     ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value"), ("spot", "train/spot_penalty")],
+     ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value"), ("spot", "train/spot_penalty"),
+     ("bc", "train/loss_actor")],
 )  # fmt: skip
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
     out = _run(tmp_path, minari_root, algo, "online.env_steps=320")

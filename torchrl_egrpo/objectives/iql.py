@@ -35,7 +35,8 @@ class GoalIQLLoss(LeanCalls, IQLLoss):
 
     Keyword Args:
         expectile: tau of the value's expectile loss (CORL AntMaze: 0.9).
-        temperature: beta, the inverse temperature of the actor's weights (CORL AntMaze: 10).
+        temperature: beta, the inverse temperature of the actor's weights (CORL AntMaze: 10). 0 makes every
+            weight 1: the actor's loss is then behaviour cloning's, -log pi(a | s, g) (``algo=bc``).
         lean: use :meth:`lean_losses` when the networks allow it (``False``: IQLLoss's own ``forward``).
         **kwargs: IQLLoss's.
     """
@@ -45,8 +46,8 @@ class GoalIQLLoss(LeanCalls, IQLLoss):
 
     def __init__(self, actor_network, qvalue_network, value_network, *, expectile: float = 0.9,
                  temperature: float = 10.0, lean: bool = True, **kwargs):  # fmt: skip
-        if not 0 < expectile < 1 or not temperature > 0:
-            raise ValueError(f"IQL needs 0 < expectile < 1 and temperature > 0, got {expectile} and {temperature}")
+        if not 0 < expectile < 1 or not temperature >= 0:
+            raise ValueError(f"IQL needs 0 < expectile < 1 and temperature >= 0, got {expectile} and {temperature}")
         extra = set(qvalue_network.in_keys) - set(actor_network.in_keys) - {"action"}
         if extra:
             raise ValueError(
