@@ -30,15 +30,18 @@ from torchrl_egrpo.evaluation.diagnostics import maze_observation_fn
 from torchrl_egrpo.evaluation.statistics import mean, stratified_bootstrap_ci, write_csv
 from torchrl_egrpo.runs.visits import VISITS, read_episode_goals, read_visits
 
+# what a stage's queries read (pretrain.yaml's subgoal section); every other key defines its weights
+QUERY_SETTINGS = ("subgoal.num_samples", "subgoal.support", "subgoal.select")
+
 
 def query_settings(cfg, settings: list[str]):
     """``cfg`` with ``settings`` (``subgoal.<key>=<value>``, Hydra's syntax) merged in. Only the query's keys:
-    the others define the stage's weights, which its checkpoint fixes."""
+    the others define the stage's weights, which its checkpoint fixes. (A stage's config from before a key
+    existed takes it too.)"""
     for item in settings:
         key, sep, _ = item.partition("=")
-        if not sep or not key.startswith("subgoal.") or OmegaConf.select(cfg, key, default="<absent>") == "<absent>":
-            known = ", ".join(f"subgoal.{k}" for k in cfg.get("subgoal", {}))
-            raise SystemExit(f"--set {item!r}: give a query setting as KEY=VALUE, one of {known}")
+        if not sep or key not in QUERY_SETTINGS:
+            raise SystemExit(f"--set {item!r}: give a query setting as KEY=VALUE, one of {', '.join(QUERY_SETTINGS)}")
     return OmegaConf.merge(cfg, OmegaConf.from_dotlist(settings)) if settings else cfg
 
 

@@ -20,7 +20,7 @@ from torchrl_egrpo.evaluation.diagnostics import (
     subgoal_quality,
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
-from torchrl_egrpo.modules.diffusion import NearestPoint, ReachableFrom
+from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, NearestPoint, ReachableFrom
 
 
 def _transitions(episodes: list[np.ndarray], observation_fn=pointmaze_observation) -> TensorDict:
@@ -196,7 +196,8 @@ def test_nearest_point_on_hand_computed_queries():
     near = NearestPoint(torch.tensor([[0.0, 0.0], [2.0, 0.0], [0.0, 3.0]]))
     x = torch.tensor([[0.9, 0.2], [1.1, -0.5], [0.4, 2.0], [10.0, 10.0]])
     assert torch.equal(near(x), torch.tensor([[0.0, 0.0], [2.0, 0.0], [0.0, 3.0], [0.0, 3.0]]))
-    # a per-query candidate is taken where it is nearer than every point: (1.2, 0.2) is 0.2 from it, 0.82 from (2, 0)
+    # a per-query candidate is taken where it is nearer than every point: (1.2, 0.2) is 0.71 from (1.1, -0.5),
+    # (2, 0) is 1.03 from it
     keep = torch.tensor([[5.0, 5.0], [1.2, 0.2], [5.0, 5.0], [9.0, 9.5]])
     assert torch.equal(near(x, keep=keep), torch.tensor([[0.0, 0.0], [1.2, 0.2], [0.0, 3.0], [9.0, 9.5]]))
     assert near(x.reshape(2, 2, 2)).shape == (2, 2, 2)  # any batch shape
@@ -247,6 +248,12 @@ def test_points_support_puts_every_subgoal_on_a_data_state_or_its_goal_never_in_
             on_data = ((sub[:, None] - ag[None]).abs().sum(-1).amin(-1) == 0) | (sub == g).all(-1)
             assert on_data.all()
             assert layout.is_free(sub.numpy()).all()  # the data's states are all in free space here
+            if support == "reachable":  # and each is g or a state <= k steps on from one of s's neighbours
+                reach = stages[support].policy.support_points
+                near = reach.tree.query(s.numpy(), reach.neighbours)[1]
+                for i in np.flatnonzero(~(sub == g).all(-1).numpy()):
+                    ahead = {min(n + t, reach.final[n]) for n in near[i] for t in range(reach.horizon + 1)}
+                    assert any(np.array_equal(reach.points[j], sub[i].numpy()) for j in ahead)
         boxed = stages["data"].policy.subgoal(pointmaze_observation(s), g, s).numpy()
         assert not layout.is_free(boxed).all()  # the box alone lets some into walls: the test can fail
 
@@ -260,6 +267,12 @@ def test_points_support_is_shared_by_copies_and_not_saved():
     x = torch.randn(7, 2)  # an evaluation worker gets a pickled copy: the tree travels with it
     assert torch.equal(pickle.loads(pickle.dumps(stage.policy.support_points))(x), stage.policy.support_points(x))
     reach = _stage_on(MazeLayout.from_name("umaze"), pointmaze_observation, support="reachable").policy
+    origin = torch.randn(7, 2)  # ... and the episode ends too
+    copy = pickle.loads(pickle.dumps(reach.support_points))
+    assert torch.equal(copy(x, origin=origin), reach.support_points(x, origin=origin))
+    with pytest.raises(ValueError, match="reads the query's own state"):
+        DiffusionSubgoalPolicy(reach.denoiser, reach.schedule, reach.target_normalizer,
+                               support_points=reach.support_points, in_keys=["observation", "goal"])  # fmt: skip
     assert isinstance(reach.support_points, ReachableFrom) and reach.in_keys[2] == "achieved_goal"  # in abs mode too
     assert reach.with_generator(torch.Generator()).in_keys == reach.in_keys
     td = TensorDict(

@@ -186,6 +186,14 @@ def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
         ["guidance", "--run-dir", str(stage), "--out", str(tmp_path / "points"), "--set", "subgoal.support=points"]
     )
     assert moved["agreement"]["without"] == shares["without"] and moved["subgoal"]["support"] == "points"
+    from egrpo_recipes.analyze import load_stage
+
+    from torchrl_egrpo.modules import NearestPoint, ReachableFrom
+
+    assert load_stage(stage, 0)[1].policy.support_points is None  # the stage's own query: the box alone
+    policy = load_stage(stage, 0, ["subgoal.support=reachable", "subgoal.num_samples=4"])[1].policy
+    assert isinstance(policy.support_points, ReachableFrom) and policy.num_samples == 4
+    assert type(load_stage(stage, 0, ["subgoal.support=points"])[1].policy.support_points) is NearestPoint
     for bad in ("policy.hidden=[8]", "subgoal.supprt=points", "subgoal.support"):
         with pytest.raises(SystemExit, match="query setting"):
             run(["guidance", "--run-dir", str(stage), "--set", bad])

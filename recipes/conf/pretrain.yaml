@@ -56,8 +56,8 @@ subgoal:
                               # and the online stage's (egrpo-train sets its own); not part of the offline stage's identity
   support: data               # data: every subgoal clamped to the box of the dataset's achieved goals (never off the map
                               # or far outside the data); points: then onto the nearest of them, or the query's goal
-                              # where nearer (never inside a wall); reachable: onto the nearest of the states the data
-                              # reaches in k steps from the 32 data states nearest s (the side of a wall s is on);
+                              # where nearer (never inside a PointMaze wall); reachable: onto the nearest of the states the data
+                              # reaches in k steps from the 32 data states nearest s (mostly the side of a wall s is on);
                               # null: as the chain gives it (runs before 2026-12-19).
                               # A query setting like M: not part of the offline stage's identity, part of an online run's
   select: mean                # how M samples become one subgoal: mean (official) | path (the sample with the fewest

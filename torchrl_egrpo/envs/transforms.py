@@ -59,7 +59,7 @@ class SubgoalTransform(Transform):
     Args:
         policy: a TensorDict module reading the observation and the goal
             (``policy.in_keys[:2]``; a :class:`DiffusionSubgoalPolicy` also reads
-            ``achieved_goal`` in ``diff`` mode) and writing ``policy.out_keys[0]``.
+            ``achieved_goal`` in ``diff`` mode or with the reachable support) and writing ``policy.out_keys[0]``.
 
     Keyword Args:
         subgoal_interval: steps between two queries, >= 1.

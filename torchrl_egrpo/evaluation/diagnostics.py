@@ -217,8 +217,8 @@ def quality_shortfalls(
     ``policy.mode=diff`` with more updates for subgoals outside free space; for every subgoal share, pi_h's
     learning rate (1e-3 against the paper's 3e-4 lifted every share and bin on PointMaze ultra at 20k updates:
     pi_h is under-trained at a small budget); and, first, the subgoal's support: moved onto the nearest data
-    state the data reaches from s in k steps (``subgoal.support=reachable``), no subgoal is inside a wall or
-    on the far side of one; on PointMaze ultra at 20k updates the share closer rose from 74% to 93% and the share
+    state the data reaches from s in k steps (``subgoal.support=reachable``), no subgoal is inside a PointMaze
+    wall and few are on the far side of one; on PointMaze ultra at 20k updates the share closer rose from 74% to 93% and the share
     reachable from 70% to 97% (``points``, onto the nearest of all the data's states, gives the first and not the
     second; these are offline shares: online, ``points`` moved success by less than the seed noise on large, giant
     and ultra, and ``reachable`` is not measured online yet). Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``

@@ -252,8 +252,9 @@ class OfflineStage:
         is not a training setting: the offline stage's updates do not depend on it, only its
         queries (the diagnostics, the online stage's subgoals) do. So is ``support``: ``"data"``
         clamps every subgoal pi_h returns to the box of the dataset's achieved goals, ``"points"`` then moves
-        it onto the nearest of them (or the query's goal, where nearer), ``None`` leaves them as the chain
-        gives them. And ``select``: how a query's M samples become one subgoal,
+        it onto the nearest of them (or the query's goal, where nearer), ``"reachable"`` onto the nearest of
+        the states the data reaches in k steps from the data states nearest s, ``None`` leaves them as the
+        chain gives them. And ``select``: how a query's M samples become one subgoal,
         their ``"mean"`` or the ``"path"`` pick by V (:class:`DiffusionSubgoalPolicy`; ``goal_dims``,
         the observation entries that are the achieved goal, is what it needs besides V).
         """

@@ -49,8 +49,9 @@ __all__ = [
 class NearestPoint:
     """The nearest of a fixed point set (e.g. the dataset's achieved goals) to each query, by Euclidean distance.
 
-    A subgoal projected onto it lies where the data has been: in free space on a maze (its states never
-    are inside walls), which a box clamp does not ensure. scipy's KD-tree answers the queries (a batch of
+    A subgoal projected onto it lies where the data has been: in free space on PointMaze (its states
+    never are inside walls; an ant's torso can brush into a wall's margin, so AntMaze's data has a few
+    positions there), which a box clamp does not ensure. scipy's KD-tree answers the queries (a batch of
     a few thousand against a million points in milliseconds); the queries move to the CPU and back.
     ``keep`` (optional, ``[*batch, d]``) are per-query candidates taken instead wherever they are nearer,
     e.g. the query's own goal, which the data may never have reached.
@@ -92,8 +93,10 @@ class ReachableFrom(NearestPoint):
     ``neighbours`` data states nearest o, along their own episodes (up to each episode's last state):
     the data's subgoals of o, pi_h's own training targets (paper App. A.2: the state k steps ahead in
     the trajectory) for states like o. A query ``x`` moved onto them is where the data has gone from o
-    in k steps, so on the side of a wall that o reaches, which the nearest of all the data's states
-    (:class:`NearestPoint`) is not. ``keep`` is taken where nearer, as there.
+    in k steps, so mostly on the side of a wall that o reaches, which the nearest of all the data's
+    states (:class:`NearestPoint`) often is not. Mostly: the neighbours are the nearest by straight line,
+    so near a thin wall some start on its other side, and ``keep`` (taken where nearer, as there) may
+    lie across a wall.
 
     Args:
         points: the state table, ``[N, d]`` (an episode's states at consecutive indices).
@@ -335,8 +338,8 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             returns the chain's samples as they are.
         support_points: the dataset's achieved goals (``[N, goal_dim]``, or a :class:`NearestPoint` of them): the
             subgoal becomes the nearest of them, or the query's goal where that is nearer (after the box clamp).
-            A subgoal then lies where the data has been: never inside a wall, which a box does not ensure (a
-            diffusion sample near a wall lands in it as readily as beside it). A :class:`ReachableFrom` keeps it
+            A subgoal then lies where the data has been: never inside a PointMaze wall, which a box does not
+            ensure (a diffusion sample near a wall lands in it as readily as beside it). A :class:`ReachableFrom` keeps it
             to the states the data reaches from the query's state within k steps (reads ``achieved_goal``).
             ``None`` (default, the paper's) leaves the subgoal where the mean (or the pick) is.
         select: how the M samples of a query become one subgoal: ``"mean"`` (official) or ``"path"``,
@@ -414,6 +417,10 @@ class DiffusionSubgoalPolicy(TensorDictModuleBase):
             support_points = NearestPoint(support_points)
         if support_points is not None and support_points.dim != self.subgoal_dim:
             raise ValueError(f"support points of size {support_points.dim}, subgoals of size {self.subgoal_dim}")
+        if isinstance(support_points, ReachableFrom) and len(self.in_keys) < 3:
+            raise ValueError(
+                "the reachable support reads the query's own state: in_keys needs (observation, goal, achieved_goal)"
+            )
         self.support_points = support_points  # not a buffer either: the data's, rebuilt with the policy
 
     @property
