@@ -221,7 +221,7 @@ def quality_shortfalls(
     wall and few are on the far side of one; on PointMaze ultra at 20k updates the share closer rose from 74% to 93% and the share
     reachable from 70% to 97% (``points``, onto the nearest of all the data's states, gives the first and not the
     second; these are offline shares: online, ``points`` moved success by less than the seed noise on large, giant
-    and ultra, and ``reachable`` is not measured online yet). Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``
+    and ultra, and ``reachable`` sped up learning on ultra and not on large). Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``
     (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ..., "policy.lr": ..., "subgoal.support":
     ...}``, any subset) are the run's own: a knob already turned (``diff``, ``steps``, a learning rate of 1e-3 or
     more, ``reachable``; ``points`` for the closer and free shares) is not named again, and gamma and the
