@@ -7,9 +7,9 @@
     egrpo-analyze visitation runs/train/<run> [<run> ...]              # 512 visited states per method
 
 ``value-error`` and ``guidance`` read an offline stage (egrpo-pretrain's run directory; its dataset is
-loaded, as egrpo-train does), on the benchmark's evaluation task ``--task`` (its goal), with the stage's
-query settings or others (``--set subgoal.support=points``: any ``subgoal.*`` key, as egrpo-train takes
-them for the same stage). ``coverage`` and
+loaded, as egrpo-train does), on the benchmark's evaluation task ``--task`` (its goal); ``guidance`` queries
+pi_h with the stage's settings or others (``--set subgoal.support=points``: the keys in ``QUERY_SETTINGS``,
+as egrpo-train takes them for the same stage). ``coverage`` and
 ``visitation`` read online runs' ``visits.npz`` (every step's achieved goal; egrpo-train writes it with each
 checkpoint) and group the runs by method (``algo`` with its ``tag``). Each writes a PNG and the numbers
 behind it (CSV or JSON) to ``--out`` (default: the run directory, or the first run's parent).
