@@ -2,7 +2,7 @@
 # Issue 24, fifteenth sitting: giant's far bins. Giant's cpu-default stage (20k updates, 0.999, `diff`, pi_h's lr 1e-3)
 # continued to 60k updates, measured with each support (`data`, `points`, `reachable`) on the same pairs as its 20k
 # stage; then large's cpu-default stage (120k updates, retrained: the first was lost between sittings) with each
-# support. One-thread jobs beside another (22-23 updates/s here).
+# support. One-thread jobs beside another (14-17 updates/s here this sitting).
 set -u
 cd "$(git rev-parse --show-toplevel)"
 export MINARI_DATASETS_PATH=${MINARI_DATASETS_PATH:-$HOME/exp/minari} OMP_NUM_THREADS=1 MKL_NUM_THREADS=1

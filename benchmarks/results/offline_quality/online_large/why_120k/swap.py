@@ -17,9 +17,8 @@ from pathlib import Path
 
 import torch
 
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 from torchrl_egrpo.runs.identity import check_same_offline_run
-
-CHECKPOINT = "checkpoint.pt"
 
 
 def load(run_dir: Path) -> dict:
@@ -43,7 +42,7 @@ def main() -> None:
     swapped = {**value, "policy": policy["policy"], "policy_optim": policy["policy_optim"], "config": config}
     swapped["step"] = config["pretrain"]["updates"]
     args.out.mkdir(parents=True)
-    torch.save(swapped, args.out / CHECKPOINT)
+    atomic_save(swapped, args.out / CHECKPOINT)
     shutil.copy(args.value / "config.yaml", args.out / "config.yaml")
     provenance = {"value": str(args.value), "value_updates": value["step"], "policy": str(args.policy),
                   "policy_updates": policy["step"], "step": swapped["step"]}  # fmt: skip
