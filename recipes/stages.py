@@ -47,6 +47,7 @@ from torchrl_egrpo.evaluation.diagnostics import (
     plot_offline_diagnostics,
     quality_shortfalls,
     subgoal_quality,
+    task_chains,
     value_spearman,
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
@@ -299,6 +300,9 @@ def print_diagnostics(result: dict, run_dir: Path, cfg: DictConfig | None = None
         print(f"Subgoals closer, by maze distance (m): {format_by_distance(bins)}")
         if "reachable" in bins[0]:
             print(f"Subgoals reachable, by maze distance (m): {format_by_distance(bins, 'reachable')}")
+    if "chain_by_task" in result:
+        tasks = ", ".join(f"{t['task']}: {t['valid']:.0%}" for t in result["chain_by_task"])
+        print(f"Subgoal chains from the evaluation starts valid {result['chain_valid']:.0%} (by task {tasks})")
     keys = ("policy.mode", "policy.advantage", "value.gamma", "policy.lr", "subgoal.support")  # the knobs named
     settings = {k: OmegaConf.select(cfg, k) for k in keys} if cfg is not None else {}
     settings = {k: v for k, v in settings.items() if v is not None}
@@ -322,7 +326,9 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
     data = stage.data
     reach = data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, data.subgoal_steps)
     quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1), observation_fn=at_rest, reach=reach)
-    result = {"value_spearman": spear["value_spearman"], **quality, "updates": stage.step}
+    chains = task_chains(stage.policy, layout, observation_fn=at_rest)
+    chains.pop("paths")
+    result = {"value_spearman": spear["value_spearman"], **quality, **chains, "updates": stage.step}
     plot_offline_diagnostics(
         stage.value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,
         observation_fn=at_rest, quality=quality,

@@ -18,6 +18,7 @@ from torchrl_egrpo.evaluation.diagnostics import (
     quality_shortfalls,
     random_free_positions,
     subgoal_quality,
+    task_chains,
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
 from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, NearestPoint, ReachableFrom
@@ -102,6 +103,41 @@ def test_reachability_on_an_oracle_and_on_a_policy_that_jumps_across_walls():
     assert far and all(b["reachable"] == 0.0 and b["reachable_closer"] == 0.0 for b in far)
     assert q["subgoal_reachable"] < 0.2
     assert format_by_distance(bins, "reachable").startswith(f"0-{bins[0]['to']:g}: 100%")
+
+
+class Stay(NextCell):
+    """Proposes s itself: a chain that never moves."""
+
+    def sample(self, obs, goal, ag=None, **kw):
+        return obs[:, :2].unsqueeze(-2)
+
+
+def test_task_chains_on_an_oracle_a_wall_jumper_and_a_policy_that_stalls():
+    layout = MazeLayout.from_name("large")
+    tasks = layout.eval_tasks
+    oracle = task_chains(NextCell(layout), layout, draws=2)
+    assert oracle["chain_valid"] == 1.0 and oracle["chain_solved"] == 1.0
+    assert [t["shortcut"] for t in oracle["chain_by_task"]] == [0.0] * len(tasks)
+    # one jump per cell on the shortest path, and the path drawn from each start to its goal
+    cells = [layout.cell_distance[layout.cell_ids(layout.cell_center(t.start)[None]),
+                                  layout.cell_ids(layout.cell_center(t.goal)[None])][0] for t in tasks]  # fmt: skip
+    assert oracle["chain_hops"] == pytest.approx(np.mean(cells))
+    for path, t in zip(oracle["paths"], tasks):
+        assert np.allclose(path[0], layout.cell_center(t.start)) and np.allclose(path[-1], layout.cell_center(t.goal))
+
+    # the goal itself: every chain arrives in one jump, through the walls wherever the straight line is short
+    jump = task_chains(JumpToGoal(layout), layout, draws=2)
+    assert jump["chain_solved"] == 1.0 and jump["chain_hops"] == 1.0
+    for t, row in zip(tasks, jump["chain_by_task"]):
+        s, g = layout.cell_center(t.start), layout.cell_center(t.goal)
+        crosses = layout.geodesic_distance(s, g) > 2 * np.linalg.norm(s - g) + layout.scaling
+        assert row["shortcut"] == float(crosses) and row["valid"] == float(not crosses)
+    assert 0 < jump["chain_valid"] < 1  # large's tasks have both
+
+    stay = task_chains(Stay(layout), layout, draws=2, max_hops=5)
+    assert stay["chain_solved"] == 0.0 and stay["chain_valid"] == 0.0 and stay["chain_hops"] is None
+    assert all(t["shortcut"] == 0.0 for t in stay["chain_by_task"])
+    assert all(len(p) == 6 for p in stay["paths"])  # the start and five jumps that went nowhere
 
 
 def test_a_subgoal_across_a_wall_is_closer_but_not_reachable():
@@ -327,6 +363,18 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     assert not any(
         "support" in line for line in quality_shortfalls(with_reach, settings={"subgoal.support": "reachable"})
     )
+    # the chains from the evaluation starts: the tasks below target, and why; the support until it is reachable
+    chains = {"chain_valid": 0.6, "chain_by_task": [
+        {"task": 0, "solved": 1.0, "shortcut": 0.0, "valid": 1.0},
+        {"task": 1, "solved": 1.0, "shortcut": 1.0, "valid": 0.0},
+        {"task": 2, "solved": 0.2, "shortcut": 0.0, "valid": 0.2}]}  # fmt: skip
+    (line,) = quality_shortfalls({**good, **chains})
+    assert line.startswith("subgoal chains from the evaluation starts valid 60% < 90% (task 1 0%, crosses a wall; "
+                           "task 2 20%, stalls or wanders): set subgoal.support=reachable")  # fmt: skip
+    assert "task 0" not in line and "pretrain.updates" in line
+    (line,) = quality_shortfalls({**good, **chains}, settings={"subgoal.support": "reachable"})
+    assert "support" not in line and "raise pretrain.updates" in line
+    assert quality_shortfalls({**good, **chains, "chain_valid": 0.95}) == []
 
 
 CORRIDOR = [[1] * 34, [1, *[0] * 32, 1], [1, *[0, 1] * 16, 1], [1] * 34]  # a 32-cell corridor with 16 dead-end stubs
@@ -395,6 +443,11 @@ def test_print_diagnostics_warns_with_the_knob_when_targets_are_missed(tmp_path,
     out = capsys.readouterr().out
     assert "reachable 70.0% (within 1.50 of s" in out
     assert "Subgoals reachable, by maze distance (m): 0-2: 100%, 2+: 40%" in out
+    chains = {"chain_valid": 0.5, "chain_solved": 1.0, "chain_by_task": [
+        {"task": 0, "solved": 1.0, "shortcut": 0.0, "valid": 1.0}, {"task": 1, "solved": 1.0, "shortcut": 1.0, "valid": 0.0}]}  # fmt: skip
+    with pytest.warns(OfflineQualityWarning, match="task 1 0%, crosses a wall"):
+        print_diagnostics({**result, **chains}, tmp_path)
+    assert "Subgoal chains from the evaluation starts valid 50% (by task 0: 100%, 1: 0%)" in capsys.readouterr().out
 
 
 def test_the_subgoal_support_and_select_are_part_of_an_online_runs_identity():

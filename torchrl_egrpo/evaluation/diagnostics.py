@@ -11,6 +11,11 @@
   is not reachable.
 * :func:`subgoal_chain` and :func:`plot_offline_diagnostics` — the chain of
   subgoals from the evaluation start, over a heatmap of V(., g).
+* :func:`task_chains` — the chains from every evaluation task's start: how often
+  they reach the goal, and whether they cut through a wall on the way. One bad
+  stretch on a task's path blocks that task online, whatever the shares above
+  average to (PointMaze large: a 20k-update pi_h as often closer as a 120k one
+  never had its task 1 solved online, its chain cut a wall there).
 """
 
 from __future__ import annotations
@@ -35,6 +40,7 @@ __all__ = [
     "quality_shortfalls",
     "value_image",
     "subgoal_chain",
+    "task_chains",
     "plot_offline_diagnostics",
 ]
 
@@ -200,9 +206,11 @@ def format_by_distance(by_distance: list[dict], share: str = "closer") -> str:
     return ", ".join(parts)
 
 
-QUALITY_TARGETS = {"value_spearman": 0.9, "subgoal_closer": 0.9, "subgoal_free": 0.95, "subgoal_reachable": 0.9}
+QUALITY_TARGETS = {"value_spearman": 0.9, "subgoal_closer": 0.9, "subgoal_free": 0.95, "subgoal_reachable": 0.9,
+                   "chain_valid": 0.9}  # fmt: skip
 """The offline stage's quality targets: value Spearman, and subgoals closer, in free space and reachable (overall;
-closer and reachable in every distance bin too)."""
+closer and reachable in every distance bin too); and the subgoal chains from the evaluation tasks' starts that
+reach the goal without crossing a wall (:func:`task_chains`)."""
 
 
 def quality_shortfalls(
@@ -221,7 +229,11 @@ def quality_shortfalls(
     wall and few are on the far side of one; on PointMaze ultra at 20k updates the share closer rose from 74% to 93% and the share
     reachable from 70% to 97% (``points``, onto the nearest of all the data's states, gives the first and not the
     second; these are offline shares: online, ``points`` moved success by less than the seed noise on large, giant
-    and ultra, and ``reachable`` sped up learning on ultra and not on large). Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``
+    and ultra, and ``reachable`` sped up learning on ultra and not on large). The chains from the evaluation
+    starts (``chain_valid``, :func:`task_chains`) answer to the support first, then to the budget: on PointMaze
+    ultra at 20k updates ``reachable`` made them 98% valid (from 74%); on large, 120k updates made them 100%
+    valid where 20k gave 46-66% with any support, and the task whose chain crossed a wall at 20k was never solved
+    online. Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``
     (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ..., "policy.lr": ..., "subgoal.support":
     ...}``, any subset) are the run's own: a knob already turned (``diff``, ``steps``, a learning rate of 1e-3 or
     more, ``reachable``; ``points`` for the closer and free shares) is not named again, and gamma and the
@@ -264,6 +276,17 @@ def quality_shortfalls(
             knob = ", or ".join(far_knobs if only_far else ["pretrain.updates", *lr_knobs])
             first = "".join(f"{k}, or " for k in support[share])
             out.append(f"subgoals {share} {result[key]:.1%} (< {targets[key]:.0%} in {where}): {first}raise {knob}")
+    chains = result.get("chain_valid")
+    if chains is not None and chains < targets["chain_valid"]:
+        bad = []
+        for t in result.get("chain_by_task", []):
+            if t["valid"] < targets["chain_valid"]:
+                why = "crosses a wall" if t["shortcut"] >= 1 - t["solved"] else "stalls or wanders"
+                bad.append(f"task {t['task']} {t['valid']:.0%}, {why}")
+        where = f" ({'; '.join(bad)})" if bad else ""
+        first = "" if now == "reachable" else "set subgoal.support=reachable (a query setting), or "
+        out.append(f"subgoal chains from the evaluation starts valid {chains:.0%} < {targets['chain_valid']:.0%}"
+                   f"{where}: {first}raise pretrain.updates (pi_h's path on one task blocks it online)")  # fmt: skip
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:
         out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: {free_knob}")
@@ -292,6 +315,70 @@ def subgoal_chain(
         if torch.linalg.vector_norm(xy - g) < reach:
             break
     return np.stack(chain)
+
+
+@torch.no_grad()
+def task_chains(
+    policy,
+    layout: MazeLayout,
+    *,
+    observation_fn: Callable[[torch.Tensor], torch.Tensor] = pointmaze_observation,
+    draws: int = 10,
+    max_hops: int = 60,
+    seed: int = 0,
+) -> dict:
+    """pi_h's subgoal chains (:func:`subgoal_chain`) from each of ``layout.eval_tasks``' starts, ``draws`` per
+    task, all advanced together.
+
+    A chain is *solved* when it comes within half a cell of the goal in ``max_hops`` jumps. It takes a
+    *shortcut* when one jump between two of its positions in free space (a subgoal inside a wall is skipped:
+    the next free one is measured from the last) is longer by maze distance than twice its straight line plus a
+    cell: it crosses a wall, which the agent cannot follow (a jump that cuts a corner, through a wall cell's
+    edge, is at most about 1.4 times longer by maze distance; PointMaze large's wall crossings were 3.5-8 times). It is *valid* when solved without a
+    shortcut. An unsolved chain has stalled (pi_h proposes s itself, a fixed point of the chain) or wandered.
+    Returns the shares over all chains and per task, and each task's first chain (``paths``, for plots).
+    """
+    tasks = layout.eval_tasks
+    starts = np.stack([layout.cell_center(t.start) for t in tasks])
+    goals = np.stack([layout.cell_center(t.goal) for t in tasks])
+    xy, g = np.repeat(starts, draws, 0), np.repeat(goals, draws, 0)
+    last_free = xy.copy()  # the chain's last position in free space
+    solved = np.zeros(len(xy), dtype=bool)
+    shortcut = np.zeros(len(xy), dtype=bool)
+    hops = np.full(len(xy), max_hops)
+    path = [xy]
+    gen, g_t = torch.Generator().manual_seed(seed), torch.as_tensor(g, dtype=torch.float32)
+    for hop in range(max_hops):
+        if solved.all():
+            break
+        s_t = torch.as_tensor(xy, dtype=torch.float32)
+        nxt = one_subgoal(policy, observation_fn(s_t), g_t, s_t, generator=gen).numpy().astype(np.float64)
+        active = ~solved
+        free = active & layout.is_free(nxt)
+        if free.any():
+            euclid = np.linalg.norm(nxt[free] - last_free[free], axis=-1)
+            maze = layout.geodesic_distance(last_free[free], nxt[free])
+            shortcut[free] |= maze > 2 * euclid + layout.scaling
+            last_free[free] = nxt[free]
+        xy = np.where(active[:, None], nxt, xy)
+        path.append(xy)
+        arrived = active & (np.linalg.norm(xy - g, axis=-1) < 0.5 * layout.scaling)
+        hops[arrived] = hop + 1
+        solved |= arrived
+    valid = solved & ~shortcut
+    chains = np.stack(path, 1)[::draws]  # each task's first chain, cut where it arrived
+    per_task = []
+    for i, t in enumerate(tasks):
+        rows = slice(i * draws, (i + 1) * draws)
+        per_task.append({"task": i, "start": list(t.start), "goal": list(t.goal), "solved": float(solved[rows].mean()),
+                         "shortcut": float(shortcut[rows].mean()), "valid": float(valid[rows].mean())})  # fmt: skip
+    return {
+        "chain_valid": float(valid.mean()),
+        "chain_solved": float(solved.mean()),
+        "chain_hops": float(hops[solved].mean()) if solved.any() else None,
+        "chain_by_task": per_task,
+        "paths": [chains[i, : hops[i * draws] + 1].tolist() for i in range(len(tasks))],
+    }
 
 
 @torch.no_grad()
