@@ -327,12 +327,12 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
     reach = data_reach(data.achieved_goals, data.row_state, data.row_final_state, layout, data.subgoal_steps)
     quality = subgoal_quality(stage.policy, layout, n_pairs=max(n_pairs // 2, 1), observation_fn=at_rest, reach=reach)
     chains = task_chains(stage.policy, layout, observation_fn=at_rest)
-    chains.pop("paths")
-    result = {"value_spearman": spear["value_spearman"], **quality, **chains, "updates": stage.step}
     plot_offline_diagnostics(
         stage.value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,
-        observation_fn=at_rest, quality=quality,
+        observation_fn=at_rest, quality=quality, chains=chains,
     )  # fmt: skip
+    chains.pop("paths")  # drawn; the shares go to diagnostics.json
+    result = {"value_spearman": spear["value_spearman"], **quality, **chains, "updates": stage.step}
     (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
     return result
 

@@ -286,7 +286,7 @@ def quality_shortfalls(
         where = f" ({'; '.join(bad)})" if bad else ""
         first = "" if now == "reachable" else "set subgoal.support=reachable (a query setting), or "
         out.append(f"subgoal chains from the evaluation starts valid {chains:.0%} < {targets['chain_valid']:.0%}"
-                   f"{where}: {first}raise pretrain.updates (pi_h's path on one task blocks it online)")  # fmt: skip
+                   f"{where}: {first}raise pretrain.updates (online the agent is guided along these chains: a task whose chain crosses a wall may stay unsolved)")  # fmt: skip
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:
         out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: {free_knob}")
@@ -419,9 +419,11 @@ def plot_offline_diagnostics(
     title: str = "",
     observation_fn: Callable[[torch.Tensor], torch.Tensor] = pointmaze_observation,
     quality: dict | None = None,
+    chains: dict | None = None,
 ) -> Path:
     """-V against the geodesic distance, V(., g_eval) as a heatmap with the subgoal chain over the maze and,
-    given :func:`subgoal_quality`'s result, the subgoals' shares (closer, reachable) by distance."""
+    given :func:`subgoal_quality`'s result, the subgoals' shares (closer, reachable) by distance. Given
+    :func:`task_chains`' result, every task's chain is drawn (with its share valid) instead of task 0's."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -443,12 +445,21 @@ def plot_offline_diagnostics(
     image, extent = value_image(value_fn, layout, goal, observation_fn=observation_fn)
     sc = ax.imshow(image, extent=extent, origin="upper", cmap="viridis", interpolation="nearest")
     fig.colorbar(sc, ax=ax, label="V(s, g_eval)")
-    chain = subgoal_chain(policy, start, goal, observation_fn=observation_fn, reach=0.5 * layout.scaling)
-    ax.plot(chain[:, 0], chain[:, 1], "-o", c="tab:red", ms=3, lw=1, label="subgoal chain")
+    if chains is None:
+        chain = subgoal_chain(policy, start, goal, observation_fn=observation_fn, reach=0.5 * layout.scaling)
+        ax.plot(chain[:, 0], chain[:, 1], "-o", c="tab:red", ms=3, lw=1, label="subgoal chain")
+    else:
+        for i, (xy, row) in enumerate(zip(chains["paths"], chains["chain_by_task"])):
+            c = np.asarray(xy)
+            ax.plot(c[:, 0], c[:, 1], "-o", c=f"C{i % 10}", ms=2, lw=1, label=f"task {i}: {row['valid']:.0%} valid")
     ax.scatter(*start, marker="o", s=90, c="tab:orange", edgecolors="k", zorder=5, label="eval start")
     ax.scatter(*goal, marker="*", s=160, c="tab:orange", edgecolors="k", zorder=5, label="eval goal")
-    ax.legend(loc="upper right", fontsize=6)
-    ax.set_title("V(., g) and pi_h's subgoal chain")
+    if chains is None:
+        ax.legend(loc="upper right", fontsize=6)
+        ax.set_title("V(., g) and pi_h's subgoal chain")
+    else:  # one entry per task: below the maze, not over it
+        ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.01), ncol=3, fontsize=6, frameon=False)
+        ax.set_title("V(., g of task 0), pi_h's chains from each task's start", fontsize=10)
     if bins:
         _plot_quality_by_distance(axes[2], bins)
     fig.suptitle(title, fontsize=9)

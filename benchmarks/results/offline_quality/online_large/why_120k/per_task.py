@@ -76,7 +76,7 @@ def main() -> None:
             rows.append({"run": run.name, **{f"task{i}": f"{s}/{n}" for i, (s, n) in enumerate(zip(solved, count))}})
             print("  ".join(str(v) for v in rows[-1].values()))
     with open(args.out, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w = csv.DictWriter(f, fieldnames=list(rows[0]), lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
     print(f"wrote {args.out}")

@@ -85,7 +85,8 @@ def plot_chains(rows: list[dict], layout, path: Path) -> None:
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", action="append", required=True, help="NAME=RUN_DIR, an offline stage")
-    p.add_argument("--support", nargs="+", default=["data", "points", "reachable"])
+    p.add_argument("--support", nargs="+", default=["data", "points", "reachable"],
+                   help="subgoal.support values, each optionally with more query settings: reachable,select=path")  # fmt: skip
     p.add_argument("--pairs", type=int, default=1000)
     p.add_argument("--hops", type=int, default=60)
     p.add_argument("--seeds", type=int, default=10, help="chains per evaluation task")
@@ -95,7 +96,9 @@ def main() -> None:
     for item in args.stage:
         name, _, run_dir = item.partition("=")
         for support in args.support:
-            _, stage, layout, _, obs_fn = load_stage(Path(run_dir), 0, [f"subgoal.support={support}"])
+            support_value, *more = support.split(",")
+            query = [f"subgoal.support={support_value}", *(f"subgoal.{item}" for item in more)]
+            _, stage, layout, _, obs_fn = load_stage(Path(run_dir), 0, query)
             d = stage.data
             reach = data_reach(d.achieved_goals, d.row_state, d.row_final_state, layout, d.subgoal_steps)
             row = {
