@@ -334,8 +334,9 @@ def task_chains(
     *shortcut* when one jump between two of its positions in free space (a subgoal inside a wall is skipped:
     the next free one is measured from the last) is longer by maze distance than twice its straight line plus a
     cell: it crosses a wall, which the agent cannot follow (a jump that cuts a corner, through a wall cell's
-    edge, is at most about 1.4 times longer by maze distance; PointMaze large's wall crossings were 3.5-8 times). It is *valid* when solved without a
-    shortcut. An unsolved chain has stalled (pi_h proposes s itself, a fixed point of the chain) or wandered.
+    edge, is at most about 1.4 times longer by maze distance; PointMaze large's wall crossings were 3.5-8 times).
+    It is *valid* when solved without a shortcut. An unsolved chain has stalled (pi_h proposes s itself, a fixed
+    point of the chain) or wandered.
     Returns the shares over all chains and per task, and each task's first chain (``paths``, for plots).
     """
     tasks = layout.eval_tasks
