@@ -101,7 +101,10 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset,
             set_rng_state(state["rng"], learner.device)  # the policy's draws: a resumed phase ends as an unbroken one
             step, evaluated = int(state["step"]), list(state.get("evaluations", []))
         if step >= total:
-            return json.loads((run_dir / SUMMARY).read_text()) if (run_dir / SUMMARY).exists() else {"updates": step}
+            if (run_dir / SUMMARY).exists():
+                return json.loads((run_dir / SUMMARY).read_text())
+            # the phase ended but stopped before its summary: write it from the checkpoint (losses are in logs/)
+            return write_phase_summary(cfg, run_dir, step, None, [], evaluated)
         print(f"Offline phase {run_dir}: {step}/{total} updates on the dataset's transitions.")
         logger = make_logger(cfg.logger, run_dir, config=config)
         log_every, ckpt_every = int(cfg.offline_rl.log_every), int(cfg.offline_rl.checkpoint_every)
@@ -150,7 +153,7 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset,
         return write_phase_summary(cfg, run_dir, step, time.perf_counter() - t0, rows, evaluated)
 
 
-def write_phase_summary(cfg: DictConfig, run_dir: Path, step: int, seconds: float, rows: list[dict],
+def write_phase_summary(cfg: DictConfig, run_dir: Path, step: int, seconds: float | None, rows: list[dict],
                         evaluated: list[dict]) -> dict:  # fmt: skip
     """``offline_rl.json`` (the last loss row, the evaluations) and the phase's curves, when it is done."""
     summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": seconds, "final": rows[-1] if rows else {}}
@@ -159,7 +162,7 @@ def write_phase_summary(cfg: DictConfig, run_dir: Path, step: int, seconds: floa
         summary["best_offline_success_rate"] = max(r["success_rate"] for r in evaluated)
         summary["evaluations"] = evaluated
     (run_dir / SUMMARY).write_text(json.dumps(summary, indent=2))
-    losses = [(k, k) for k in (rows[-1] if rows else {}) if k.startswith("loss_")]
+    losses = [(k, k) for k in dict.fromkeys(k for r in rows for k in r) if k.startswith("loss_")]  # SPOT: VAE first
     title = f"{cfg.benchmark.name} {cfg.algo.name}: offline phase"
     if rows and losses:
         plot_curves(rows, run_dir / "offline_rl_curves.png", losses, x="updates", title=title)

@@ -77,6 +77,22 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
     assert out.returncode != 0 and "different algo" in out.stderr
 
 
+def test_spot_phase_logs_its_density_model_s_rows_then_td3_s_and_a_lost_summary_is_rewritten(tmp_path, minari_root):
+    # rows every 10 updates: the first two have only the VAE's loss, the later ones TD3's as well
+    assert _run(tmp_path, minari_root, "spot", "online.env_steps=0", "offline_rl.log_every=10").returncode == 0
+    phase = tmp_path / "phase"
+    summary = json.loads((phase / "offline_rl.json").read_text())
+    assert summary["updates"] == 60 and "loss_qvalue" in summary["final"]
+    assert (phase / "offline_rl_curves.png").stat().st_size > 5_000
+    # a phase that ended before writing its summary: the next run writes it from the checkpoint, no update
+    (phase / "offline_rl.json").unlink()
+    out = _run(tmp_path, minari_root, "spot", "online.env_steps=0", "offline_rl.log_every=10",
+               "train_dir=" + str(tmp_path / "again"))  # fmt: skip
+    assert out.returncode == 0 and "Offline phase" not in out.stdout, out.stderr[-2000:]
+    again = json.loads((phase / "offline_rl.json").read_text())
+    assert again["updates"] == 60 and again["evaluations"] == summary["evaluations"] and again["wall_time_s"] is None
+
+
 @pytest.mark.parametrize(
     "override, message",
     [

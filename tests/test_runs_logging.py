@@ -126,3 +126,13 @@ def test_submitit_local_sweep(tmp_path):
     assert datasets == {"egrpo/pointmaze/umaze-diverse-tiny-v0", "egrpo/pointmaze/medium-diverse-tiny-v0"}
     for name in ("umaze", "medium"):
         assert (tmp_path / "minari" / "egrpo" / "pointmaze" / f"{name}-diverse-tiny-v0").is_dir()
+
+
+def test_plot_curves_draws_each_panel_from_the_rows_that_have_it(tmp_path):
+    from torchrl_egrpo.runs.metrics import plot_curves
+
+    rows = [{"updates": 10, "loss_vae": 1.0}, {"updates": 20, "loss_vae": 0.5, "loss_qvalue": 2.0}]
+    out = plot_curves(rows, tmp_path / "c.png", [("loss_vae", "vae"), ("loss_qvalue", "q")], x="updates")
+    assert out.stat().st_size > 5_000
+    with pytest.raises(KeyError, match="loss_actor"):
+        plot_curves(rows, tmp_path / "d.png", [("loss_actor", "actor")], x="updates")

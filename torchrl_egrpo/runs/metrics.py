@@ -56,16 +56,23 @@ def plot_curves(
     rows: Sequence[dict], path: str | Path, panels: Sequence[tuple[str, str]], *, title: str | None = None,
     ylim: tuple[float, float] | None = None, x: str = "env_steps",
 ) -> Path:  # fmt: skip
-    """One panel per ``(metric, label)`` of ``panels`` against ``x`` (env steps), saved to ``path``."""
+    """One panel per ``(metric, label)`` of ``panels`` against ``x`` (env steps), saved to ``path``.
+
+    A panel draws the rows that have its metric: a phase whose first updates train another model (SPOT's
+    density model before its critics) logs rows without the later losses.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    steps = [float(r[x]) for r in rows]
+    missing = [key for key, _ in panels if not any(r.get(key) not in (None, "") for r in rows)]
+    if missing:
+        raise KeyError(f"plot_curves: no row has {missing} (the rows' keys: {sorted({k for r in rows for k in r})})")
     fig, axes = plt.subplots(1, len(panels), figsize=(5 if len(panels) == 1 else 4 * len(panels), 3.2), squeeze=False)
     for ax, (key, label) in zip(axes[0], panels):
-        ax.plot(steps, [float(r[key]) for r in rows], marker="o", ms=3 if len(panels) > 1 else 6)
+        has = [r for r in rows if r.get(key) not in (None, "")]
+        ax.plot([float(r[x]) for r in has], [float(r[key]) for r in has], marker="o", ms=3 if len(panels) > 1 else 6)
         ax.set(
             xlabel=x.replace("_", " "),
             ylabel=label if len(panels) == 1 else None,
