@@ -101,10 +101,7 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset,
             set_rng_state(state["rng"], learner.device)  # the policy's draws: a resumed phase ends as an unbroken one
             step, evaluated = int(state["step"]), list(state.get("evaluations", []))
         if step >= total:
-            if (run_dir / SUMMARY).exists():
-                return json.loads((run_dir / SUMMARY).read_text())
-            # the phase ended but stopped before its summary: write it from the checkpoint (losses are in logs/)
-            return write_phase_summary(cfg, run_dir, step, None, [], evaluated)
+            return finished_phase_summary(cfg, run_dir, step, evaluated)
         print(f"Offline phase {run_dir}: {step}/{total} updates on the dataset's transitions.")
         logger = make_logger(cfg.logger, run_dir, config=config)
         log_every, ckpt_every = int(cfg.offline_rl.log_every), int(cfg.offline_rl.checkpoint_every)
@@ -151,6 +148,14 @@ def pretrain_offline_rl(cfg: DictConfig, learner, data: GoalConditionedDataset,
         if evaluate is not None:
             evaluate.close()
         return write_phase_summary(cfg, run_dir, step, time.perf_counter() - t0, rows, evaluated)
+
+
+def finished_phase_summary(cfg: DictConfig, run_dir: Path, step: int, evaluated: list[dict]) -> dict:
+    """A finished phase's ``offline_rl.json``; one that stopped before writing it gets it from its checkpoint's
+    evaluations (the loss rows are in its ``logs/``)."""
+    if (run_dir / SUMMARY).exists():
+        return json.loads((run_dir / SUMMARY).read_text())
+    return write_phase_summary(cfg, run_dir, step, None, [], evaluated)
 
 
 def write_phase_summary(cfg: DictConfig, run_dir: Path, step: int, seconds: float | None, rows: list[dict],
