@@ -66,12 +66,13 @@ def plot_curves(
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    missing = [key for key, _ in panels if not any(r.get(key) not in (None, "") for r in rows)]
+    drawn = {key: [r for r in rows if r.get(key) not in (None, "")] for key, _ in panels}
+    missing = [key for key, has in drawn.items() if not has]
     if missing:
         raise KeyError(f"plot_curves: no row has {missing} (the rows' keys: {sorted({k for r in rows for k in r})})")
     fig, axes = plt.subplots(1, len(panels), figsize=(5 if len(panels) == 1 else 4 * len(panels), 3.2), squeeze=False)
     for ax, (key, label) in zip(axes[0], panels):
-        has = [r for r in rows if r.get(key) not in (None, "")]
+        has = drawn[key]
         ax.plot([float(r[x]) for r in has], [float(r[key]) for r in has], marker="o", ms=3 if len(panels) > 1 else 6)
         ax.set(
             xlabel=x.replace("_", " "),
