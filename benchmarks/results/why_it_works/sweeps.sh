@@ -10,12 +10,16 @@
 #   sweeps.sh sac_her <seed>          # the reference line: no data at all
 #   sweeps.sh stats                   # each corruption's transitions, trajectories and mean length (egrpo-data)
 #   sweeps.sh aggregate               # tables and curves of both sweeps
+#   BASE=play sweeps.sh corruption <tag> <seed>  # the corruptions applied to the play data instead (the paper's base;
+#                                     # tags play_<tag>, stages $ROOT/stages/play_<tag>); `BASE=play sweeps.sh aggregate`
+#                                     # draws them into sweeps_play/, beside the play data's own runs (egrpo_play)
 #
 # Three seeds each (0-2), sharing each setting's stage (pretrain_seed 0). Estimated here: a medium stage
 # ~10 min, an online run of 20k env steps ~8 min, at one thread each with two jobs side by side.
 set -eu
 ROOT=${ROOT:-$HOME/exp/g26}
-SE="python benchmarks/sample_efficiency.py"
+BASE=${BASE:-diverse}  # the data the corruptions apply to: diverse (medium's default) or play
+SE=${SE:-python benchmarks/sample_efficiency.py}
 run_egrpo() {  # tag seed overrides...
   local tag=$1 seed=$2
   shift 2
@@ -25,11 +29,13 @@ run_egrpo() {  # tag seed overrides...
 case $1 in
   data) egrpo-data benchmark=pointmaze_medium preset=cpu dataset.variant=play progress=false ;;
   corruption)
+    pre="" base=()
+    if [ "$BASE" = play ]; then pre=play_ base=(dataset.variant=play); fi
     case $2 in
       play) run_egrpo play "$3" dataset.variant=play ;;
-      frac10) run_egrpo frac10 "$3" dataset.corruption.fraction=0.1 ;;
-      no_begin | no_medium | no_goal) run_egrpo "$2" "$3" "dataset.corruption.remove_region=${2#no_}" ;;
-      seg2 | seg3 | seg4) run_egrpo "$2" "$3" "dataset.corruption.segments=${2#seg}" ;;
+      frac10) run_egrpo "${pre}frac10" "$3" "${base[@]}" dataset.corruption.fraction=0.1 ;;
+      no_begin | no_medium | no_goal) run_egrpo "$pre$2" "$3" "${base[@]}" "dataset.corruption.remove_region=${2#no_}" ;;
+      seg2 | seg3 | seg4) run_egrpo "$pre$2" "$3" "${base[@]}" "dataset.corruption.segments=${2#seg}" ;;
       *) echo "unknown corruption $2" >&2; exit 2 ;;
     esac ;;
   k) run_egrpo "k$2" "$3" "benchmark.subgoal_steps=$2" ;;
@@ -46,6 +52,11 @@ case $1 in
         "$ROOT/stats/$tag/summary.json" "$tag"
     done ;;
   aggregate)
+    if [ "$BASE" = play ]; then
+      $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps_play" --seeds 0-2 --any-dataset \
+        --algos egrpo_play,egrpo_play_frac10,egrpo_play_no_begin,egrpo_play_no_medium,egrpo_play_no_goal,egrpo_play_seg2,egrpo_play_seg3,egrpo_play_seg4,sac_her
+      exit 0
+    fi
     # the full data is medium's default: its row is the default EGR-PO runs (archived, seeds 0-2 of 5)
     # --any-dataset: the play runs are on another dataset id, and belong to this sweep
     $SE aggregate --benchmark pointmaze_medium --root "$ROOT/sweep" --out "$(dirname "$0")/sweeps" --seeds 0-2 --any-dataset \
