@@ -14,11 +14,12 @@
 #                                     # tags play_<tag>, stages $ROOT/stages/play_<tag>); `BASE=play sweeps.sh aggregate`
 #                                     # draws them into sweeps_play/, beside the play data's own runs (egrpo_play)
 #
-# Three seeds each (0-2), sharing each setting's stage (pretrain_seed 0). Estimated here: a medium stage
-# ~10 min, an online run of 20k env steps ~8 min, at one thread each with two jobs side by side.
+# Three seeds each (0-2), sharing each setting's stage (pretrain_seed 0). Measured here (BENCHMARKS.md): a medium
+# stage 18-23 min, an online run of 20k env steps 10-15 min, at one thread each with two jobs side by side.
 set -eu
 ROOT=${ROOT:-$HOME/exp/g26}
 BASE=${BASE:-diverse}  # the data the corruptions apply to: diverse (medium's default) or play
+case $BASE in diverse | play) ;; *) echo "BASE must be diverse or play, got '$BASE'" >&2; exit 2 ;; esac
 SE=${SE:-python benchmarks/sample_efficiency.py}
 run_egrpo() {  # tag seed overrides...
   local tag=$1 seed=$2
