@@ -8,7 +8,8 @@
 #                                     # (the full data is medium's default: its row is the default EGR-PO runs)
 #   sweeps.sh k <k> <seed>            # k: 1 | 5 | 15 | 50 | 100 (the subgoal steps; medium's default, 25, is `egrpo`)
 #   sweeps.sh sac_her <seed>          # the reference line: no data at all
-#   sweeps.sh stats                   # each corruption's transitions, trajectories and mean length (egrpo-data)
+#   sweeps.sh stats                   # each corruption's transitions, trajectories and mean length (egrpo-data;
+#                                     # BASE=play: of the corruptions applied to the play data)
 #   sweeps.sh aggregate               # tables and curves of both sweeps
 #   BASE=play sweeps.sh corruption <tag> <seed>  # the corruptions applied to the play data instead (the paper's base;
 #                                     # tags play_<tag>, stages $ROOT/stages/play_<tag>); `BASE=play sweeps.sh aggregate`
@@ -42,12 +43,18 @@ case $1 in
   k) run_egrpo "k$2" "$3" "benchmark.subgoal_steps=$2" ;;
   sac_her) $SE run --benchmark pointmaze_medium --algos sac_her --seeds "$2" --root "$ROOT/sweep" ;;
   stats)
+    pre="" base=()
+    if [ "$BASE" = play ]; then pre=play_ base=(dataset.variant=play); fi
     for setting in full:"" play:dataset.variant=play frac10:dataset.corruption.fraction=0.1 \
         no_begin:dataset.corruption.remove_region=begin no_medium:dataset.corruption.remove_region=medium \
         no_goal:dataset.corruption.remove_region=goal seg2:dataset.corruption.segments=2 \
         seg3:dataset.corruption.segments=3 seg4:dataset.corruption.segments=4; do
       tag=${setting%%:*} over=${setting#*:}
-      egrpo-data benchmark=pointmaze_medium preset=cpu progress=false plot=false ${over:+"$over"} \
+      if [ "$BASE" = play ]; then  # on the play data: its own full row is `play`
+        [ "$tag" = full ] && continue
+        [ "$tag" = play ] || tag=$pre$tag
+      fi
+      egrpo-data benchmark=pointmaze_medium preset=cpu progress=false plot=false "${base[@]}" ${over:+"$over"} \
         "hydra.run.dir=$ROOT/stats/$tag" > /dev/null
       python -c "import json,sys; s=json.load(open(sys.argv[1])); print(f'| {sys.argv[2]} | {s[\"steps\"]} | {s[\"episodes\"]} | {s[\"steps\"] / s[\"episodes\"]:.0f} |')" \
         "$ROOT/stats/$tag/summary.json" "$tag"
