@@ -192,7 +192,7 @@ def visitation(args) -> dict:
     rng = np.random.default_rng(args.seed)
     fig = Figure(figsize=(5 * len(groups), 4.2), dpi=110)
     axes = fig.subplots(1, len(groups), squeeze=False)
-    drawn, last = {}, 0
+    drawn, last, rows = {}, 0, []
     for ax, (method, runs) in zip(axes[0], groups.items()):
         d, cfg = runs[0]  # one seed per panel, as the paper: the first given
         layout, _ = _layout_and_goal(cfg, args.task)
@@ -207,6 +207,8 @@ def visitation(args) -> dict:
         ax.set_title(f"{method} ({d.name})", fontsize=8)
         fig.colorbar(sc, ax=ax, label="env step")
         drawn[method] = {"run": str(d), "states": len(pick), "max_env_step": int(steps[keep].max())}
+        xy, at = visits[keep][pick], steps[keep][pick]
+        rows += [{"method": method, "x": float(x), "y": float(y), "env_step": int(t)} for (x, y), t in zip(xy, at)]
         last = max(last, int(steps[keep].max()))
     out = args.out or args.train_dirs[0].parent
     out.mkdir(parents=True, exist_ok=True)
@@ -216,7 +218,8 @@ def visitation(args) -> dict:
     fig.tight_layout()
     fig.savefig(out / "visitation.png")
     (out / "visitation.json").write_text(json.dumps(drawn, indent=2))
-    print(f"wrote {out / 'visitation.png'}")
+    write_csv(rows, out / "visitation.csv")  # the drawn states themselves: the numbers behind the figure
+    print(f"wrote {out / 'visitation.png'}, {out / 'visitation.csv'}")
     return drawn
 
 

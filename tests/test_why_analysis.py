@@ -1,5 +1,8 @@
 """The analyses of why EGR-PO helps (torchrl_egrpo.evaluation.analysis), on hand-built mazes, visits and values."""
 
+import csv
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -123,6 +126,50 @@ def test_an_oracle_value_points_along_the_shortest_path_and_a_reversed_one_never
     assert 0.0 < path_agreement(straight, points, layout, goal) < 1.0
 
 
+def test_an_oracle_value_agrees_with_the_path_in_antmaze_s_4_m_cells():
+    from torchrl_egrpo.envs.goal_env import benchmark_layout
+
+    layout = benchmark_layout("antmaze_large")
+    goal = layout.cell_center(layout.eval_tasks[0].goal)
+    points = half_cell_grid(layout)
+    assert layout.scaling == 4.0 and len(points) == 4 * layout.num_free_cells  # four half-cells per free cell
+    oracle = gradient_field(lambda p: -layout.geodesic_distance(p, goal), points)
+    assert path_agreement(oracle, points, layout, goal) == 1.0
+    assert path_agreement(-oracle, points, layout, goal) == 0.0
+
+
+def test_egrpo_analyze_coverage_and_visitation_on_a_hand_built_antmaze_run(tmp_path):
+    """AntMaze's 4 m cells through the CLI: visits at the goal weigh 100, and the farthest cell's 0."""
+    from egrpo_recipes.analyze import run
+    from omegaconf import OmegaConf
+
+    from torchrl_egrpo.envs.goal_env import benchmark_layout
+    from torchrl_egrpo.runs.visits import VISITS
+
+    layout = benchmark_layout("antmaze_large")
+    goal = layout.cell_center(layout.eval_tasks[0].goal)
+    far = layout.centers[np.argmax(layout.geodesic_distance(layout.centers, goal))]
+    # 1k steps at the goal, 1k at the farthest free cell's centre, then one visit at every free cell's centre
+    visits = np.concatenate([np.tile(goal, (1000, 1)), np.tile(far, (1000, 1)), layout.centers]).astype(np.float32)
+    run_dir = tmp_path / "antmaze_large__egrpo__seed0"
+    run_dir.mkdir()
+    benchmark = OmegaConf.load(Path(__file__).parents[1] / "recipes/conf/benchmark/antmaze_large.yaml")
+    OmegaConf.save(
+        OmegaConf.create({"algo": {"name": "egrpo"}, "tag": "", "benchmark": benchmark}), run_dir / "config.yaml"
+    )
+    np.savez_compressed(run_dir / VISITS, achieved_goal=visits, desired_goal=np.tile(goal, (len(visits), 1)))
+    rows = run(["coverage", str(run_dir), "--out", str(tmp_path), "--reps", "50"])["rows"]
+    assert [r["env_steps"] for r in rows] == [1000, 2000, 3000]
+    assert rows[0]["weighted_coverage"] == pytest.approx(100.0, abs=3.0)  # the goal's half-cell, in 4 m cells
+    assert rows[1]["weighted_coverage"] == pytest.approx(0.0, abs=3.0)  # the farthest cell
+    assert rows[0]["cell_coverage"] == pytest.approx(1 / layout.num_free_cells) and rows[2]["cell_coverage"] == 1.0
+    drawn = run(["visitation", str(run_dir), "--out", str(tmp_path), "--states", "100"])
+    assert drawn["egrpo"] == {"run": str(run_dir), "states": 100, "max_env_step": len(visits)}
+    states = list(csv.DictReader(open(tmp_path / "visitation.csv")))
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in states])
+    assert len(states) == 100 and np.isin(xy.round(3), layout.centers.round(3)).all()  # 4 m cell centres
+
+
 def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_path):
     import torch
     from tensordict import TensorDict
@@ -197,7 +244,7 @@ def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
     for bad in ("policy.hidden=[8]", "subgoal.supprt=points", "subgoal.support"):
         with pytest.raises(SystemExit, match="query setting"):
             run(["guidance", "--run-dir", str(stage), "--set", bad])
-    from torchrl_egrpo.runs.visits import read_episode_goals
+    from torchrl_egrpo.runs.visits import read_episode_goals, read_visits
 
     assert read_episode_goals(runs[0]).shape == (320, 2)  # the env's desired goal, beside each visit
     cov = run(["coverage", *map(str, runs), "--out", str(out), "--window", "80", "--reps", "100"])["rows"]
@@ -208,6 +255,12 @@ def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
     assert all(a["cell_coverage"] <= b["cell_coverage"] for a, b in zip(cov, cov[1:]))  # since the start: grows
     drawn = run(["visitation", *map(str, runs), "--out", str(out), "--states", "64"])
     assert drawn["egrpo"]["states"] == 64 and (out / "visitation.png").stat().st_size > 5_000
+    states = list(csv.DictReader(open(out / "visitation.csv")))  # the drawn states: visited ones, in step order
+    visits, steps = read_visits(runs[0])
+    at = np.array([int(r["env_step"]) for r in states])
+    assert len(states) == 64 and {r["method"] for r in states} == {"egrpo"} and (np.diff(at) > 0).all()
+    xy = np.array([[float(r["x"]), float(r["y"])] for r in states])
+    assert np.allclose(xy, visits[np.searchsorted(steps, at)], atol=1e-5)
     with pytest.raises(SystemExit, match="visits.npz|not an egrpo-train run"):
         run(["coverage", str(stage)])
     with pytest.raises(SystemExit, match="--task 7"):
