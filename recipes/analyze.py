@@ -201,15 +201,15 @@ def visitation(args) -> dict:
         visits, steps = read_visits(d)
         keep = steps <= args.max_steps
         pick = np.sort(rng.choice(int(keep.sum()), size=min(args.states, int(keep.sum())), replace=False))
+        xy, at, end = visits[keep][pick], steps[keep][pick], int(steps[keep].max())
         draw_maze(ax, layout)
-        sc = ax.scatter(visits[keep][pick, 0], visits[keep][pick, 1], c=steps[keep][pick], s=5, cmap="viridis")
+        sc = ax.scatter(xy[:, 0], xy[:, 1], c=at, s=5, cmap="viridis")
         ax.scatter(goals[:, 0], goals[:, 1], marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
         ax.set_title(f"{method} ({d.name})", fontsize=8)
         fig.colorbar(sc, ax=ax, label="env step")
-        drawn[method] = {"run": str(d), "states": len(pick), "max_env_step": int(steps[keep].max())}
-        xy, at = visits[keep][pick], steps[keep][pick]
+        drawn[method] = {"run": str(d), "states": len(pick), "max_env_step": end}
         rows += [{"method": method, "x": float(x), "y": float(y), "env_step": int(t)} for (x, y), t in zip(xy, at)]
-        last = max(last, int(steps[keep].max()))
+        last = max(last, end)
     out = args.out or args.train_dirs[0].parent
     out.mkdir(parents=True, exist_ok=True)
     fig.suptitle(

@@ -22,6 +22,8 @@ ROOT=${ROOT:-$HOME/exp/g26}
 BASE=${BASE:-diverse}  # the data the corruptions apply to: diverse (medium's default) or play
 case $BASE in diverse | play) ;; *) echo "BASE must be diverse or play, got '$BASE'" >&2; exit 2 ;; esac
 SE=${SE:-python benchmarks/sample_efficiency.py}
+pre="" base=()  # BASE=play: the tags' prefix and the override that corruption and stats add
+if [ "$BASE" = play ]; then pre=play_ base=(dataset.variant=play); fi
 run_egrpo() {  # tag seed overrides...
   local tag=$1 seed=$2
   shift 2
@@ -31,8 +33,6 @@ run_egrpo() {  # tag seed overrides...
 case $1 in
   data) egrpo-data benchmark=pointmaze_medium preset=cpu dataset.variant=play progress=false ;;
   corruption)
-    pre="" base=()
-    if [ "$BASE" = play ]; then pre=play_ base=(dataset.variant=play); fi
     case $2 in
       play) run_egrpo play "$3" dataset.variant=play ;;
       frac10) run_egrpo "${pre}frac10" "$3" "${base[@]}" dataset.corruption.fraction=0.1 ;;
@@ -43,8 +43,6 @@ case $1 in
   k) run_egrpo "k$2" "$3" "benchmark.subgoal_steps=$2" ;;
   sac_her) $SE run --benchmark pointmaze_medium --algos sac_her --seeds "$2" --root "$ROOT/sweep" ;;
   stats)
-    pre="" base=()
-    if [ "$BASE" = play ]; then pre=play_ base=(dataset.variant=play); fi
     for setting in full:"" play:dataset.variant=play frac10:dataset.corruption.fraction=0.1 \
         no_begin:dataset.corruption.remove_region=begin no_medium:dataset.corruption.remove_region=medium \
         no_goal:dataset.corruption.remove_region=goal seg2:dataset.corruption.segments=2 \
