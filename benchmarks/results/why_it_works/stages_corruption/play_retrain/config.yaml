@@ -1,0 +1,123 @@
+benchmark:
+  name: pointmaze_medium
+  family: pointmaze
+  maze: medium
+  dataset_name: medium-play
+  maze_map: null
+  env_id: PointMaze_Medium-v3
+  episode_length: 600
+  goal_threshold: 0.5
+  subgoal_steps: 25
+  offline_obs_dims:
+  - 0
+  - 1
+  cpu_online_env_steps: 20000
+  cpu_pretrain_updates: 20000
+  subgoal_mode: abs
+  cpu_value_gamma: 0.99
+  spot_lambda: 0.05
+preset:
+  name: cpu
+  dataset_steps: 200000
+  dataset_suffix: -cpu
+  pretrain:
+    updates: 20000
+    batch_size: 256
+    log_every: 250
+    checkpoint_every: 2000
+    value_hidden: 256
+    value_depth: 3
+    policy_hidden: 256
+    policy_depth: 2
+    policy_lr: 0.0003
+    value_polyak: 0.05
+    value_lr: 0.001
+    value_gamma: 0.99
+  online:
+    env_steps: 20000
+    num_envs: 8
+    frames_per_batch: 160
+    warmup_frames: 2400
+    batch_size: 256
+    hidden: 256
+    depth: 2
+    eval_every: 5000
+    eval_episodes: 10
+    num_samples: 32
+    checkpoint_every: 5000
+  offline_rl:
+    updates: 20000
+    eval_every: 2500
+    density_updates: 5000
+seed: 0
+dataset:
+  variant: play
+  num_steps: 200000
+  id: egrpo/pointmaze/medium-play-cpu-v0
+  overwrite: false
+  corruption:
+    fraction: null
+    remove_region: null
+    segments: null
+generator:
+  p_gain: 10.0
+  d_gain: -1.0
+  action_noise: 0.5
+  waypoint_jitter: 0.2
+plot: true
+progress: false
+run_benchmark: pointmaze_medium
+run_dir: /root/exp/g26/stages/play_retrain
+resume: true
+logger: csv
+device: auto
+pretrain:
+  updates: 20000
+  batch_size: 256
+  log_every: 250
+  checkpoint_every: 2000
+  diagnose: true
+  diag_pairs: 4000
+value:
+  hidden: 256
+  depth: 3
+  act: gelu
+  goal_rep_dim: null
+  obs_dims:
+  - 0
+  - 1
+  gamma: 0.99
+  expectile: 0.7
+  polyak: 0.05
+  lr: 0.001
+  mixture:
+  - 0.2
+  - 0.5
+  - 0.3
+  deactivate_vmap: true
+policy:
+  hidden: 256
+  depth: 2
+  act: mish
+  diffusion_steps: 5
+  beta_min: 0.1
+  beta_max: 10.0
+  lr: 0.0003
+  alpha: 0.5
+  beta: 1.0
+  awr: x0
+  max_weight: 100.0
+  advantage: value
+  mode: abs
+  clip_denoised: 5.0
+  obs_dims:
+  - 0
+  - 1
+  mixture:
+  - 0.7
+  - 0.3
+  subgoal_steps: 25
+subgoal:
+  num_samples: 32
+  support: data
+  select: mean
