@@ -32,6 +32,8 @@ import sys
 from pathlib import Path
 
 ALGOS = ("egrpo", "egrpo_no_subgoal", "egrpo_no_guidance", "sac", "sac_her", "sac_rnd", "gcsl", "explore", "ris")
+# the offline-to-online baselines: their offline phase on the dataset's actions, then online (offline_rl_dir per algo)
+OFFLINE_RL_ALGOS = ("iql", "bc", "awac", "cql", "cal_ql", "pex", "spot")
 # (name, module, arguments): every run of the record
 RUNS = [
     ("pretrain_umaze", "egrpo_recipes.pretrain", ["benchmark=pointmaze_umaze", "run_dir={out}/pretrain_umaze"]),
@@ -47,6 +49,20 @@ RUNS = [
             ],
         )
         for algo in ALGOS
+    ],
+    *[
+        (
+            f"umaze_{algo}",
+            "egrpo_recipes.train",
+            [
+                "benchmark=pointmaze_umaze",
+                f"algo={algo}",
+                "run_dir={out}/pretrain_umaze",
+                f"offline_rl_dir={{out}}/offline_rl_{algo}",
+                f"train_dir={{out}}/umaze_{algo}",
+            ],
+        )
+        for algo in OFFLINE_RL_ALGOS
     ],
     ("pretrain_fetch", "egrpo_recipes.pretrain", ["benchmark=fetch_reach", "run_dir={out}/pretrain_fetch"]),
     *[
@@ -80,8 +96,8 @@ RUNS = [
     ),  # fmt: skip
 ]
 TINY = ["preset=tiny", "seed=0", "progress=false"]
-TIMING = ("wall_time", "eval_seconds", "subgoal_time_share")
-FILES = ("metrics.csv", "diagnostics.json")
+TIMING = ("wall_time", "eval_seconds", "subgoal_time_share", "updates_per_s")
+FILES = ("metrics.csv", "diagnostics.json", "offline_eval.csv")
 
 
 def _timing(key: str) -> bool:

@@ -43,6 +43,7 @@ from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
 from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
+from torchrl_egrpo.runs.provenance import run_provenance
 
 CONTROLLER = "controller.pt"
 LEARNER = "learner.pt"  # actor, critics, optimiser and metrics, without the replay buffer
@@ -225,7 +226,7 @@ def run(cfg: DictConfig) -> dict:
     run_dir.mkdir(parents=True, exist_ok=True)
     config = OmegaConf.to_container(cfg, resolve=True)
     config.pop("hydra", None)
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(config))
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml({**config, "provenance": run_provenance()}))
     torch.manual_seed(int(cfg.seed))
     env = make_env(cfg)
     env.set_seed(int(cfg.seed))
@@ -259,7 +260,8 @@ def run(cfg: DictConfig) -> dict:
         )
     loop.run(env, loop.learner.actor, random_frames=random_frames, updates_from=updates_from)
     last = {k: float(v) for k, v in loop.rows[-1].items()}  # a resumed run's rows are the csv's strings
-    summary = {**last, "seed": int(cfg.seed), "env_steps": loop.env_steps, "updates": loop.learner.updates}
+    summary = {**last, "seed": int(cfg.seed), "env_steps": loop.env_steps, "updates": loop.learner.updates,
+               "provenance": run_provenance()}  # fmt: skip
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     for src, dst in ((CONTROLLER, cfg.export), (LEARNER, cfg.export_learner)):
         if dst:

@@ -28,6 +28,7 @@ from torchrl_egrpo.runs.device import rng_state, set_rng_state, to_device
 from torchrl_egrpo.runs.identity import check_same_offline_rl_run
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import RunningMeans, plot_curves, write_metrics
+from torchrl_egrpo.runs.provenance import run_provenance
 
 from .stages import load_dataset, offline_config
 
@@ -161,7 +162,8 @@ def finished_phase_summary(cfg: DictConfig, run_dir: Path, step: int, evaluated:
 def write_phase_summary(cfg: DictConfig, run_dir: Path, step: int, seconds: float | None, rows: list[dict],
                         evaluated: list[dict]) -> dict:  # fmt: skip
     """``offline_rl.json`` (the last loss row, the evaluations) and the phase's curves, when it is done."""
-    summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": seconds, "final": rows[-1] if rows else {}}
+    summary = {"updates": step, "run_dir": str(run_dir), "wall_time_s": seconds, "final": rows[-1] if rows else {},
+               "provenance": run_provenance()}  # fmt: skip
     if evaluated:
         summary["offline_success_rate"] = evaluated[-1]["success_rate"]
         summary["best_offline_success_rate"] = max(r["success_rate"] for r in evaluated)

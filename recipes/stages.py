@@ -55,6 +55,7 @@ from torchrl_egrpo.runs.checkpoint import CHECKPOINT
 from torchrl_egrpo.runs.device import resolve_device
 from torchrl_egrpo.runs.identity import check_same_offline_run
 from torchrl_egrpo.runs.logger import make_logger
+from torchrl_egrpo.runs.provenance import run_provenance
 
 FAMILIES = ("pointmaze", "antmaze", "fetch", "sawyer")
 DataConfig = PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig
@@ -257,7 +258,7 @@ def train_offline_stage(cfg: DictConfig) -> dict:
         stage.load_state_dict(state)
         _truncate_logs(run_dir / "logs", stage.step)
         print(f"Resuming {run_dir} from update {stage.step}.")
-    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(cfg, resolve=True))
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml({**config, "provenance": run_provenance()}))
     logger = make_logger(cfg.logger, run_dir, config=config)
     total, log_every, ckpt_every = int(p.updates), int(p.log_every), int(p.checkpoint_every)
     t0, steps0 = time.perf_counter(), stage.step

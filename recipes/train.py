@@ -62,6 +62,7 @@ from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
+from torchrl_egrpo.runs.provenance import run_provenance
 from torchrl_egrpo.runs.visits import VISITS, VisitLog
 
 from .offline_rl import HINDSIGHT_OFFSET, offline_rl_sampler, pretrain_offline_rl, transition_data
@@ -270,6 +271,7 @@ def run(cfg: DictConfig) -> dict:
         **config,
         "run_dir": str(Path(offline_config(cfg).run_dir).resolve()),
         "train_dir": str(train_dir.resolve()),
+        "provenance": run_provenance(),  # the commit and packages this sitting runs on
     }
     (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
     sync = cfg.online.collector == "sync"  # else the collector's workers build their own envs
@@ -316,6 +318,7 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
         "updates": loop.learner.updates,
         "wall_time_s": wall,
         "pretrain_dir": str(offline_config(cfg).run_dir) if has_stage else None,
+        "provenance": run_provenance(),  # the commit of the sitting that finished the run
         "config": loop.config,
     }
     (train_dir / "summary.json").write_text(json.dumps(summary, indent=2))

@@ -53,6 +53,16 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     # UTD 1 from the end of the 80-step warm-up: the steps reach the buffer as they are collected
     # (online.write=steps), not when their 100-step episodes end
     assert summary["env_steps"] == 320 and summary["updates"] == 320 - 80 and "config" in summary
+    # the run records what it ran on: this checkout's commit and the package versions, in summary and config
+    import yaml
+
+    here = os.path.dirname(__file__)
+    head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=here).stdout.strip()
+    provenance = summary["provenance"]
+    assert provenance["commit"] == head and isinstance(provenance["dirty"], bool), provenance
+    assert provenance["packages"]["torch"] == torch.__version__ and provenance["packages"]["torchrl"]
+    assert yaml.safe_load((train / "config.yaml").read_text())["provenance"]["commit"] == head
+    assert yaml.safe_load((tmp_path / "pretrain" / "config.yaml").read_text())["provenance"]["commit"] == head
     assert (train / "learning_curve.png").stat().st_size > 5_000
     assert (tmp_path / "pretrain" / "checkpoint.pt").exists()  # the offline stage ran first
     from torchrl_egrpo.envs import MazeLayout
@@ -61,7 +71,7 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     visits, steps = read_visits(train)  # every step's achieved goal, for the exploration analyses
     assert visits.shape == (320, 2) and steps[-1] == 320 and MazeLayout.from_name("umaze").is_free(visits).all()
 
-    # runs written before M had one key (subgoal.num_samples) kept it under policy too: they still load and resume
+    # runs whose config also holds M under policy (policy.num_samples) load and resume, on subgoal.num_samples
     _to_old_layout(train, tmp_path / "pretrain")
     from egrpo_recipes.train import load_run
 
@@ -80,7 +90,7 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
 
 
 def _to_old_layout(train_dir, run_dir):
-    """Rewrite a run's stored configs as the code before the redesign wrote them: M also under ``policy``."""
+    """Rewrite a run's stored configs with M also under ``policy`` (``policy.num_samples``, another value)."""
     import yaml
 
     for path in (train_dir / "config.yaml", run_dir / "config.yaml"):
@@ -239,27 +249,27 @@ def test_run_identity_counts_what_changes_results_and_only_what_the_algo_uses():
         _changed(sac, _config("algo=sac", "dataset.variant=play", "pretrain.updates=7", "subgoal.num_samples=2")) == []
     )
     assert _changed(sac, _config("algo=sac_her")) == ["algo", "hindsight"]
-    # nor on how the benchmark's dataset is generated (AntMaze's end_on_flip came with its v1 data)
+    # nor on how the benchmark's dataset is generated (a stored config without AntMaze's generator.end_on_flip)
     ant_sac_her, ant_egrpo = (_config("benchmark=antmaze_umaze", f"algo={a}") for a in ("sac_her", "egrpo"))
     for stored in (ant_sac_her, ant_egrpo):
         stored["benchmark"]["generator"].pop("end_on_flip")
     assert _changed(ant_sac_her, _config("benchmark=antmaze_umaze", "algo=sac_her")) == []
     assert _changed(ant_egrpo, _config("benchmark=antmaze_umaze", "algo=egrpo")) == ["benchmark"]
-    # runs written before the baselines stored algo = {name: egrpo}: EGR-PO as it was then, with Q_g on
-    # the relabelled goal (before algo.guide_goal), which is not the same run as today's
+    # runs whose config's algo is only {name: egrpo} ran EGR-PO with Q_g on the relabelled goal
+    # (algo.guide_goal=relabelled), which is not the same run as the default's
     legacy = {**egrpo, "algo": {"name": "egrpo"}}
     legacy.pop("pretrain_seed")
     assert _changed(legacy, _config("algo=egrpo", "algo.guide_goal=relabelled")) == []
     assert _changed(legacy, egrpo) == ["algo"]
     before_fix = {**egrpo, "algo": {k: v for k, v in egrpo["algo"].items() if k != "guide_goal"}}
     assert _changed(before_fix, egrpo) == ["algo"]
-    no_guidance = _config("algo=egrpo_no_guidance")  # no Q_g: its runs from before the fix still count
+    no_guidance = _config("algo=egrpo_no_guidance")  # no Q_g: its runs without algo.guide_goal still count
     assert "guide_goal" not in no_guidance["algo"] and _changed(no_guidance, _config("algo=egrpo_no_guidance")) == []
-    # runs written before online.eval_max_episode_steps evaluated on the training length: its null
+    # runs whose config lacks online.eval_max_episode_steps evaluated on the training length: its null
     older = {**egrpo, "online": {k: v for k, v in egrpo["online"].items() if k != "eval_max_episode_steps"}}
     assert _changed(older, egrpo) == []
     assert _changed(older, _config("algo=egrpo", "online.eval_max_episode_steps=150")) == ["online"]
-    # runs written before online.write waited for whole episodes: "episodes" is them, "steps" is not
+    # runs whose config lacks online.write waited for whole episodes: "episodes" is them, "steps" is not
     before_write = {**egrpo, "online": {k: v for k, v in egrpo["online"].items() if k != "write"}}
     assert _changed(before_write, _config("algo=egrpo", "online.write=episodes")) == []
     assert _changed(before_write, egrpo) == ["online"]
@@ -335,7 +345,8 @@ def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not
     assert (large["policy"]["mode"], large["pretrain"]["updates"]) == ("diff", 120000)
     assert (medium["policy"]["mode"], medium["pretrain"]["updates"]) == ("abs", 20000)
     assert _config("benchmark=pointmaze_large", "preset=cpu", "policy.mode=abs")["policy"]["mode"] == "abs"
-    # a run made before large had its own mode: the offline stage differs, the benchmark itself does not
+    # a run whose config lacks benchmark.subgoal_mode (it ran policy.mode=abs): the offline stage differs,
+    # the benchmark itself does not
     before = _config("benchmark=pointmaze_large", "preset=cpu", "algo=egrpo", "policy.mode=abs")
     before["benchmark"].pop("subgoal_mode")
     assert _changed(before, large) == ["offline"]
@@ -345,10 +356,10 @@ def test_large_sets_its_own_subgoal_mode_and_offline_budget_and_baselines_do_not
         "offline"
     ]
     sac_her = _config("benchmark=pointmaze_large", "preset=cpu", "algo=sac_her")
-    old_keys = ("subgoal_mode", "cpu_value_gamma")  # keys the benchmark did not have before
+    old_keys = ("subgoal_mode", "cpu_value_gamma")  # keys a stored config may lack
     old_sac_her = {**sac_her, "benchmark": {k: v for k, v in sac_her["benchmark"].items() if k not in old_keys}}
     old_sac_her["value"] = {**sac_her["value"], "gamma": 0.99}
-    assert _changed(old_sac_her, sac_her) == []  # the baselines' runs still count
+    assert _changed(old_sac_her, sac_her) == []  # the baselines' runs without them still count
 
 
 def test_giant_and_ultra_cpu_defaults():

@@ -58,7 +58,7 @@ subgoal:
                               # or far outside the data); points: then onto the nearest of them, or the query's goal
                               # where nearer (never inside a PointMaze wall); reachable: onto the nearest of the states the data
                               # reaches in k steps from the 32 data states nearest s (mostly the side of a wall s is on);
-                              # null: as the chain gives it (runs before 2026-12-19).
+                              # null: as the chain gives it (what runs whose config lacks this key did).
                               # A query setting like M: not part of the offline stage's identity, part of an online run's
   select: mean                # how M samples become one subgoal: mean (official) | path (the sample with the fewest
                               # steps d(s, g_j) + d(g_j, g) that V implies: reachable from s, and on the way); a query setting too

@@ -4,7 +4,7 @@ name: antmaze_umaze
 family: antmaze
 maze: umaze
 dataset_name: ${benchmark.maze}-${dataset.variant}   # the dataset id's name part
-dataset_version: 1          # v1: the ant controller of 2026-12-16 (v0: its 140k-step version, a third as fast)
+dataset_version: 1          # v1: data of the committed ant controller (v0: of its 140k-step version, a third as fast)
 maze_map: null              # set a list of rows (1 wall, 0 free) to use any other map
 env_id: AntMaze_UMaze-v5
 episode_length: 1000         # dataset episode length (D4RL AntMaze: 1000)
