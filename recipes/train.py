@@ -239,7 +239,7 @@ def run(cfg: DictConfig) -> dict:
                            device=resolve_device(cfg.device), offline=offline)  # fmt: skip
     n_prior = num_prior(cfg.online, cfg.algo)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
-    bound_key = getattr(learner.loss, "lower_bound_key", None)  # Cal-QL's: from the rows' hindsight offsets
+    bound_key = getattr(getattr(learner, "loss", None), "lower_bound_key", None)  # Cal-QL's: from the rows' hindsight offsets
     buffer = make_buffer(cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold,
                          num_prior=None if offline is not None else n_prior, generator=buffer_gen,
                          offset_key=HINDSIGHT_OFFSET if bound_key else None)  # fmt: skip
