@@ -11,7 +11,7 @@ episode-end cache over the whole storage) and 159 more samples of 256 rows
 (UTD 1). Prints milliseconds per write, per cache rebuild and per sample.
 
 ``--draw``: milliseconds per 256-row draw at 20k rows (one thread), the buffer's own
-draw (``_sample``) against the draw it replaced (torchrl's ``HERReplayBuffer._sample``, which
+draw (``_sample``) against its reference (torchrl's ``HERReplayBuffer._sample``, which
 gathers every key of the goal-source rows, then the whole batch scored), in interleaved
 windows (``_timing.interleaved_samples``); the two give identical batches (tests/test_hindsight.py).
 """
@@ -74,7 +74,7 @@ def measure(rows: int, samples: int = 160) -> dict:
 
 
 def her_draw(rb: StepHindsightReplayBuffer) -> TensorDict:
-    """The draw before 2026-12-17's fourth sitting: torchrl's HER draw, then every row scored against its goal."""
+    """The reference draw: torchrl's HER draw, then every row scored against its goal."""
     data, _ = HERReplayBuffer._sample(rb, rb._batch_size)
     with data.unlock_():
         goal = data.get(rb.goal_key)

@@ -4,8 +4,8 @@
 
 Loads the run's last checkpoint (``load_run``) and times, in alternating rounds, the
 recipe's evaluation (``evaluate_tasks``: ``online.eval_episodes`` copies of the evaluation
-tasks, from the same seed every time) two ways: as it runs now (``first_episodes`` stops once
-every copy has ended its first episode) and as it ran before (TorchRL's ``env.rollout`` for the
+tasks, from the same seed every time) two ways: with the early stop (``first_episodes`` stops once
+every copy has ended its first episode) and without it (TorchRL's ``env.rollout`` for the
 full ``max_steps``, done copies reset and stepped on). Checks that both give the same success,
 progress and episode steps, and prints seconds per evaluation and the steps each took.
 """
@@ -27,7 +27,7 @@ from torchrl_egrpo.evaluation import rollouts
 
 
 def full_length(env, policy, max_steps: int):
-    """The rollout before the early stop: every copy stepped for ``max_steps``."""
+    """The rollout without the early stop: every copy stepped for ``max_steps``."""
     return env.rollout(max_steps, policy, break_when_any_done=False)
 
 

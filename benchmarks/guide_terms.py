@@ -9,7 +9,7 @@ loads the last checkpoint (learner and replay buffer, ``egrpo_recipes.train.load
 
 * r_g: mean, standard deviation and share of |r_g| > 0.1 (the exploration reward R_g, Sec. 4.2);
 * Q_g's fit on the behaviour subgoal: MSE against r_g and R^2 = 1 - MSE / Var(r_g);
-* Q_g on the relabelled goal instead (the wiring before 2026-12-17), for comparison;
+* Q_g on the relabelled goal instead (``algo.guide_goal=relabelled``), for comparison;
 * the actor's two terms: the mean norm of d min Q / d a at a ~ pi(.|s, g) and of
   c * d Q_g / d a at a_b (their ratio says which one steers the actor), and c itself.
 

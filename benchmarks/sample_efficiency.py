@@ -1,6 +1,6 @@
 """Sample efficiency: algorithms x seeds on one benchmark, same budget, same evaluation.
 
-    # run the sweep (Hydra multirun; finished runs are skipped, so it accumulates over sittings)
+    # run the sweep (Hydra multirun; finished runs are skipped, so it accumulates over invocations)
     python benchmarks/sample_efficiency.py run --benchmark pointmaze_medium --seeds 0-4
     # what is done, partial or missing
     python benchmarks/sample_efficiency.py status --benchmark pointmaze_medium --seeds 0-4
@@ -37,8 +37,8 @@ back from anywhere.
 does not have. ``archive`` copies what the aggregation and the skip check need
 (``config.yaml``, ``metrics.csv``, ``summary.json``) of every finished run to
 ``benchmarks/results/runs/``, which is committed; ``run``, ``status`` and
-``aggregate`` first restore archived runs that ``--root`` lacks, so a sweep resumes where the
-last sitting stopped, on any machine.
+``aggregate`` first restore archived runs that ``--root`` lacks, so a sweep resumes where it
+last stopped, on any machine.
 """
 
 from __future__ import annotations

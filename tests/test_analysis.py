@@ -150,7 +150,8 @@ def test_archive_keeps_finished_runs_and_restores_them_on_a_fresh_machine(sweep,
 
 
 def test_runs_on_another_dataset_version_are_not_this_sweep_s(tmp_path, capsys):
-    """A run on an older dataset (AntMaze v0 after v1 came) is neither restored, counted nor aggregated."""
+    """A run on another dataset version (e.g. AntMaze v0 where the benchmark's is v1) is neither restored, counted nor
+    aggregated."""
     root, archive = tmp_path / "root", tmp_path / "archive"
     write_fake_run(root, "egrpo", 0, [0.0, 0.5, 1.0])
     write_fake_run(root, "egrpo", 1, [0.0, 0.5, 1.0], dataset="egrpo/pointmaze/medium-diverse-cpu-v9")
@@ -184,7 +185,7 @@ def test_runs_on_another_dataset_version_are_not_this_sweep_s(tmp_path, capsys):
 
 
 def test_runs_without_prior_data_hold_for_every_dataset_version(tmp_path, capsys):
-    """SAC+HER reads no dataset (algo.prior: none): its runs from before a new dataset version are
+    """SAC+HER reads no dataset (algo.prior: none): its runs on an older dataset version are
     restored and counted, while the prior-data algo's stale runs are not."""
     root, archive = tmp_path / "root", tmp_path / "archive"
     old = "egrpo/pointmaze/medium-diverse-cpu-v9"
@@ -253,7 +254,7 @@ def test_progress_is_summarised_and_plotted_where_every_run_logs_it(tmp_path, ca
     table = capsys.readouterr().out
     assert "final progress [95% CI]" in table and "| 0.40 [" in table
     assert (out / "pointmaze_medium__cpu__progress.png").stat().st_size > 10_000
-    # a run without the column (from before it was logged): no progress anywhere
+    # a run without the column (one that did not log it): no progress anywhere
     write_fake_run(tmp_path, "sac", 7, [0.0, 0.0, 0.0])
     assert math.isnan(summarize(load_runs(tmp_path, algos=["sac"]), reps=50)[0]["final_progress"])
 

@@ -178,7 +178,7 @@ def test_missing_controller_file_says_how_to_get_one(tmp_path):
         AntController.load(tmp_path / "none.pt")
 
 
-@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller")
 def test_committed_controller_walks_to_targets():
     """The committed weights move the ant towards targets 5-10 m away (BENCHMARKS.md, Ant controller)."""
     controller = AntController.load()
@@ -202,7 +202,7 @@ def test_a_resumed_buffer_takes_this_runs_batch_and_buffer_size():
     saved = TensorDictReplayBuffer(storage=FilledRowsStorage(100), batch_size=2)
     saved.extend(rows)
     cfg = OmegaConf.create({"env": {"healthy_reward": 1.0, "terminate_when_flipped": True}})
-    for state in ({"buffer": saved.state_dict()}, {"transitions": rows.clone()}):  # this format, the one before
+    for state in ({"buffer": saved.state_dict()}, {"transitions": rows.clone()}):  # its state, or rows alone
         resumed = TensorDictReplayBuffer(storage=FilledRowsStorage(50), batch_size=4)
         load_buffer(resumed, state, cfg)
         assert len(resumed) == 30 and resumed.sample().shape == (4,)

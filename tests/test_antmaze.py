@@ -104,7 +104,7 @@ def test_an_ant_on_its_back_ends_its_episode(monkeypatch, untrained_controller, 
     assert stats["flipped_share"] == pytest.approx(2 / 400)
 
 
-@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller")
 def test_committed_controller_covers_the_umaze():
     """With the trained controller, the data visits every cell of the U-maze and reaches goals."""
     from tensordict import TensorDict
@@ -160,7 +160,7 @@ def test_tiny_end_to_end_run(tmp_path, minari_root, untrained_controller, algo):
         assert -1.0 <= diag["value_spearman"] <= 1.0 and 0.0 <= diag["subgoal_closer"] <= 1.0
 
 
-@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller yet")
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller")
 def test_the_data_behaviour_on_the_evaluation_task():
     """benchmarks/antmaze_ceiling.py: the planner + controller from D4RL's umaze start gets part of the way."""
     sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))

@@ -116,7 +116,7 @@ def test_relabelled_goals_never_leave_an_episode_that_wraps_the_storage(offsets)
     episode, step = b["observation"][:, 2], b["observation"][:, 3]
     goal_episode = torch.div(b["subgoal"][:, 0] - 1, 10, rounding_mode="floor")
     goal_step = b["subgoal"][:, 0] - 1 - 10 * goal_episode
-    assert (goal_episode == episode).all()  # 20.5% came from another episode before the fix
+    assert (goal_episode == episode).all()  # none from another episode
     assert (goal_step >= step).all()
     wrapped = episode == 2
     assert wrapped.any() and (goal_step[wrapped & (step < 4)] >= 4).any()  # goals past the wrap are reached
@@ -275,7 +275,7 @@ def test_streamed_buffer_refuses_other_shapes_and_marks_restarts():
 
 
 def _reference_sample(rb, batch_size):
-    """The draw as it was: torchrl's HERReplayBuffer._sample, then every row scored against its goal."""
+    """The reference draw: torchrl's HERReplayBuffer._sample, then every row scored against its goal."""
     from torchrl.data import HERReplayBuffer
 
     data, info = HERReplayBuffer._sample(rb, batch_size)

@@ -9,23 +9,23 @@ preset=learn seed=<s> pretrain_seed=0``, one thread; success over 10 evaluation 
 ``benchmarks/results/learning_test/`` and tabled in BENCHMARKS.md, "Tests that fail when
 learning breaks"):
 
-Measured again when the replay buffer began to take steps as they are collected
-(``online.write=steps``) and the learners moved to fused Adam (2026-12-17, issue 23):
+With the replay buffer taking steps as they are collected (``online.write=steps``) and fused Adam
+in the learners:
 
 - egrpo, seeds 0-5: 0.1 0.3 0.2 / 1.0 0.6 0.9 / 0.0 0.5 0.2 / 0.9 0.7 0.8 / 0.0 0.0 0.9 /
   0.7 0.3 0.7, scores 0.25 / 0.75 / 0.35 / 0.75 / 0.45 / 0.50;
 - egrpo_no_subgoal, seeds 0 and 1: scores 0.00 and 0.05 (0.0 0.0 0.0 / 0.4 0.1 0.0).
 
-Measured again when each evaluation began to restart from its seed (the same tasks and pi_h
-noise at every evaluation; 2026-12-17, third sitting): egrpo seeds 0-2 score 0.60 / 0.75 / 0.35
-(0.0 0.6 0.6 / 1.0 0.7 0.8 / 0.0 0.7 0.0); with ``online.collector=async online.evaluation=worker``
-0.50 / 0.75 / 0.20 (``benchmarks/results/learning_test/w23b_*``).
+With each evaluation also restarting from its seed (the same tasks and pi_h noise at every
+evaluation): egrpo seeds 0-2 score 0.60 / 0.75 / 0.35 (0.0 0.6 0.6 / 1.0 0.7 0.8 / 0.0 0.7 0.0); with
+``online.collector=async online.evaluation=worker`` 0.50 / 0.75 / 0.20
+(``benchmarks/results/learning_test/w23b_*``).
 
-The threshold 0.15 lies midway between the lowest EGR-PO seed (0.25, the test's seed 0) and the
-highest no-subgoal run (0.05): 0.10 of margin each way. Before that change (whole episodes,
-torch's default Adam) the same seeds scored 0.85 / 0.60 / 0.30 / 0.75 and the threshold was
-0.25 (BENCHMARKS.md, "Tests that fail when learning breaks"). Q_g on the relabelled goal
-(``algo.guide_goal=relabelled``) learned later but scored inside EGR-PO's seed spread, so the
+The threshold 0.15 lies midway between the lowest EGR-PO seed of the first set (0.25, the test's
+seed 0) and the highest no-subgoal run (0.05): 0.10 of margin each way. With whole episodes
+(``online.write=episodes``) and torch's default Adam the same seeds scored 0.85 / 0.60 / 0.30 / 0.75
+(BENCHMARKS.md, "Tests that fail when learning breaks"). Q_g on the relabelled goal
+(``algo.guide_goal=relabelled``) learns later but scores inside EGR-PO's seed spread, so the
 unit tests in ``test_guided_sac.py`` check that wiring directly.
 """
 

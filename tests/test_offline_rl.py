@@ -1,4 +1,4 @@
-"""The offline-to-online baselines' losses (issue 25): hand-computed values, gradient routing, errors."""
+"""The offline-to-online baselines' losses: hand-computed values, gradient routing, errors."""
 
 import math
 
@@ -388,7 +388,7 @@ def test_the_offline_phase_s_identity_is_the_phase_s_loss_and_settings():
     iql = offline_rl_identity(config("iql", offline_ratio="proportional"))
     pex = offline_rl_identity(config("pex", offline_phase="iql", offline_ratio=0.5, settings={"inv_temperature": 10.0}))
     assert pex == iql  # the mix of the online batches and PEX's choice act online only
-    assert offline_rl_identity(config("pex", settings={"inv_temperature": 3.0})) == iql  # runs from before the key
+    assert offline_rl_identity(config("pex", settings={"inv_temperature": 3.0})) == iql  # without offline_phase
     assert offline_rl_identity(config("iql", settings={"expectile": 0.8})) != iql
     assert offline_rl_identity(config("awac")) != iql and offline_rl_identity(config("cal_ql")) != offline_rl_identity(
         config("cql")

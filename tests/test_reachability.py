@@ -457,7 +457,7 @@ def test_the_subgoal_support_and_select_are_part_of_an_online_runs_identity():
     base = {**_pretrain_config("benchmark=pointmaze_umaze"), "algo": algo}  # the sections the identity reads
     old = {**base, "subgoal": {k: v for k, v in base["subgoal"].items() if k != "support"}}
     assert base["subgoal"]["support"] == "data"
-    assert changed_settings(old, base) == ["subgoal"]  # a run from before the clamp does not resume with it
+    assert changed_settings(old, base) == ["subgoal"]  # a run without the key (no clamp) does not resume with it
     assert changed_settings(old, {**base, "subgoal": {**base["subgoal"], "support": None}}) == []
     assert changed_settings(base, {**base, "subgoal": {**base["subgoal"], "select": "path"}}) == ["subgoal"]
 
@@ -468,8 +468,8 @@ def test_the_advantage_units_are_part_of_the_offline_stage_and_old_stages_still_
     algo = {"name": "egrpo", "goal": "subgoal", "prior": "observations"}
     base = {**_pretrain_config("benchmark=pointmaze_umaze"), "algo": algo}
     assert base["policy"]["advantage"] == "value"
-    old = {**base, "policy": {k: v for k, v in base["policy"].items() if k != "advantage"}}  # before the key
-    check_same_offline_run(Path("old"), old, base)  # a stage from before it continues
+    old = {**base, "policy": {k: v for k, v in base["policy"].items() if k != "advantage"}}  # without the key
+    check_same_offline_run(Path("old"), old, base)  # a stage whose config lacks it continues
     assert changed_settings(old, base) == []
     steps = {**base, "policy": {**base["policy"], "advantage": "steps"}}
     with pytest.raises(ValueError, match="different policy"):

@@ -202,7 +202,7 @@ class HindsightReplayBuffer(HERReplayBuffer):
             zero = torch.rand(n, generator=self.generator) < self.zero_offset_prob
             offsets = torch.where(zero, torch.zeros_like(offsets), offsets).minimum(span)
         else:  # HER "future": uniform over this step and the rest of the episode
-            # torch's global RNG, the draws HERReplayBuffer makes, so earlier runs keep their numbers
+            # torch's global RNG, the draws HERReplayBuffer makes: the same offsets as its draw from the same seed
             u = torch.rand(n)
             offsets = (u * (span + 1)).long().minimum(span)
         return offsets

@@ -100,7 +100,7 @@ class Run:
     # the stochastic policy's success on the training episodes finished since the last evaluation
     # (nan where none finished, or in runs that do not log it)
     train_success: list[float] = field(default_factory=list)
-    # evaluate_success's progress towards the goal (nan in runs from before it was logged)
+    # evaluate_success's progress towards the goal (nan in runs that do not log it)
     progress: list[float] = field(default_factory=list)
     target_steps: int = 0
     complete: bool = False

@@ -4,11 +4,11 @@ TorchRL's losses keep the twin heads of a critic (or of the goal value) as one
 ``TensorDictParams`` whose leaves carry a leading head dimension, and call the
 network under ``torch.vmap`` (or, with ``deactivate_vmap``, once per head after
 swapping each head's parameters in with ``to_module``). On a CPU with small
-MLPs that machinery costs as much as the maths: at the cpu preset it was
+MLPs that machinery costs as much as the maths: at the cpu preset it is
 a third of a guided SAC update (BENCHMARKS.md). Here each head runs the
 network's layers functionally on views of the stacked leaves (``weight[e]``),
 as a plain PyTorch loop over separate heads would. Batched matmuls over the
-head dimension (``bmm``) were tried: as fast at the cpu size and 25% slower
+head dimension (``bmm``) are no faster: as fast at the cpu size and 25% slower
 in the backward at the paper size on this CPU. Values and gradients (with
 respect to the stacked leaves) are the same as vmap's; the tests check it.
 

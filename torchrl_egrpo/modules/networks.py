@@ -64,7 +64,7 @@ class Mish(nn.Module):
     """Mish, ``x * tanh(softplus(x))`` (the official EGR-PO denoiser's activation), computed faster.
 
     ``torch.nn.Mish`` runs exp, log1p and tanh; on this project's CPUs it costs
-    7x GELU and was the largest single cost of sampling subgoals. Here one exp
+    7x GELU and is then the largest single cost of sampling subgoals. Here one exp
     gives both the value and the derivative. Without gradients (acting) it is
     plain tensor ops, 1.7x (two threads) to 2.2x (one) faster than ``nn.Mish`` on
     256 x 256 inputs; with gradients an ``autograd.Function``, about as fast as
