@@ -21,13 +21,14 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(BIN)/egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
 
-## The test suite (slow tests excluded; ~minutes on 2 cores).
+## The default test suite (the slow mark excluded): the minutes a change needs; .ci/run runs both.
 test: $(STAMP)
 	$(BIN)/ruff check torchrl_egrpo recipes tests benchmarks
 	$(BIN)/python -m pytest -m "not slow" -q --durations=15
 
+## The slow tests: longer end-to-end runs (every algorithm, kills and resumes, sweeps, notebooks).
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -m slow -q
+	$(BIN)/python -m pytest -m slow -q --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check torchrl_egrpo recipes tests benchmarks

@@ -93,7 +93,7 @@ RUNS = [
             "buffer_size=1000",
             "low_level.hidden=32",
         ],
-    ),  # fmt: skip
+    ),
 ]
 TINY = ["preset=tiny", "seed=0", "progress=false"]
 TIMING = ("wall_time", "eval_seconds", "subgoal_time_share", "updates_per_s")
@@ -162,7 +162,7 @@ def compare(new: Path, ref: Path) -> list[str]:
         if a != b:
             diff = next((i for i, (x, y) in enumerate(zip(a, b)) if x != y), min(len(a), len(b)))
             problems.append(f"differs: {rel} (line {diff + 1}: {a[diff] if diff < len(a) else '<end>'!r} -> "
-                            f"{b[diff] if diff < len(b) else '<end>'!r})")  # fmt: skip
+                            f"{b[diff] if diff < len(b) else '<end>'!r})")
     return problems
 
 

@@ -45,14 +45,14 @@ def batch(write: int) -> TensorDict:
                      "guide_reward": torch.zeros(ENVS, STEPS, 1), "success": torch.zeros_like(done)},
         },
         batch_size=[ENVS, STEPS],
-    )  # fmt: skip
+    )
 
 
 def measure(rows: int, samples: int = 160) -> dict:
     rb = StepHindsightReplayBuffer(
         storage=FilledRowsStorage(rows), batch_size=256, threshold=0.5, num_envs=ENVS, steps=STEPS,
         generator=torch.Generator().manual_seed(0),
-    )  # fmt: skip
+    )
     writes = rows // (ENVS * STEPS)
     template = batch(0)
     for w in range(writes):  # fill (the contents do not change the cost; the done pattern does)
@@ -70,7 +70,7 @@ def measure(rows: int, samples: int = 160) -> dict:
         rb.sample()
     t3 = time.perf_counter()
     return {"rows": len(rb), "write_ms": 1e3 * (t1 - t0), "first_sample_ms": 1e3 * (t2 - t1),
-            "sample_ms": 1e3 * (t3 - t2) / (samples - 1)}  # fmt: skip
+            "sample_ms": 1e3 * (t3 - t2) / (samples - 1)}
 
 
 def her_draw(rb: StepHindsightReplayBuffer) -> TensorDict:
@@ -91,7 +91,7 @@ def compare_draws(rows: int = 20_000, n: int = 200, windows: int = 7) -> None:
     rb = StepHindsightReplayBuffer(
         storage=FilledRowsStorage(1_000_000 // (ENVS * STEPS) * ENVS * STEPS), batch_size=256, threshold=0.5,
         num_envs=ENVS, steps=STEPS, generator=torch.Generator().manual_seed(0),
-    )  # fmt: skip
+    )
     for w in range(rows // (ENVS * STEPS)):
         rb.extend(batch(w))
     draws = {"her_draw": lambda: her_draw(rb), "draw": lambda: rb._sample(rb._batch_size), "sample": rb.sample}

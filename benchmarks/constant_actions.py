@@ -65,7 +65,7 @@ def main() -> None:
         rows = [(f"{len(layout.eval_tasks)} |", None)]
         if args.by_task:
             rows = [(f"{i + 1}: {t.start} -> {t.goal} | {task_distance(layout, t)} |", [t])
-                    for i, t in enumerate(layout.eval_tasks)]  # fmt: skip
+                    for i, t in enumerate(layout.eval_tasks)]
         for label, tasks in rows:
             rates = constant_rates(name, args.episodes, tasks)
             best = max(rates, key=rates.get)

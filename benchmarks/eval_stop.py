@@ -21,7 +21,8 @@ from pathlib import Path
 from unittest import mock
 
 import torch
-from egrpo_recipes.setup import evaluate_tasks, load_run
+from egrpo_recipes.environment import evaluate_tasks
+from egrpo_recipes.saved_runs import load_run
 
 from torchrl_egrpo.evaluation import rollouts
 
@@ -71,7 +72,7 @@ def main() -> None:
     print(f"{args.run.name}: {episodes} episodes, success {metrics['early stop']['success_rate']:.2f}, "
           f"episode steps {metrics['early stop']['episode_steps']:.0f} of {run.max_episode_steps}: "
           f"full length {result['seconds']['full length']:.1f} s, early stop {result['seconds']['early stop']:.1f} s "
-          f"({ratio:.1f}x less)")  # fmt: skip
+          f"({ratio:.1f}x less)")
     if args.out:
         args.out.write_text(json.dumps(result, indent=2))
 

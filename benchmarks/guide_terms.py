@@ -23,15 +23,16 @@ import csv
 from pathlib import Path
 
 import torch
-from egrpo_recipes.setup import make_buffer, num_prior
+from egrpo_recipes.checks import num_prior
+from egrpo_recipes.replay import make_buffer
 from egrpo_recipes.train import load_run
 
-from torchrl_egrpo.runs.checkpoint import CHECKPOINT
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, load_checkpoint
 
 FIELDS = [
     "run", "updates", "guide_coef", "r_g_mean", "r_g_std", "r_g_share_above_0.1",
     "q_g_mse", "q_g_r2", "q_g_r2_relabelled_goal", "grad_q_norm", "grad_guide_norm", "guide_to_q_ratio",
-]  # fmt: skip
+]
 
 
 def guide_terms(path: Path, batches: int, seed: int) -> dict:
@@ -39,12 +40,12 @@ def guide_terms(path: Path, batches: int, seed: int) -> dict:
     loss = run.learner.loss
     if not hasattr(loss, "guide_network"):
         raise ValueError(f"{path} has no guiding critic (algo {run.cfg.algo.name})")
-    state = torch.load(path / CHECKPOINT, map_location="cpu", weights_only=False)
+    state = load_checkpoint(path / CHECKPOINT)
     cfg = run.cfg
     buffer = make_buffer(
         cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold, num_prior=num_prior(cfg.online, cfg.algo),
         generator=torch.Generator().manual_seed(seed),
-    )  # fmt: skip
+    )
     buffer.load_state_dict(state["buffer"])
     torch.manual_seed(seed)
     sums: dict[str, float] = {}

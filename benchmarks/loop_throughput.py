@@ -142,7 +142,7 @@ def main() -> None:
         f"run_dir={root / 'pretrain'}", f"train_dir={root / 'train'}",
         *([f"online.warmup_frames={args.warmup}"] if args.warmup is not None else []),
         *([f"dataset.num_steps={args.dataset_steps}"] if args.dataset_steps else []), *args.overrides,
-    ]  # fmt: skip
+    ]
     result, loop = run_loop(overrides)
     bound = update_bound(loop, args.bound_updates)
     result["bound_updates_per_s"] = bound
@@ -150,7 +150,7 @@ def main() -> None:
     result["threads"] = torch.get_num_threads()
     result["command"] = " ".join(overrides)
     print(f"\n{args.benchmark} {args.algo} {args.preset}: {result['env_steps_per_s']:.1f} env steps/s in the loop, "
-          f"bound {bound:.1f} updates/s (UTD {result['utd']}): ratio {result['ratio']:.2f}")  # fmt: skip
+          f"bound {bound:.1f} updates/s (UTD {result['utd']}): ratio {result['ratio']:.2f}")
     print(f"time after the warm-up ({result['measured_seconds']:.1f} s, {result['measured_env_steps']} env steps):")
     for key, share in sorted(result["share"].items(), key=lambda kv: -kv[1]):
         print(f"  {key:<11} {share:6.1%}")

@@ -35,7 +35,7 @@ def read_phases(root: Path) -> list[dict]:
         if rows:
             complete = (path / "offline_rl.json").exists()
             phases.append(dict(path=path, benchmark=benchmark, algo=algo, preset=preset,
-                               seed=int(seed.removeprefix("seed")), rows=rows, complete=complete))  # fmt: skip
+                               seed=int(seed.removeprefix("seed")), rows=rows, complete=complete))
     return phases
 
 
@@ -65,7 +65,7 @@ def plot(phases: list[dict], path: Path, title: str) -> Path:
     for i, p in enumerate(phases):
         x = [r["updates"] for r in p["rows"]]
         ax.plot(x, [r["success_rate"] for r in p["rows"]], marker="o", ms=3, color=plt.cm.tab10(i % 10),
-                label=f"{p['algo']} (seed {p['seed']})")  # fmt: skip
+                label=f"{p['algo']} (seed {p['seed']})")
     ax.set(xlabel="offline updates", ylabel="success rate (evaluation tasks)", ylim=(-0.03, 1.03), title=title)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
@@ -97,7 +97,7 @@ def main(argv: list[str] | None = None) -> dict[str, list[dict]]:
         for r in rows:
             done = "" if r["complete"] else " (running)"
             print(f"| {r['algo']} | {r['seed']} | {r['updates']:,}{done} | {r['start']:.2f} | {r['best']:.2f} "
-                  f"({r['best_at']:,}) | {r['final']:.2f} | {r['final_progress']:.2f} |")  # fmt: skip
+                  f"({r['best_at']:,}) | {r['final']:.2f} | {r['final_progress']:.2f} |")
         print(f"wrote {plot(group, args.out / f'{benchmark}__offline_success.png', f'{benchmark}: offline phases')}")
     if args.archive is not None:
         for ph in phases:

@@ -32,7 +32,7 @@ class _Critics(PlainGuidedSAC):
     def __init__(self, hidden, depth, cfg, extra_params=()):
         super().__init__(hidden, depth, cfg, guide=False)
         self.opt = torch.optim.Adam([{"params": self.actor.parameters(), "lr": cfg.actor_lr},
-                                     {"params": [*self.qs.parameters(), *extra_params], "lr": cfg.critic_lr}])  # fmt: skip
+                                     {"params": [*self.qs.parameters(), *extra_params], "lr": cfg.critic_lr}])
 
     def q_all(self, qs, s, a, g, frozen=False):
         x = torch.cat([s, a, g], -1)
@@ -66,7 +66,7 @@ class PlainIQL(_Critics):
         loss_v = (torch.where(diff > 0, self.expectile, 1 - self.expectile) * diff.pow(2)).mean()
         with torch.no_grad():
             y = b["next", "reward"].squeeze(-1) + self.cfg.gamma * (~b["next", "terminated"].squeeze(-1)) * functional_call(
-                self.value, _frozen(self.value), (torch.cat([ns, ng], -1),)).squeeze(-1)  # fmt: skip
+                self.value, _frozen(self.value), (torch.cat([ns, ng], -1),)).squeeze(-1)
         loss_q = (self.q_all(self.qs, s, a, g) - y).pow(2).sum(0).mean()
         w = torch.exp(self.beta * (q_t - v).detach()).clamp_max(100.0)
         loss_pi = -(w * _tanh_normal_logp(*self.dist(s, g), a)).mean()
@@ -83,7 +83,7 @@ class PlainAWAC(_Critics):
         with torch.no_grad():
             na, _ = self.policy(ns, ng)
             y = b["next", "reward"].squeeze(-1) + self.cfg.gamma * (~b["next", "terminated"].squeeze(-1)) * self.q_all(
-                self.q_targets, ns, na, ng).min(0).values  # fmt: skip
+                self.q_targets, ns, na, ng).min(0).values
             pa, _ = self.policy(s, g)
             adv = self.q_all(self.qs, s, a, g).min(0).values - self.q_all(self.qs, s, pa, g).min(0).values
             w = torch.exp(adv / self.lam).clamp_max(100.0)
@@ -146,7 +146,7 @@ class PlainSPOT:
             m.requires_grad_(False)  # trained first, frozen in the TD3 updates timed here
         self.cfg, self.lam, self.updates = cfg, lam, 0
         self.opt = torch.optim.Adam([{"params": self.actor.parameters(), "lr": cfg.actor_lr},
-                                     {"params": self.qs.parameters(), "lr": cfg.critic_lr}])  # fmt: skip
+                                     {"params": self.qs.parameters(), "lr": cfg.critic_lr}])
 
     def neg_elbo(self, s, g, a):
         mean, log_std = self.enc(torch.cat([s, g, a], -1)).chunk(2, -1)

@@ -213,7 +213,7 @@ def bench_collect(
         data, ValueConfig(hidden=256, depth=3, obs_dims=[0, 1]),
         PolicyConfig(hidden=256, depth=2, obs_dims=[0, 1]),
         batch_size=64, success_threshold=0.5, seed=0, num_samples=num_samples,
-    )  # fmt: skip
+    )
     cfg = LowLevelConfig(hidden=256, depth=2)
     guided = TransformedEnv(
         make_goal_env("pointmaze_umaze", num_envs=num_envs, seed=0),

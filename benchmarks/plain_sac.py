@@ -137,10 +137,10 @@ def main() -> None:
         f"benchmark={args.benchmark}", "algo=sac", "preset=cpu", "seed=0", "progress=false",
         f"online.env_steps={args.ours_env_steps}", f"run_dir={root / 'pretrain'}", f"train_dir={root / 'train'}",
         *args.overrides,
-    ])  # fmt: skip
+    ])
     ours_rate = ours["env_steps_per_s"] * ours["utd"]  # updates/s of the loop after its warm-up
     result = {"plain": plain, "ours": ours, "ours_updates_per_s": ours_rate, "ratio": ours_rate / plain["updates_per_s"],
-              "threads": torch.get_num_threads(), "overrides": args.overrides}  # fmt: skip
+              "threads": torch.get_num_threads(), "overrides": args.overrides}
     print(f"egrpo-train algo=sac: {ours_rate:.1f} updates/s; ours / plain = {result['ratio']:.2f}")
     if args.out:
         args.out.write_text(json.dumps(result, indent=2))

@@ -40,12 +40,13 @@ from torchrl_egrpo.envs.goal_env import POINTMAZE_BENCHMARKS, MazeTaskWrapper, b
 from torchrl_egrpo.envs.transforms import final_goal_policy
 from torchrl_egrpo.learners.gcsl import GCSLLearner
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
-from torchrl_egrpo.learners.online import make_offline_rl_learner, make_online_learner
+from torchrl_egrpo.learners.online import make_online_learner, offline_rl_learner
+from torchrl_egrpo.modules.baselines import ActionVAE, LaplaceSubgoalNet, make_deterministic_actor
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks, make_state_value_network
 from torchrl_egrpo.modules.networks import mlp
-from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig
+from torchrl_egrpo.objectives import AWACLoss, CalQLLoss, CQLLoss, GoalIQLLoss, SPOTLoss
+from torchrl_egrpo.objectives.ris import RISConfig
 from torchrl_egrpo.objectives.rnd import RNDBonus
-from torchrl_egrpo.objectives.spot import ActionVAE, make_deterministic_actor
 
 # algo -> (update kind, collection kind)
 ALGOS = {
@@ -237,17 +238,18 @@ def offline_rl_kinds(hidden: int, depth: int, b: TensorDict) -> dict:
         "return_lower_bound", -50 * torch.rand(b.shape[0], 1, generator=torch.Generator().manual_seed(1))
     )
     spot_actor = make_deterministic_actor(4, 2, SPEC, hidden=hidden, depth=depth)
-    spot = make_offline_rl_learner("spot", spot_actor, nets(cql_cfg)[1], cql_cfg, dict(lam=0.05, density_updates=0),
-                                   vae=ActionVAE(4, 2, 2, hidden=750), action_spec=SPEC)  # fmt: skip
+    spot_loss = SPOTLoss(spot_actor, nets(cql_cfg)[1], ActionVAE(4, 2, 2, hidden=750), action_spec=SPEC, lam=0.05,
+                         density_updates=0)
+    sac_like = lambda c, cls, **kw: cls(*nets(c), action_spec=SPEC, loss_function="l2", **kw)  # noqa: E731
+    iql = GoalIQLLoss(*nets(cfg), make_state_value_network(4, 2, cfg), expectile=0.9, temperature=10.0)
     return {
-        "IQL": (make_offline_rl_learner("iql", *nets(cfg), cfg, dict(expectile=0.9, temperature=10.0),
-                                        value=make_state_value_network(4, 2, cfg)), PlainIQL(hidden, depth, cfg), b),
-        "AWAC": (make_offline_rl_learner("awac", *nets(cfg), cfg, dict(lam=0.1)), PlainAWAC(hidden, depth, cfg), b),
-        "CQL": (make_offline_rl_learner("cql", *nets(cql_cfg), cql_cfg, cql), PlainCQL(hidden, depth, cql_cfg), b),
-        "Cal-QL": (make_offline_rl_learner("cal_ql", *nets(cql_cfg), cql_cfg, cql),
+        "IQL": (offline_rl_learner(iql, cfg), PlainIQL(hidden, depth, cfg), b),
+        "AWAC": (offline_rl_learner(sac_like(cfg, AWACLoss, lam=0.1), cfg), PlainAWAC(hidden, depth, cfg), b),
+        "CQL": (offline_rl_learner(sac_like(cql_cfg, CQLLoss, **cql), cql_cfg), PlainCQL(hidden, depth, cql_cfg), b),
+        "Cal-QL": (offline_rl_learner(sac_like(cql_cfg, CalQLLoss, **cql), cql_cfg),
                    PlainCQL(hidden, depth, cql_cfg, calibrated=True), b_cal),
-        "SPOT": (spot, PlainSPOT(hidden, depth, cql_cfg), b),
-    }  # fmt: skip
+        "SPOT": (offline_rl_learner(spot_loss, cql_cfg), PlainSPOT(hidden, depth, cql_cfg), b),
+    }
 
 
 def _stage(benchmark: str) -> OfflineStage:
@@ -260,7 +262,7 @@ def _stage(benchmark: str) -> OfflineStage:
         batch_size=64,
         success_threshold=0.5,
         seed=0,
-    )  # fmt: skip  (random weights: only the time matters)
+    )  # (random weights: only the time matters)
 
 
 class PlainCollect:
@@ -341,7 +343,7 @@ def bench_collect(benchmark: str, num_envs: int, frames: int, batches: int, wind
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--part", choices=["updates", "offline_rl", "collect", "all"], default="all",
-                   help="offline_rl: the updates of the offline-to-online baselines only")  # fmt: skip
+                   help="offline_rl: the updates of the offline-to-online baselines only")
     p.add_argument("--benchmark", default="pointmaze_medium")
     p.add_argument("--windows", type=int, default=5)
     p.add_argument("--updates", type=int, default=30, help="updates per timing window")

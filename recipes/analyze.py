@@ -88,7 +88,7 @@ def guidance(args) -> dict:
     png = analysis.plot_guidance(fields, layout, goal, out / "guidance.png", title)
     result = {"benchmark": cfg.benchmark.name, "task": args.task, "goal": [float(v) for v in goal],
               "points": len(fields["points"]), "agreement": fields["agreement"],
-              "subgoal": OmegaConf.to_container(cfg.subgoal, resolve=True)}  # fmt: skip
+              "subgoal": OmegaConf.to_container(cfg.subgoal, resolve=True)}
     (out / "guidance.json").write_text(json.dumps(result, indent=2))
     a = fields["agreement"]
     print(f"wrote {png}: along the shortest path without subgoals {a['without']:.0%}, with them {a['with']:.0%}")
@@ -138,7 +138,7 @@ def coverage(args) -> dict:
             weighted = analysis.weighted_coverage(visits, steps, layout, goals, window=args.window)
             cells = analysis.cell_coverage(visits, steps, layout, every=args.window)
             per_seed.append(({r["env_steps"]: r["weighted_coverage"] for r in weighted},
-                             {r["env_steps"]: r["cell_coverage"] for r in cells}))  # fmt: skip
+                             {r["env_steps"]: r["cell_coverage"] for r in cells}))
         ends = sorted(set.intersection(*(set(w) for w, _ in per_seed)))  # the windows every seed reached
         for end in ends:
             row = {"method": method, "env_steps": end, "seeds": len(per_seed)}
@@ -171,11 +171,11 @@ def _plot_coverage(curves: dict, path: Path) -> None:
                 x, [r[name] for r in rows], color=colormaps["tab10"](i % 10), label=f"{method} ({rows[0]['seeds']})"
             )
             ax.fill_between(x, [r[f"{name}_ci_low"] for r in rows], [r[f"{name}_ci_high"] for r in rows],
-                            color=colormaps["tab10"](i % 10), alpha=0.15)  # fmt: skip
+                            color=colormaps["tab10"](i % 10), alpha=0.15)
     axes[0].set(xlabel="env steps", ylabel="mean importance of the visited states",
-                title="weighted coverage (each window of env steps)")  # fmt: skip
+                title="weighted coverage (each window of env steps)")
     axes[1].set(xlabel="env steps", ylabel="share of free cells visited", title="cell coverage (since the start)",
-                ylim=(0, 1.02))  # fmt: skip
+                ylim=(0, 1.02))
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
@@ -232,7 +232,7 @@ def run(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(prog="egrpo-analyze", description=__doc__.split("\n")[0])
     sub = p.add_subparsers(dest="command", required=True)
     for name, help_ in (("value-error", "std of V(., g) against the maze distance to g"),
-                        ("guidance", "grad V with and without subgoals, and their agreement with the path")):  # fmt: skip
+                        ("guidance", "grad V with and without subgoals, and their agreement with the path")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("--run-dir", type=Path, required=True, help="an offline stage (egrpo-pretrain's run_dir)")
         s.add_argument("--smooth", type=int, default=10, help="bins in the moving average (the paper's 10)")
@@ -245,7 +245,7 @@ def run(argv: list[str] | None = None) -> dict:
         help="pi_h queried with another setting than the stage's (repeatable), e.g. subgoal.support=reachable",
     )
     for name, help_ in (("coverage", "weighted coverage and ExPLORe's cell coverage per method"),
-                        ("visitation", "states drawn from each method's run, coloured by env step")):  # fmt: skip
+                        ("visitation", "states drawn from each method's run, coloured by env step")):
         s = sub.add_parser(name, help=help_)
         s.add_argument("train_dirs", type=Path, nargs="+", help="egrpo-train run directories")
         s.add_argument("--window", type=int, default=1000, help="env steps per coverage window")
@@ -256,7 +256,7 @@ def run(argv: list[str] | None = None) -> dict:
     for s in sub.choices.values():
         s.add_argument("--task", type=int, default=None,
                        help="the evaluation task whose goal is used (default: task 0; coverage: each episode's "
-                            "own goal where the run logged it; visitation: every task's goal)")  # fmt: skip
+                            "own goal where the run logged it; visitation: every task's goal)")
         s.add_argument("--out", type=Path, default=None)
     args = p.parse_args(argv)
     if args.task is None and args.command not in ("coverage", "visitation"):

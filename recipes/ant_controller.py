@@ -39,7 +39,7 @@ from torchrl_egrpo.envs.ant import ANT_OBS_DIM, AntTargetEnv, torso_upside_down
 from torchrl_egrpo.learners.loop import OnlineLoop
 from torchrl_egrpo.learners.online import make_online_learner
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
-from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save, load_checkpoint
 from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.logger import make_logger
 from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write_metrics
@@ -130,7 +130,7 @@ class ControllerLoop(OnlineLoop):
             learner, total=int(cfg.env_steps), frames_per_batch=int(cfg.frames_per_batch), utd=float(cfg.utd),
             batch_size=int(cfg.batch_size), eval_every=int(cfg.eval_every), checkpoint_every=int(cfg.eval_every),
             metrics_path=run_dir / METRICS, progress=bool(cfg.progress), desc="ant controller", device=learner.device,
-        )  # fmt: skip
+        )
         # the filled rows only in a checkpoint (FilledRowsStorage), not the whole preallocated buffer_size
         storage = FilledRowsStorage(int(cfg.buffer_size))
         self.buffer = TensorDictReplayBuffer(storage=storage, batch_size=int(cfg.batch_size))
@@ -156,7 +156,7 @@ class ControllerLoop(OnlineLoop):
         m = evaluate_controller(
             self.controller().act, episodes=int(self.cfg.eval_episodes), max_steps=int(self.cfg.eval_max_steps),
             seed=1_000_000,
-        )  # fmt: skip
+        )
         n = max(self.episodes["n"], 1)
         row = {
             "env_steps": self.env_steps,
@@ -238,7 +238,7 @@ def run(cfg: DictConfig) -> dict:
     loop = ControllerLoop(cfg, make_online_learner(actor, qnet, None, low_level), low_level, config, run_dir)
     ckpt_path = run_dir / CHECKPOINT
     if ckpt_path.exists():
-        loop.resume(torch.load(ckpt_path, map_location="cpu", weights_only=False))
+        loop.resume(load_checkpoint(ckpt_path, hint="delete it to start that run over, or pass another run_dir"))
         print(
             f"Resuming {run_dir} at {loop.env_steps} env steps ({loop.learner.updates} updates, {len(loop.buffer)} transitions)"
         )
@@ -247,7 +247,9 @@ def run(cfg: DictConfig) -> dict:
     if not ckpt_path.exists() and cfg.init_from:
         # another machine's run, from its learner file (no replay buffer: a fresh machine refills it
         # with warmup_frames of the loaded policy's own data before the updates go on)
-        state = torch.load(cfg.init_from, map_location="cpu", weights_only=False)
+        state = load_checkpoint(
+            cfg.init_from, hint="pass another init_from (a learner.pt written by egrpo-ant-controller)"
+        )
         loop.learner.load_state_dict(state["learner"])
         loop.env_steps, loop.wall_before, loop.rows = (
             int(state["env_steps"]),
@@ -261,7 +263,7 @@ def run(cfg: DictConfig) -> dict:
     loop.run(env, loop.learner.actor, random_frames=random_frames, updates_from=updates_from)
     last = {k: float(v) for k, v in loop.rows[-1].items()}  # a resumed run's rows are the csv's strings
     summary = {**last, "seed": int(cfg.seed), "env_steps": loop.env_steps, "updates": loop.learner.updates,
-               "provenance": run_provenance()}  # fmt: skip
+               "provenance": run_provenance()}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     for src, dst in ((CONTROLLER, cfg.export), (LEARNER, cfg.export_learner)):
         if dst:

@@ -17,7 +17,6 @@ import time
 import warnings
 from pathlib import Path
 
-import torch
 from filelock import FileLock
 from omegaconf import DictConfig, OmegaConf, open_dict
 from tqdm.auto import tqdm
@@ -37,7 +36,7 @@ from torchrl_egrpo.data.datasets import (
 from torchrl_egrpo.data.manipulation import ManipulationDataConfig, generate_manipulation_episodes
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
 from torchrl_egrpo.envs.antmaze import make_antmaze_env
-from torchrl_egrpo.envs.goal_env import achieved_goal_dims, benchmark_layout, is_maze
+from torchrl_egrpo.envs.goal_env import FAMILIES, achieved_goal_dims, benchmark_layout, is_maze
 from torchrl_egrpo.envs.manipulation import make_manipulation_env
 from torchrl_egrpo.evaluation.diagnostics import (
     data_reach,
@@ -51,13 +50,13 @@ from torchrl_egrpo.evaluation.diagnostics import (
     value_spearman,
 )
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
-from torchrl_egrpo.runs.checkpoint import CHECKPOINT
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, load_checkpoint
 from torchrl_egrpo.runs.device import resolve_device
 from torchrl_egrpo.runs.identity import check_same_offline_run
 from torchrl_egrpo.runs.logger import make_logger
+from torchrl_egrpo.runs.migrations import policy_settings
 from torchrl_egrpo.runs.provenance import run_provenance
 
-FAMILIES = ("pointmaze", "antmaze", "fetch", "sawyer")
 DataConfig = PointMazeDataConfig | AntMazeDataConfig | ManipulationDataConfig
 
 
@@ -220,7 +219,7 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
         success_threshold=float(cfg.benchmark.goal_threshold),
         seed=int(cfg.seed),
         num_samples=int(cfg.subgoal.num_samples),
-        support=cfg.subgoal.get("support"),  # absent in runs written before it: no clamp, as they ran
+        support=cfg.subgoal.get("support"),  # a stored config without it: no clamp, as those runs did
         select=cfg.subgoal.get("select", "mean"),
         goal_dims=achieved_goal_dims(cfg.benchmark.name) if cfg.subgoal.get("select") == "path" else None,
         device=resolve_device(cfg.get("device", "cpu")),
@@ -228,8 +227,8 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
 
 
 def policy_section(policy: DictConfig) -> dict:
-    """``cfg.policy`` as :class:`PolicyConfig` takes it (a run written before ``subgoal.num_samples`` stored M here)."""
-    return {k: v for k, v in OmegaConf.to_container(policy, resolve=True).items() if k != "num_samples"}
+    """``cfg.policy`` as :class:`PolicyConfig` takes it (stored stages may hold the online query's M here)."""
+    return policy_settings(OmegaConf.to_container(policy, resolve=True))
 
 
 def _truncate_logs(log_dir: Path, step: int) -> None:
@@ -253,7 +252,7 @@ def train_offline_stage(cfg: DictConfig) -> dict:
     stage = build_offline_stage(cfg, td)
     config = OmegaConf.to_container(cfg, resolve=True)
     if cfg.resume and (run_dir / CHECKPOINT).exists():
-        state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+        state = load_checkpoint(run_dir / CHECKPOINT)
         check_same_offline_run(run_dir, state.get("config", {}), config)
         stage.load_state_dict(state)
         _truncate_logs(run_dir / "logs", stage.step)
@@ -291,7 +290,7 @@ def print_diagnostics(result: dict, run_dir: Path, cfg: DictConfig | None = None
     (naming only the knobs ``cfg`` has not turned already)."""
     free = f", in free space {result['subgoal_free']:.1%}" if "subgoal_free" in result else ""
     reach = (f", reachable {result['subgoal_reachable']:.1%} (within {result['subgoal_reach']:.2f} of s, "
-             "what the data covers in k steps)") if "subgoal_reachable" in result else ""  # fmt: skip
+             "what the data covers in k steps)") if "subgoal_reachable" in result else ""
     print(
         f"Diagnostics ({run_dir}): value Spearman {result['value_spearman']:.3f}, "
         f"subgoals closer to the goal {result['subgoal_closer']:.1%}{free}{reach}"
@@ -331,7 +330,7 @@ def diagnose(stage: OfflineStage, layout, run_dir: Path, n_pairs: int, title: st
     plot_offline_diagnostics(
         stage.value, stage.policy, layout, spear, run_dir / "diagnostics.png", title,
         observation_fn=at_rest, quality=quality, chains=chains,
-    )  # fmt: skip
+    )
     chains.pop("paths")  # drawn; the shares go to diagnostics.json
     result = {"value_spearman": spear["value_spearman"], **quality, **chains, "updates": stage.step}
     (run_dir / "diagnostics.json").write_text(json.dumps(result, indent=2))
@@ -361,7 +360,9 @@ def offline_stage(cfg: DictConfig) -> tuple[OfflineStage, object]:
     with FileLock(str(run_dir) + ".lock"):
         state = None
         if (run_dir / CHECKPOINT).exists():
-            state = torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+            state = load_checkpoint(
+                run_dir / CHECKPOINT, hint="delete it to train the offline stage again, or pass another run_dir"
+            )
             check_same_offline_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
         done = int(state["step"]) if state is not None else 0
         if done < int(cfg.pretrain.updates):

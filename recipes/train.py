@@ -3,15 +3,15 @@
     egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
     egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=1
 
-``algo`` picks the method (``conf/algo/*.yaml``): ``egrpo`` and its ablations
-``egrpo_no_subgoal`` / ``egrpo_no_guidance``, and the baselines ``sac``,
-``sac_her``, ``sac_rnd``, ``gcsl``, ``explore`` and ``ris``. All share the env,
-collector, hindsight buffer, low-level networks, budget and evaluation below;
-an algo config says which prior data it uses (none, the offline stage on
-observations, or the dataset's transitions with actions), what the low-level
-policy is conditioned on (pi_h's subgoal or the final goal), whether the
-guiding critic is on, the learner (SAC, GCSL or RIS), an RND bonus and the
-hindsight settings.
+``algo`` picks the method (``conf/algo/*.yaml``; the registered ones are
+``torchrl_egrpo.algorithms.algorithm_names()``): ``egrpo``, its ablations and the
+baselines. All share the env, collector, hindsight buffer, low-level networks,
+budget and evaluation below; the algorithm's registered spec
+(:mod:`torchrl_egrpo.algorithms`) says which prior data it uses (none, the
+offline stage on observations, the dataset's transitions with actions, or an
+offline phase on them), what the low-level policy is conditioned on (pi_h's
+subgoal or the final goal), whether the guiding critic is on, and builds its
+learner; its yaml holds its settings and hindsight settings.
 
 For EGR-PO:
 
@@ -24,8 +24,8 @@ For EGR-PO:
    a random warm-up, and evaluation of the hierarchical policy on the
    benchmark's evaluation tasks every ``online.eval_every`` env steps.
 
-The factories are :mod:`egrpo_recipes.setup`'s (online) and
-:mod:`egrpo_recipes.stages`' (dataset, offline stage); the loop is
+The factories are in :mod:`egrpo_recipes.environment`, ``.learner``, ``.replay``
+and ``.prior_data`` (online) and :mod:`egrpo_recipes.stages` (dataset, offline stage); the loop is
 :class:`~torchrl_egrpo.learners.loop.OnlineLoop`, which ``egrpo-ant-controller``
 runs too; :class:`TrainLoop` is what this app adds to it.
 
@@ -53,11 +53,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
+from torchrl_egrpo.algorithms import algorithm_of
 from torchrl_egrpo.envs import find_subgoal_transform
 from torchrl_egrpo.evaluation import euclidean
 from torchrl_egrpo.learners.loop import OnlineLoop
-from torchrl_egrpo.objectives.pex import CHOICE_KEY as PEX_CHOICE
-from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save, load_checkpoint
 from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state
 from torchrl_egrpo.runs.identity import check_same_online_run, complete_summary
 from torchrl_egrpo.runs.logger import make_logger
@@ -65,22 +65,12 @@ from torchrl_egrpo.runs.metrics import METRICS, plot_curves, read_metrics, write
 from torchrl_egrpo.runs.provenance import run_provenance
 from torchrl_egrpo.runs.visits import VISITS, VisitLog
 
-from .offline_rl import HINDSIGHT_OFFSET, offline_rl_sampler, pretrain_offline_rl, transition_data
-from .setup import (
-    Evaluation,
-    batch_sampler,
-    check_config,
-    episode_steps,
-    load_prior,
-    load_run,  # noqa: F401  (notebooks: from egrpo_recipes.train import load_run)
-    make_buffer,
-    make_env,
-    make_evaluation,
-    make_learner,
-    make_writer,
-    num_prior,
-    stage_if_used,
-)
+from .checks import check_config, num_prior
+from .environment import Evaluation, episode_steps, make_env, make_evaluation
+from .learner import make_learner
+from .prior_data import load_prior, offline_rl_phase, stage_if_used, transition_data
+from .replay import HINDSIGHT_OFFSET, batch_sampler, make_buffer, make_writer, offline_rl_sampler
+from .saved_runs import load_run  # noqa: F401  (notebooks: from egrpo_recipes.train import load_run)
 from .stages import offline_config
 
 
@@ -93,25 +83,27 @@ class TrainLoop(OnlineLoop):
     """
 
     def __init__(self, cfg: DictConfig, *, learner, buffer, sample, evaluation: Evaluation, subgoal_transform, rngs,
-                 logger, config: dict, train_dir: Path):  # fmt: skip
+                 logger, config: dict, train_dir: Path):
         o = cfg.online
         super().__init__(
             learner, total=int(o.env_steps), frames_per_batch=int(o.frames_per_batch), utd=float(o.utd),
             batch_size=int(o.batch_size), eval_every=int(o.eval_every), checkpoint_every=int(o.checkpoint_every),
             metrics_path=train_dir / METRICS, progress=bool(cfg.progress), desc="train", collector=str(o.collector),
             workers=int(o.collector_workers), backend=str(o.collector_backend), device=learner.device,
-        )  # fmt: skip
+        )
         self.buffer, self.writer, self._sample = buffer, make_writer(buffer), sample
         self.evaluation, self.subgoal_transform = evaluation, subgoal_transform
         self.pending = []  # evaluations running in the worker: their rows so far and weights
         self.rngs, self.logger, self.config, self.ckpt_path = rngs, logger, config, train_dir / CHECKPOINT
+        self.step_means = dict(algorithm_of(cfg.algo).step_means)  # the algorithm's per-step quantities
         self.episodes = {"n": 0, "success": 0}
         self.visits = VisitLog()  # every step's achieved goal: the exploration analyses' input
 
     def store(self, data: TensorDictBase) -> None:
         self.visits.add(data)
-        if PEX_CHOICE in data.keys():  # PEX: how often its behaviour step took the online policy's action
-            self.batch_means.add({"pex_online_share": float(data.get(PEX_CHOICE).float().mean())})
+        for key, metric in self.step_means.items():  # e.g. PEX: how often its step took the online policy's action
+            if key in data.keys():
+                self.batch_means.add({metric: float(data.get(key).float().mean())})
         done = data.get(("next", "done")).squeeze(-1)
         self.episodes["n"] += int(done.sum())
         self.episodes["success"] += int((done & data.get(("next", "success")).squeeze(-1)).sum())
@@ -159,13 +151,13 @@ class TrainLoop(OnlineLoop):
             "eval_episode_steps": m["episode_steps"],
             **{k: row.pop(k) for k in ("train_success_rate", "guide_coef", "wall_time")},
             "eval_seconds": seconds,
-            **({"eval_pex_online_share": m[PEX_CHOICE]} if PEX_CHOICE in m else {}),
+            **{f"eval_{metric}": m[key] for key, metric in self.step_means.items() if key in m},
             **row,
         }
         for key, value in row.items():
             if key != "env_steps":
                 self.logger.log_scalar(key if "/" in key else f"eval/{key}", value, step=int(row["env_steps"]))
-        if self.t_loop is not None and self.subgoal_transform is not None:  # pi_h's share of this sitting's time
+        if self.t_loop is not None and self.subgoal_transform is not None:  # pi_h's share of this process's time
             row["subgoal_time_share"] = self.subgoal_transform.query_seconds / (time.perf_counter() - self.t_loop)
         return row
 
@@ -203,7 +195,7 @@ class TrainLoop(OnlineLoop):
         self.writer.flush()  # the envs restart: unfinished episodes end here (truncated)
         set_rng_state(state["rng"], self.device)
         for name, gen in self.rngs.items():
-            if name in state["rng"]:  # runs from before the baselines have no "prior" stream
+            if name in state["rng"]:  # a checkpoint may lack a stream its run did not use (e.g. "prior")
                 gen.set_state(state["rng"][name])
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)
@@ -221,36 +213,38 @@ def run(cfg: DictConfig) -> dict:
     done = complete_summary(train_dir, config)
     if done is not None:
         print(f"{train_dir} is complete ({done['env_steps']} env steps, final success "
-              f"{done['final_success_rate']:.2f}): skipped.")  # fmt: skip
+              f"{done['final_success_rate']:.2f}): skipped.")
         return done
 
+    spec = algorithm_of(cfg.algo)
     stage, layout = stage_if_used(cfg)
     torch.manual_seed(seed)
     make_train_env = partial(
-        make_env, cfg.benchmark, cfg.algo, cfg.subgoal, stage, num_envs=int(cfg.online.num_envs), seed=seed,
+        make_env, cfg.benchmark, spec, cfg.subgoal, stage, num_envs=int(cfg.online.num_envs), seed=seed,
         max_episode_steps=episode_steps(cfg.online, cfg.benchmark.name), exploration_reward=True,
-    )  # fmt: skip
+    )
     env = make_train_env()  # the specs; with collector=sync, the collector's env too
     prior_gen = torch.Generator().manual_seed(seed + 5)
-    prior = load_prior(cfg, prior_gen) if cfg.algo.prior == "transitions" else None
+    prior = load_prior(cfg, prior_gen) if spec.prior == "transitions" else None
     # the offline-to-online baselines' transitions; the offline phase draws from the (shared) phase's seed
-    offline = transition_data(cfg, int(offline_config(cfg).seed) + 7) if cfg.algo.prior == "actions" else None
+    offline = transition_data(cfg, int(offline_config(cfg).seed) + 7) if spec.prior == "actions" else None
     learner = make_learner(cfg.algo, cfg.low_level, cfg.benchmark, stage, env, layout, prior,
-                           device=resolve_device(cfg.device), offline=offline)  # fmt: skip
+                           device=resolve_device(cfg.device), offline=offline)
     n_prior = num_prior(cfg.online, cfg.algo)
     buffer_gen = torch.Generator().manual_seed(seed + 3)
-    bound_key = getattr(getattr(learner, "loss", None), "lower_bound_key", None)  # Cal-QL's: from the rows' hindsight offsets
+    # Cal-QL's bound on Q, from the replay rows' hindsight offsets
+    bound_key = getattr(getattr(learner, "loss", None), "lower_bound_key", None)
     buffer = make_buffer(cfg.online, cfg.hindsight, threshold=cfg.benchmark.goal_threshold,
                          num_prior=None if offline is not None else n_prior, generator=buffer_gen,
-                         offset_key=HINDSIGHT_OFFSET if bound_key else None)  # fmt: skip
+                         offset_key=HINDSIGHT_OFFSET if bound_key else None)
     rngs = {"buffer": buffer_gen, "prior": prior_gen}
     if stage is not None:
         rngs["policy"] = stage.policy.generator
-    guide_goal = cfg.algo.guide_goal if cfg.algo.guidance else "behavior"
+    guide_goal = cfg.algo.guide_goal if spec.guidance else "behavior"
     ckpt_path = train_dir / CHECKPOINT
     state = None
     if cfg.resume and ckpt_path.exists():
-        state = torch.load(ckpt_path, map_location="cpu", weights_only=False)
+        state = load_checkpoint(ckpt_path)
         check_same_online_run(train_dir, state.get("config", {}), config)
         if offline is not None:  # the learner first: what acts may depend on it (PEX's policy set)
             learner.load_state_dict(state["learner"])
@@ -258,7 +252,7 @@ def run(cfg: DictConfig) -> dict:
     distance = layout.geodesic_distance if layout is not None else euclidean
     if offline is not None:
         if state is None:  # a fresh online run starts from the trained offline phase
-            pretrain_offline_rl(cfg, learner, offline, partial(offline_evaluation, cfg, learner, distance))
+            offline_rl_phase(cfg).train(learner, offline, partial(offline_evaluation, cfg, learner, distance))
             # PEX: the trained policy frozen, a new one beside it; SPOT: its penalty cooled over the online updates
             learner.start_online(int(float(cfg.online.utd) * int(cfg.online.env_steps)))
         offline.generator.manual_seed(seed + 7)  # the online batches' dataset rows: the run's own stream
@@ -266,21 +260,14 @@ def run(cfg: DictConfig) -> dict:
         sample = offline_rl_sampler(buffer, offline, cfg, prior_gen, bound_key)
     else:
         sample = batch_sampler(buffer, prior, n_prior, prior_gen, guide_goal)
-    # absolute directories, so load_run works from any working directory (e.g. a notebook's)
-    saved = {
-        **config,
-        "run_dir": str(Path(offline_config(cfg).run_dir).resolve()),
-        "train_dir": str(train_dir.resolve()),
-        "provenance": run_provenance(),  # the commit and packages this sitting runs on
-    }
-    (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
+    write_run_config(cfg, config, train_dir)
     sync = cfg.online.collector == "sync"  # else the collector's workers build their own envs
     loop = TrainLoop(
         cfg, learner=learner, buffer=buffer, sample=sample,
         evaluation=make_evaluation(cfg, stage, seed=seed + 10_000, distance=distance, actor=learner.actor),
         subgoal_transform=find_subgoal_transform(env) if sync else None, rngs=rngs,
         logger=make_logger(cfg.logger, train_dir, config=config), config=config, train_dir=train_dir,
-    )  # fmt: skip
+    )
     if state is not None:
         loop.resume(state)
         print(f"Resuming {train_dir} at {loop.env_steps} env steps ({len(buffer)} transitions in the buffer).")
@@ -288,11 +275,23 @@ def run(cfg: DictConfig) -> dict:
         env.close(raise_if_closed=False)
     warmup = int(cfg.online.warmup_frames)
     loop.run(env if sync else make_train_env, learner.actor, random_frames=max(0, warmup - loop.env_steps),
-             updates_from=warmup)  # fmt: skip
+             updates_from=warmup)
     summary = write_summary(cfg, loop, stage is not None, train_dir)
     env.close(raise_if_closed=False)
     loop.close()
     return summary
+
+
+def write_run_config(cfg: DictConfig, config: dict, train_dir: Path) -> None:
+    """``config.yaml``: the resolved config with absolute directories (so that load_run works from any working
+    directory, e.g. a notebook's) and the commit and packages this invocation runs on."""
+    saved = {
+        **config,
+        "run_dir": str(Path(offline_config(cfg).run_dir).resolve()),
+        "train_dir": str(train_dir.resolve()),
+        "provenance": run_provenance(),
+    }
+    (train_dir / "config.yaml").write_text(OmegaConf.to_yaml(OmegaConf.create(saved)))
 
 
 def offline_evaluation(cfg: DictConfig, learner, distance) -> Evaluation:
@@ -318,13 +317,13 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
         "updates": loop.learner.updates,
         "wall_time_s": wall,
         "pretrain_dir": str(offline_config(cfg).run_dir) if has_stage else None,
-        "provenance": run_provenance(),  # the commit of the sitting that finished the run
+        "provenance": run_provenance(),  # the commit of the invocation that finished the run
         "config": loop.config,
     }
     (train_dir / "summary.json").write_text(json.dumps(summary, indent=2))
     title = f"{cfg.benchmark.name} {cfg.algo.name} seed {cfg.seed}"
     plot_curves(rows, train_dir / "learning_curve.png", [("success_rate", "success rate")], title=title,
-                ylim=(-0.03, 1.03))  # fmt: skip
+                ylim=(-0.03, 1.03))
     print(
         f"{cfg.benchmark.name} {cfg.algo.name}: final success rate {summary['final_success_rate']:.2f} "
         f"after {loop.env_steps} env steps ({wall / 60:.1f} min); curve: {train_dir / 'learning_curve.png'}"

@@ -103,7 +103,7 @@ def test_harness_orders_seeds_first_and_aggregates(sweep, tmp_path, capsys):
     args = sample_efficiency.main.__globals__["argparse"].Namespace(
         benchmark="pointmaze_medium", preset="cpu", seeds=[0, 1], algos=["egrpo", "sac"],
         pretrain_seed=0, launcher="basic", jobs=1, tag="_k25", overrides=["subgoal.interval=25"], root=Path("runs/x"),
-    )  # fmt: skip
+    )
     cmd = sample_efficiency.sweep_command(args)
     assert cmd[1] == "-m" and cmd.index("seed=0,1") < cmd.index("algo=egrpo,sac")
     # the runs go under --root, where status and aggregate look
@@ -216,7 +216,7 @@ def test_jobs_use_the_joblib_launcher_with_the_cores_split(monkeypatch):
     args = sample_efficiency.main.__globals__["argparse"].Namespace(
         benchmark="pointmaze_medium", preset="cpu", seeds=[0], algos=["sac"], pretrain_seed=None,
         launcher="basic", jobs=2, tag="", overrides=[], root=Path("runs/train"),
-    )  # fmt: skip
+    )
     cmd = sample_efficiency.sweep_command(args)
     assert "hydra/launcher=joblib" in cmd and "hydra.launcher.n_jobs=2" in cmd
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
@@ -287,7 +287,7 @@ def test_offline_phases_table_figure_and_archive(tmp_path, capsys):
     phase("antmaze_umaze__iql__cpu__seed0", [(0, 0.0), (2500, 0.3)])
     (tmp_path / "phases" / "pointmaze_medium__awac__cpu__seed0").mkdir()  # never evaluated: left out
     tables = offline_rl_phases.main(["--root", str(tmp_path / "phases"), "--out", str(tmp_path / "out"),
-                                     "--archive", str(tmp_path / "archive")])  # fmt: skip
+                                     "--archive", str(tmp_path / "archive")])
     iql, cql = tables["pointmaze_medium"][1], tables["pointmaze_medium"][0]  # sorted by directory name
     assert (iql["start"], iql["best"], iql["best_at"], iql["final"], iql["updates"]) == (0.2, 0.6, 2500, 0.4, 5000)
     assert not cql["complete"] and "2,500 (running)" in capsys.readouterr().out

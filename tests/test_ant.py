@@ -77,7 +77,7 @@ def _train(run_dir, steps, *extra):
         "egrpo_recipes.ant_controller", f"run_dir={run_dir}", f"env_steps={steps}",
         "warmup_frames=100", "frames_per_batch=50", "eval_every=100", "eval_episodes=1", "eval_max_steps=20",
         "batch_size=32", "low_level.hidden=32", "progress=false", *extra,
-    )  # fmt: skip
+    )
 
 
 def test_recipe_trains_resumes_and_exports(tmp_path):

@@ -143,7 +143,7 @@ def _run(tmp_path, minari_root, controller, algo):
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
         "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=40",
         f"benchmark.generator.controller={controller}", "benchmark.episode_length=300",
-    )  # fmt: skip
+    )
 
 
 # SAC+HER's AntMaze run is in `make test-slow`: the same online loop runs for SAC+HER on Sawyer

@@ -10,6 +10,7 @@ from tensordict import TensorDict
 
 from torchrl_egrpo.modules import DiffusionSubgoalPolicy, Normalizer, SubgoalDenoiser, VPSchedule
 from torchrl_egrpo.modules.noise import randint, randn
+from torchrl_egrpo.runs.checkpoint import load_checkpoint
 from torchrl_egrpo.runs.device import resolve_device, rng_state, set_rng_state, to_device
 
 CUDA = torch.cuda.is_available()
@@ -61,7 +62,7 @@ def _policy(device):
     policy = DiffusionSubgoalPolicy(
         SubgoalDenoiser(2, 4, 2, hidden=16, depth=2), VPSchedule(5), Normalizer(2), num_samples=3,
         generator=torch.Generator().manual_seed(0),
-    )  # fmt: skip
+    )
     return policy.to(device)
 
 
@@ -83,10 +84,10 @@ def test_pi_h_on_cuda_answers_cpu_queries_with_the_cpu_generators_draws():
 def test_pretrain_and_train_on_cuda_then_the_run_loads_and_resumes_on_the_cpu(tmp_path, minari_root):
     assert os.environ["MINARI_DATASETS_PATH"] == minari_root
     common = ["benchmark=pointmaze_umaze", "preset=tiny", f"run_dir={tmp_path / 'pretrain'}",
-              f"train_dir={tmp_path / 'train'}", "progress=false"]  # fmt: skip
+              f"train_dir={tmp_path / 'train'}", "progress=false"]
     out = run_app("egrpo_recipes.train", *common, "device=cuda", "online.env_steps=160")
     assert out.returncode == 0, out.stderr[-3000:]
-    state = torch.load(tmp_path / "train" / "checkpoint.pt", map_location="cpu", weights_only=False)
+    state = load_checkpoint(tmp_path / "train" / "checkpoint.pt")
     assert "cuda" in state["rng"]  # the actor's action noise came from CUDA's stream
     from egrpo_recipes.train import load_run
 

@@ -36,7 +36,7 @@ def tiny_run(tmp_path_factory, minari_root):
     cmd = [
         sys.executable, "-m", "egrpo_recipes.train", "benchmark=pointmaze_umaze", "preset=tiny",
         f"run_dir={tmp / 'pretrain'}", f"train_dir={tmp / 'train'}", "progress=false", "online.env_steps=320",
-    ]  # fmt: skip
+    ]
     out = subprocess.run(
         cmd, capture_output=True, text=True, env={**os.environ, "MINARI_DATASETS_PATH": minari_root}, timeout=600
     )
@@ -101,3 +101,39 @@ def test_why_it_works_notebook_runs_on_a_tiny_run_and_on_the_archive(tiny_run, m
     archived = len(list(results.glob("*/coverage.csv")))
     # the archived value spreads and guidance shares, one figure per archived coverage (with its visitation), sweeps
     assert len(_execute("03_why_it_works.ipynb")) == 2 + archived + sweeps and archived >= 1
+
+
+def _layout_block() -> str:
+    return re.search(r"## Layout\n\n```\n(.*?)```", (ROOT / "README.md").read_text(), re.S).group(1)
+
+
+def test_readme_algo_table_lists_exactly_the_registered_algorithms():
+    from torchrl_egrpo.algorithms import algorithm_names
+
+    text = (ROOT / "README.md").read_text()
+    table = text.split("| `algo=` |", 1)[1].split("\n\n", 1)[0]
+    rows = re.findall(r"^\| `([a-z_]+)` \|", table, re.M)
+    assert rows == list(algorithm_names()), (rows, algorithm_names())
+
+
+def test_readme_layout_names_every_module_of_the_listed_folders():
+    """The layout's lines for objectives/, algorithms/, learners/, runs/ and recipes/ name each of their modules."""
+    lines = _layout_block().splitlines()
+
+    def entry(folder: str) -> str:  # the folder's line and its continuation lines
+        start = next(i for i, line in enumerate(lines) if line.strip().startswith(f"{folder}/"))
+        block = [lines[start]]
+        for line in lines[start + 1 :]:
+            if not line.startswith(" " * 16):
+                break
+            block.append(line)
+        return " ".join(block)
+
+    for folder, path in [("objectives", "torchrl_egrpo/objectives"), ("algorithms", "torchrl_egrpo/algorithms"),
+                         ("learners", "torchrl_egrpo/learners"), ("runs", "torchrl_egrpo/runs"), ("recipes", "recipes")]:
+        modules = {p.stem for p in (ROOT / path).glob("*.py")} - {"__init__"}
+        if folder == "recipes":  # the apps and the factories they share
+            modules -= {"data", "pretrain", "train", "ant_controller", "analyze"}
+        text = entry(folder)
+        missing = sorted(m for m in modules if not re.search(rf"\b{m}\b", text))
+        assert not missing, f"README's layout does not name {folder}/ {missing}"

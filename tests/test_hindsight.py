@@ -6,6 +6,7 @@ from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage
 
 from torchrl_egrpo.data.hindsight import EpisodeWriter, FilledRowsStorage, HindsightReplayBuffer
+from torchrl_egrpo.runs.checkpoint import load_checkpoint
 
 
 def _episodes(lengths, env_of=None):
@@ -182,7 +183,7 @@ def test_checkpoint_holds_the_filled_rows_and_resumes_the_same_buffer(tmp_path):
     torch.save(rb.state_dict(), tmp_path / "rb.pt")
     assert (tmp_path / "rb.pt").stat().st_size < 100_000  # 21 rows, not the 10k allocated
     fresh = buffer(0)
-    fresh.load_state_dict(torch.load(tmp_path / "rb.pt", weights_only=False))
+    fresh.load_state_dict(load_checkpoint(tmp_path / "rb.pt"))
     assert len(fresh) == 21 and fresh._storage._storage.shape[0] == 10_000
     assert (fresh[:21] == rb[:21]).all()
     torch.manual_seed(1)
@@ -195,7 +196,7 @@ def test_checkpoint_holds_the_filled_rows_and_resumes_the_same_buffer(tmp_path):
     assert len(fresh) == 25 and (fresh[:25] == rb[:25]).all()
     with pytest.raises(ValueError, match="buffer_size"):
         HindsightReplayBuffer(storage=FilledRowsStorage(50), batch_size=4, threshold=0.5).load_state_dict(
-            torch.load(tmp_path / "rb.pt", weights_only=False)
+            load_checkpoint(tmp_path / "rb.pt")
         )
     empty = buffer(0)
     empty.load_state_dict(buffer(0).state_dict())  # nothing written yet
@@ -218,7 +219,7 @@ def _stream_batch(write: int, num_envs: int, steps: int, done_at: set) -> Tensor
                 "done": done,
                 "truncated": done.clone(),
                 "terminated": torch.zeros_like(done),
-            },  # fmt: skip
+            },
         },
         batch_size=[num_envs, steps],
     )
@@ -233,7 +234,7 @@ def test_streamed_steps_relabel_within_their_env_and_episode_up_to_the_last_writ
         storage=FilledRowsStorage(3 * num_envs * steps), batch_size=600, threshold=0.5, her_ratio=1.0,
         offsets=offsets, offset_scale=3.0, zero_offset_prob=0.0, num_envs=num_envs, steps=steps,
         generator=torch.Generator().manual_seed(0), offset_key="hindsight_offset",
-    )  # fmt: skip
+    )
     for write in range(5):  # 5 writes into 3 blocks: the storage wraps twice
         rb.extend(_stream_batch(write, num_envs, steps, done_at))
         last = (write + 1) * steps - 1
@@ -297,7 +298,7 @@ def test_the_one_gather_draw_is_herreplaybuffers_draw(streamed, offsets):
 
     def filled():
         common = dict(batch_size=64, threshold=0.5, her_ratio=0.8, offsets=offsets, offset_scale=3.0,
-                      generator=torch.Generator().manual_seed(1))  # fmt: skip
+                      generator=torch.Generator().manual_seed(1))
         if streamed:
             rb = StepHindsightReplayBuffer(storage=FilledRowsStorage(36), num_envs=3, steps=4, **common)
             for write in range(4):  # wraps once

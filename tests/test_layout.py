@@ -13,8 +13,8 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGE, RECIPES = ROOT / "torchrl_egrpo", ROOT / "recipes"
 # the apps, and the modules of factories they share
-APPS = ("data", "pretrain", "train", "ant_controller")
-SHARED = ("stages", "setup")
+APPS = ("data", "pretrain", "train", "ant_controller", "analyze")
+SHARED = ("stages", "checks", "environment", "learner", "prior_data", "replay", "saved_runs")
 MAX_FUNCTION_LINES = 80
 
 

@@ -162,7 +162,7 @@ def _run(tmp_path, minari_root, benchmark, algo):
         "egrpo_recipes.train", f"benchmark={benchmark}", f"algo={algo}", "preset=tiny",
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
         "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=null",
-    )  # fmt: skip
+    )
 
 
 # Fetch's runs are in `make test-slow` (about 50 s each); the default suite runs Sawyer's

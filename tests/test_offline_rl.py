@@ -215,7 +215,7 @@ def _hand_gap(loss, td, k, c, m, seed, bound=None):
     q = lambda a: _hand_q_of(rep, a, k, c, m).view(n, b)  # noqa: E731  (at s: rep holds s's rows)
     lift = (lambda x: torch.maximum(x, bound)) if bound is not None else (lambda x: x)  # noqa: E731
     cat = torch.cat([q(a_rand) + 2 * math.log(2.0), lift(q(a_next)) - lp_next.view(n, b),
-                     lift(q(a_cur)) - lp_cur.view(n, b)])  # fmt: skip
+                     lift(q(a_cur)) - lp_cur.view(n, b)])
     return (torch.logsumexp(cat, 0) - _hand_q_of(td, td["action"], k, c, m)).clamp_min(-200.0)
 
 
@@ -306,7 +306,7 @@ def test_pex_picks_between_its_two_policies_by_the_softmax_of_their_values():
     loss = PEXLoss(actor, _hand_q(k, 0.0), _value(0.0), inv_temperature=alpha)
     a_off, a_on = torch.tensor([0.1, 0.1]), torch.tensor([0.3, 0.2])  # Q = 0.2 and 0.5
     pex = PolicyExpansion(_const_actor(a_off), _const_actor(a_on), loss.__dict__["qvalue_network"],
-                          loss.qvalue_network_params, alpha, generator=torch.Generator().manual_seed(0))  # fmt: skip
+                          loss.qvalue_network_params, alpha, generator=torch.Generator().manual_seed(0))
     td = _batch(4000)
     p_on = torch.softmax(alpha * torch.tensor([0.2, 0.5]), 0)[1]
     probs = pex.choice_probs(td, a_off.expand(4000, 2), a_on.expand(4000, 2))
@@ -321,13 +321,13 @@ def test_pex_picks_between_its_two_policies_by_the_softmax_of_their_values():
 
 
 def test_pex_expansion_freezes_the_trained_actor_and_starts_a_new_one_once():
-    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.learners.online import offline_rl_learner
     from torchrl_egrpo.modules.low_level import make_state_value_network
-    from torchrl_egrpo.objectives.pex import PolicyExpansion
+    from torchrl_egrpo.objectives.pex import PEXLoss, PolicyExpansion
 
     cfg = LowLevelConfig(hidden=16, depth=2)
     actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
-    learner = make_offline_rl_learner("pex", actor, qnet, cfg, value=make_state_value_network(4, 2, cfg))
+    learner = offline_rl_learner(PEXLoss(actor, qnet, make_state_value_network(4, 2, cfg)), cfg)
     for _ in range(3):
         learner.update(_batch(32))
     trained = {k: v.clone() for k, v in actor.state_dict().items()}
@@ -346,17 +346,19 @@ def test_pex_expansion_freezes_the_trained_actor_and_starts_a_new_one_once():
 
 
 def test_pex_before_its_expansion_has_iql_s_state_so_the_two_share_an_offline_phase():
-    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.learners.online import offline_rl_learner
     from torchrl_egrpo.modules.low_level import make_state_value_network
+    from torchrl_egrpo.objectives.iql import GoalIQLLoss
+    from torchrl_egrpo.objectives.pex import PEXLoss
 
     cfg = LowLevelConfig(hidden=16, depth=2)
 
-    def learner(kind, seed):
+    def learner(loss_cls, seed):
         torch.manual_seed(seed)
         actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
-        return make_offline_rl_learner(kind, actor, qnet, cfg, value=make_state_value_network(4, 2, cfg))
+        return offline_rl_learner(loss_cls(actor, qnet, make_state_value_network(4, 2, cfg)), cfg)
 
-    iql, pex = learner("iql", 0), learner("pex", 1)
+    iql, pex = learner(GoalIQLLoss, 0), learner(PEXLoss, 1)
     for _ in range(2):
         iql.update(_batch(32))
     state = iql.state_dict()
@@ -364,16 +366,16 @@ def test_pex_before_its_expansion_has_iql_s_state_so_the_two_share_an_offline_ph
     pex.load_state_dict(state)  # an IQL phase continues as PEX's
     assert all(torch.equal(v, state["loss"][k]) for k, v in pex.state_dict()["loss"].items())
     pex.update(_batch(32))
-    learner("iql", 2).load_state_dict(pex.state_dict())  # and a PEX-written phase as IQL's
+    learner(GoalIQLLoss, 2).load_state_dict(pex.state_dict())  # and a PEX-written phase as IQL's
     pex.start_online()
     expanded = pex.state_dict()
     assert any(k.startswith("offline_actor.") for k in expanded["loss"]) and bool(expanded["loss"]["expanded"])
-    again = learner("pex", 3)
+    again = learner(PEXLoss, 3)
     again.load_state_dict(expanded)  # a resumed online run: expanded, with its pi_off
     assert bool(again.loss.expanded)
     assert all(torch.equal(v, expanded["loss"][k]) for k, v in again.state_dict()["loss"].items())
     with pytest.raises(RuntimeError, match="Missing key"):
-        learner("iql", 4).load_state_dict(
+        learner(GoalIQLLoss, 4).load_state_dict(
             {**state, "loss": {k: v for k, v in state["loss"].items() if "value" not in k}}
         )
 
@@ -396,12 +398,13 @@ def test_the_offline_phase_s_identity_is_the_phase_s_loss_and_settings():
 
 
 def _spot(lam=0.5, density_updates=2, policy_delay=2, q=None):
-    from torchrl_egrpo.objectives.spot import ActionVAE, SPOTLoss, make_deterministic_actor
+    from torchrl_egrpo.modules.baselines import ActionVAE, make_deterministic_actor
+    from torchrl_egrpo.objectives.spot import SPOTLoss
 
     actor = make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2)
     vae = ActionVAE(4, 2, 2, hidden=16)
     loss = SPOTLoss(actor, q if q is not None else _hand_q(1.0, 0.0, 0.5), vae, action_spec=SPEC, lam=lam,
-                    density_updates=density_updates, policy_delay=policy_delay)  # fmt: skip
+                    density_updates=density_updates, policy_delay=policy_delay)
     loss.make_value_estimator(gamma=0.9)
     return loss, actor, vae
 
@@ -430,12 +433,13 @@ def test_spot_neg_elbo_and_actor_loss_on_hand_values():
 
 
 def test_spot_trains_its_density_model_first_then_delays_the_actor_and_cools_lambda():
-    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.learners.online import offline_rl_learner
+    from torchrl_egrpo.objectives.spot import SPOTLoss
 
     cfg = LowLevelConfig(hidden=16, depth=2)
     loss, actor, vae = _spot(lam=0.4, density_updates=2, policy_delay=2)
-    learner = make_offline_rl_learner("spot", actor, loss.qvalue_network, cfg, vae=vae, action_spec=SPEC,
-                                      settings=dict(lam=0.4, density_updates=2, policy_delay=2))  # fmt: skip
+    spot = SPOTLoss(actor, loss.qvalue_network, vae, action_spec=SPEC, lam=0.4, density_updates=2, policy_delay=2)
+    learner = offline_rl_learner(spot, cfg)
     loss = learner.loss
     target = loss.target_qvalue_network_params.clone()
     keys = []
@@ -487,20 +491,24 @@ def test_iql_lean_losses_are_iqllosss_values_and_gradients():
 
 
 def _learner(kind):
-    from torchrl_egrpo.learners.online import make_offline_rl_learner
+    from torchrl_egrpo.learners.online import offline_rl_learner
+    from torchrl_egrpo.modules.baselines import ActionVAE, make_deterministic_actor
     from torchrl_egrpo.modules.low_level import make_state_value_network
-    from torchrl_egrpo.objectives.spot import ActionVAE, make_deterministic_actor
+    from torchrl_egrpo.objectives import AWACLoss, CalQLLoss, CQLLoss, GoalIQLLoss, PEXLoss, SPOTLoss
 
     cfg = LowLevelConfig(hidden=16, depth=2, polyak=0.1)
     actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
-    extra = {}
+    sac_like = dict(action_spec=actor.spec, loss_function="l2")
     if kind in ("iql", "pex"):
-        extra["value"] = make_state_value_network(4, 2, cfg)
-    if kind == "spot":
+        loss = {"iql": GoalIQLLoss, "pex": PEXLoss}[kind](actor, qnet, make_state_value_network(4, 2, cfg))
+    elif kind == "spot":
         actor = make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2)
-        extra.update(vae=ActionVAE(4, 2, 2, hidden=16), action_spec=SPEC)
-    settings = {"cql": dict(num_actions=2), "cal_ql": dict(num_actions=2), "spot": dict(policy_delay=1)}.get(kind, {})
-    return make_offline_rl_learner(kind, actor, qnet, cfg, settings, **extra)
+        loss = SPOTLoss(actor, qnet, ActionVAE(4, 2, 2, hidden=16), action_spec=SPEC, policy_delay=1)
+    elif kind == "awac":
+        loss = AWACLoss(actor, qnet, **sac_like)
+    else:
+        loss = {"cql": CQLLoss, "cal_ql": CalQLLoss}[kind](actor, qnet, num_actions=2, **sac_like)
+    return offline_rl_learner(loss, cfg)
 
 
 @pytest.mark.parametrize("kind", ["iql", "awac", "cql", "cal_ql", "pex", "spot"])
@@ -532,12 +540,13 @@ def test_each_term_trains_only_its_own_networks_and_targets_move_only_by_polyak(
 
 
 def test_spot_lean_terms_are_td3losss():
-    from torchrl_egrpo.objectives.spot import ActionVAE, SPOTLoss, make_deterministic_actor
+    from torchrl_egrpo.modules.baselines import ActionVAE, make_deterministic_actor
+    from torchrl_egrpo.objectives.spot import SPOTLoss
 
     cfg = LowLevelConfig(hidden=16, depth=2)
     _, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
     loss = SPOTLoss(make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2), qnet, ActionVAE(4, 2, 2, hidden=16),
-                    action_spec=SPEC, loss_function="l2")  # fmt: skip
+                    action_spec=SPEC, loss_function="l2")
     loss.make_value_estimator(gamma=0.9)
     td = _batch(32)
     values = []

@@ -9,12 +9,14 @@ import pytest
 import torch
 from conftest import run_app
 
+from torchrl_egrpo.runs.checkpoint import load_checkpoint
+
 
 def _args(tmp_path, algo, *args):
     return [
         "benchmark=pointmaze_umaze", "preset=tiny", f"algo={algo}", "progress=false",
         f"offline_rl_dir={tmp_path / 'phase'}", f"train_dir={tmp_path / 'train'}", *args,
-    ]  # fmt: skip
+    ]
 
 
 def _run(tmp_path, minari_root, algo, *args):
@@ -27,7 +29,7 @@ def _run(tmp_path, minari_root, algo, *args):
     [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"),
      ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value"), ("spot", "train/spot_penalty"),
      ("bc", "train/loss_actor")],
-)  # fmt: skip
+)
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
     out = _run(tmp_path, minari_root, algo, "online.env_steps=320")
     assert out.returncode == 0, out.stderr[-3000:]
@@ -52,7 +54,7 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
     assert _run(twice, minari_root, "iql", "online.env_steps=0", "offline_rl.updates=20").returncode == 0
     out = _run(twice, minari_root, "iql", "online.env_steps=0", "train_dir=" + str(twice / "train2"))
     assert out.returncode == 0 and "20/40 updates" in out.stdout, out.stdout[-2000:] + out.stderr[-2000:]
-    a, b = (torch.load(d / "phase" / "checkpoint.pt", weights_only=False)["learner"]["loss"] for d in (once, twice))
+    a, b = (load_checkpoint(d / "phase" / "checkpoint.pt")["learner"]["loss"] for d in (once, twice))
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)  # 20 + 20 updates = 40 in one go
     # the acting policy evaluated before, every offline_rl.eval_every (tiny: 20) and after: the same rows resumed
     evals = [json.loads((d / "phase" / "offline_rl.json").read_text())["evaluations"] for d in (once, twice)]
@@ -64,16 +66,16 @@ def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minar
     # evaluations leave the training's random draws alone: a phase without them ends with the same weights
     quiet = tmp_path / "quiet"
     assert _run(quiet, minari_root, "iql", "online.env_steps=0", "offline_rl.eval_every=0").returncode == 0
-    c = torch.load(quiet / "phase" / "checkpoint.pt", weights_only=False)["learner"]["loss"]
+    c = load_checkpoint(quiet / "phase" / "checkpoint.pt")["learner"]["loss"]
     assert all(torch.equal(a[k], c[k]) for k in a)
     assert "evaluations" not in json.loads((quiet / "phase" / "offline_rl.json").read_text())
     # another online seed on pretrain_seed=0 loads the phase: no offline update of its own
     out = _run(once, minari_root, "iql", "online.env_steps=0", "seed=1", "pretrain_seed=0",
-               "train_dir=" + str(once / "seed1"))  # fmt: skip
+               "train_dir=" + str(once / "seed1"))
     assert out.returncode == 0 and "Offline phase" not in out.stdout
     # other settings in the same directory: refused, naming what differs
     out = _run(once, minari_root, "iql", "online.env_steps=0", "algo.settings.expectile=0.8",
-               "train_dir=" + str(once / "other"))  # fmt: skip
+               "train_dir=" + str(once / "other"))
     assert out.returncode != 0 and "different algo" in out.stderr
 
 
@@ -87,7 +89,7 @@ def test_spot_phase_logs_its_density_model_s_rows_then_td3_s_and_a_lost_summary_
     # a phase that ended before writing its summary: the next run writes it from the checkpoint, no update
     (phase / "offline_rl.json").unlink()
     out = _run(tmp_path, minari_root, "spot", "online.env_steps=0", "offline_rl.log_every=10",
-               "train_dir=" + str(tmp_path / "again"))  # fmt: skip
+               "train_dir=" + str(tmp_path / "again"))
     assert out.returncode == 0 and "Offline phase" not in out.stdout, out.stderr[-2000:]
     again = json.loads((phase / "offline_rl.json").read_text())
     assert again["updates"] == 60 and again["evaluations"] == summary["evaluations"] and again["wall_time_s"] is None
@@ -97,8 +99,9 @@ def test_spot_phase_logs_its_density_model_s_rows_then_td3_s_and_a_lost_summary_
     "override, message",
     [
         ("algo.offline_ratio=1.5", "offline_ratio"),
-        ("algo.prior=none", "prior=actions"),
-        ("algo.goal=subgoal", "pi_h's subgoals"),
+        ("algo.prior=none", "algo.prior is fixed by the registered algorithm"),
+        ("algo.goal=subgoal", "algo.goal is fixed by the registered algorithm"),
+        ("algo.rnd_coef=0.2", "takes no RND bonus"),
         ("offline_rl.action_eps=1.0", "action_eps"),
         ("offline_rl.batch_size=0", "batch_size"),
         ("offline_rl.eval_every=-1", "eval_every"),
@@ -128,7 +131,7 @@ def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
     for row in rows[1:]:  # every evaluation says how often its argmax took pi_on's action
         assert 0.0 <= float(row.split(",")[header.index("eval_pex_online_share")]) <= 1.0
     out = _run(tmp_path, minari_root, "pex", "online.env_steps=0", "algo.settings.expectile=0.8",
-               "train_dir=" + str(tmp_path / "other"))  # fmt: skip
+               "train_dir=" + str(tmp_path / "other"))
     assert out.returncode != 0 and "different algo" in out.stderr  # IQL's settings still count
 
 
@@ -153,7 +156,7 @@ def test_acting_policies_of_their_own_evaluate_in_a_worker_process(tmp_path, min
 
 
 def test_cal_ql_online_bound_is_the_return_of_the_relabelled_path():
-    from egrpo_recipes.offline_rl import HINDSIGHT_OFFSET, offline_rl_sampler
+    from egrpo_recipes.replay import HINDSIGHT_OFFSET, offline_rl_sampler
     from omegaconf import OmegaConf
     from tensordict import TensorDict
 
@@ -161,7 +164,7 @@ def test_cal_ql_online_bound_is_the_return_of_the_relabelled_path():
     rows = TensorDict({
         HINDSIGHT_OFFSET: torch.tensor([-1, -1, 0, 3, 1]),  # -1: the row kept its episode's goal
         "next": {"terminated": torch.tensor([[True], [False], [True], [False], [False]]), "reward": torch.zeros(5, 1)},
-    }, [5])  # fmt: skip
+    }, [5])
 
     class Buffer:
         def __len__(self):

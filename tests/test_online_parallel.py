@@ -16,13 +16,14 @@ from conftest import run_app
 from omegaconf import OmegaConf
 
 from torchrl_egrpo.evaluation.worker import EvaluationWorker
+from torchrl_egrpo.runs.checkpoint import load_checkpoint
 
 
 def _args(tmp_path, *args):
     return [
         "benchmark=pointmaze_umaze", "preset=tiny", f"run_dir={tmp_path / 'pretrain'}",
         f"train_dir={tmp_path / 'train'}", "progress=false", *args,
-    ]  # fmt: skip
+    ]
 
 
 def _rows(path):
@@ -42,14 +43,14 @@ def test_async_loop_resumes_after_a_kill_and_keeps_the_utd(tmp_path, minari_root
     """online.collector=async with online.evaluation=worker: killed with its workers after a checkpoint,
     then run again to the end."""
     args = _args(tmp_path, "online.collector=async", "online.evaluation=worker", "online.env_steps=640",
-                 "online.checkpoint_every=160", "online.eval_every=160")  # fmt: skip
+                 "online.checkpoint_every=160", "online.eval_every=160")
     env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
     cmd = [sys.executable, "-m", "egrpo_recipes.train", *args]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     ckpt = tmp_path / "train" / "checkpoint.pt"
     deadline = time.time() + 300
     while time.time() < deadline and proc.poll() is None:
-        if ckpt.exists() and torch.load(ckpt, map_location="cpu", weights_only=False)["env_steps"] >= 320:
+        if ckpt.exists() and load_checkpoint(ckpt)["env_steps"] >= 320:
             break
         time.sleep(0.5)
     assert proc.poll() is None, "the run ended before it could be killed"
@@ -61,7 +62,7 @@ def test_async_loop_resumes_after_a_kill_and_keeps_the_utd(tmp_path, minari_root
     while time.time() < deadline and any(_alive(pid) for pid in workers):
         time.sleep(0.2)
     assert not [pid for pid in workers if _alive(pid)], "a worker outlived its killed run"
-    state = torch.load(ckpt, map_location="cpu", weights_only=False)
+    state = load_checkpoint(ckpt)
     saved, pending = state["env_steps"], state["pending_evaluations"]
     assert 0 < saved < 640
     out = run_app("egrpo_recipes.train", *args)
@@ -103,8 +104,9 @@ def _alive(pid: int) -> bool:
 
 def _eval_setup():
     """An evaluation env factory with pi_h's sampling noise (a small random diffusion policy) and a random actor."""
-    from egrpo_recipes.setup import evaluate_tasks, make_env
+    from egrpo_recipes.environment import evaluate_tasks, make_env
 
+    from torchrl_egrpo.algorithms import algorithm
     from torchrl_egrpo.evaluation import euclidean
     from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, SubgoalDenoiser, VPSchedule
     from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
@@ -114,16 +116,16 @@ def _eval_setup():
     policy = DiffusionSubgoalPolicy(
         SubgoalDenoiser(2, 4, 2, hidden=16, depth=1), VPSchedule(5), Normalizer(2), num_samples=2,
         generator=torch.Generator().manual_seed(0),
-    )  # fmt: skip
+    )
     stage = type("Stage", (), {"policy": policy})()
     cfg = OmegaConf.load(os.path.join(os.path.dirname(__file__), "..", "recipes", "conf", "benchmark",
-                                      "pointmaze_umaze.yaml"))  # fmt: skip
-    algo = OmegaConf.create({"goal": "subgoal", "guidance": False})
+                                      "pointmaze_umaze.yaml"))
+    algo = algorithm("egrpo_no_guidance")  # pi_h's subgoals, no guidance
     subgoal = OmegaConf.create({"interval": 1, "eta": 0.5})
     from functools import partial
 
     make_eval_env = partial(make_env, cfg, algo, subgoal, stage, num_envs=3, seed=7, max_episode_steps=60,
-                            exploration_reward=False, evaluation=True)  # fmt: skip
+                            exploration_reward=False, evaluation=True)
     env = make_eval_env()
     actor, _, _ = make_low_level_networks(4, 2, env.action_spec, LowLevelConfig(hidden=16, depth=1))
     run = partial(evaluate_tasks, max_steps=60, distance=euclidean, seed=7)

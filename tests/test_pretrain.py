@@ -16,6 +16,7 @@ from torchrl_egrpo.data.datasets import load_observations
 from torchrl_egrpo.envs.mazes import MazeLayout
 from torchrl_egrpo.evaluation.diagnostics import format_by_distance, subgoal_quality, value_image, value_spearman
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
+from torchrl_egrpo.runs.checkpoint import load_checkpoint
 
 
 def _stage(td, seed=0):
@@ -155,11 +156,11 @@ def test_pretrain_app_resumes_after_a_kill(tmp_path, minari_root):
     time.sleep(0.5)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    killed_at = torch.load(run_dir / "checkpoint.pt", weights_only=False)["step"]
+    killed_at = load_checkpoint(run_dir / "checkpoint.pt")["step"]
     assert 0 < killed_at < 400
     out, err = _pretrain(args, minari_root).communicate(timeout=300)
     assert f"Resuming {run_dir} from update {killed_at}" in out, err
-    assert torch.load(run_dir / "checkpoint.pt", weights_only=False)["step"] == 400
+    assert load_checkpoint(run_dir / "checkpoint.pt")["step"] == 400
     steps = _steps(run_dir / "logs" / "scalars" / "train" / "loss_value.csv")
     assert steps == list(range(10, 401, 10)), "metrics must be appended once per step, none lost or doubled"
     assert (
@@ -196,4 +197,4 @@ def test_resume_refuses_a_different_run(tmp_path, minari_root):
     assert out.returncode == 1 and "holds a run with a different value" in out.stderr
     # growing the number of updates continues the same run
     out = _pretrain_here(*args[:1], "pretrain.updates=30", "pretrain.diagnose=false")
-    assert "Resuming" in out.stdout and torch.load(tmp_path / "checkpoint.pt", weights_only=False)["step"] == 30
+    assert "Resuming" in out.stdout and load_checkpoint(tmp_path / "checkpoint.pt")["step"] == 30

@@ -120,7 +120,7 @@ def test_task_chains_on_an_oracle_a_wall_jumper_and_a_policy_that_stalls():
     assert [t["shortcut"] for t in oracle["chain_by_task"]] == [0.0] * len(tasks)
     # one jump per cell on the shortest path, and the path drawn from each start to its goal
     cells = [layout.cell_distance[layout.cell_ids(layout.cell_center(t.start)[None]),
-                                  layout.cell_ids(layout.cell_center(t.goal)[None])][0] for t in tasks]  # fmt: skip
+                                  layout.cell_ids(layout.cell_center(t.goal)[None])][0] for t in tasks]
     assert oracle["chain_hops"] == pytest.approx(np.mean(cells))
     for path, t in zip(oracle["paths"], tasks):
         assert np.allclose(path[0], layout.cell_center(t.start)) and np.allclose(path[-1], layout.cell_center(t.goal))
@@ -308,7 +308,7 @@ def test_points_support_is_shared_by_copies_and_not_saved():
     assert torch.equal(copy(x, origin=origin), reach.support_points(x, origin=origin))
     with pytest.raises(ValueError, match="reads the query's own state"):
         DiffusionSubgoalPolicy(reach.denoiser, reach.schedule, reach.target_normalizer,
-                               support_points=reach.support_points, in_keys=["observation", "goal"])  # fmt: skip
+                               support_points=reach.support_points, in_keys=["observation", "goal"])
     assert isinstance(reach.support_points, ReachableFrom) and reach.in_keys[2] == "achieved_goal"  # in abs mode too
     assert reach.with_generator(torch.Generator()).in_keys == reach.in_keys
     td = TensorDict(
@@ -367,10 +367,10 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     chains = {"chain_valid": 0.6, "chain_by_task": [
         {"task": 0, "solved": 1.0, "shortcut": 0.0, "valid": 1.0},
         {"task": 1, "solved": 1.0, "shortcut": 1.0, "valid": 0.0},
-        {"task": 2, "solved": 0.2, "shortcut": 0.0, "valid": 0.2}]}  # fmt: skip
+        {"task": 2, "solved": 0.2, "shortcut": 0.0, "valid": 0.2}]}
     (line,) = quality_shortfalls({**good, **chains})
     assert line.startswith("subgoal chains from the evaluation starts valid 60% < 90% (task 1 0%, crosses a wall; "
-                           "task 2 20%, stalls or wanders): set subgoal.support=reachable")  # fmt: skip
+                           "task 2 20%, stalls or wanders): set subgoal.support=reachable")
     assert "task 0" not in line and "pretrain.updates" in line
     (line,) = quality_shortfalls({**good, **chains}, settings={"subgoal.support": "reachable"})
     assert "support" not in line and "raise pretrain.updates" in line
@@ -433,9 +433,9 @@ def test_print_diagnostics_warns_with_the_knob_when_targets_are_missed(tmp_path,
     from egrpo_recipes.stages import OfflineQualityWarning, print_diagnostics
 
     bins = [{"from": 0.0, "to": 2.0, "n": 100, "closer": 1.0, "reachable": 1.0},
-            {"from": 2.0, "to": None, "n": 100, "closer": 0.6, "reachable": 0.4}]  # fmt: skip
+            {"from": 2.0, "to": None, "n": 100, "closer": 0.6, "reachable": 0.4}]
     result = {"value_spearman": 0.95, "subgoal_closer": 0.8, "subgoal_free": 0.99, "subgoal_reach": 1.5,
-              "subgoal_reachable": 0.7, "subgoal_reachable_closer": 0.6, "subgoal_closer_by_distance": bins}  # fmt: skip
+              "subgoal_reachable": 0.7, "subgoal_reachable_closer": 0.6, "subgoal_closer_by_distance": bins}
     with pytest.warns(OfflineQualityWarning) as record:
         print_diagnostics(result, tmp_path)
     messages = [str(w.message) for w in record]
@@ -444,7 +444,7 @@ def test_print_diagnostics_warns_with_the_knob_when_targets_are_missed(tmp_path,
     assert "reachable 70.0% (within 1.50 of s" in out
     assert "Subgoals reachable, by maze distance (m): 0-2: 100%, 2+: 40%" in out
     chains = {"chain_valid": 0.5, "chain_solved": 1.0, "chain_by_task": [
-        {"task": 0, "solved": 1.0, "shortcut": 0.0, "valid": 1.0}, {"task": 1, "solved": 1.0, "shortcut": 1.0, "valid": 0.0}]}  # fmt: skip
+        {"task": 0, "solved": 1.0, "shortcut": 0.0, "valid": 1.0}, {"task": 1, "solved": 1.0, "shortcut": 1.0, "valid": 0.0}]}
     with pytest.warns(OfflineQualityWarning, match="task 1 0%, crosses a wall"):
         print_diagnostics({**result, **chains}, tmp_path)
     assert "Subgoal chains from the evaluation starts valid 50% (by task 0: 100%, 1: 0%)" in capsys.readouterr().out

@@ -9,8 +9,9 @@ from torchrl.data import Bounded
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from torchrl_egrpo.learners.online import make_online_learner
+from torchrl_egrpo.modules.baselines import LaplaceSubgoalNet
 from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
-from torchrl_egrpo.objectives.ris import LaplaceSubgoalNet, RISConfig, RISLoss
+from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
 CFG = LowLevelConfig(hidden=32, depth=2)
@@ -20,7 +21,7 @@ def _loss(subgoal_net=None, **kw):
     torch.manual_seed(0)
     actor, qnet, _ = make_low_level_networks(4, 2, SPEC, CFG)
     loss = RISLoss(actor, qnet, subgoal_net or LaplaceSubgoalNet(4, 2, hidden=32), goal_dims=[0, 1],
-                   action_spec=SPEC, **kw)  # fmt: skip
+                   action_spec=SPEC, **kw)
     loss.make_value_estimator(gamma=0.99)
     return loss
 

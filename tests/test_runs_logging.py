@@ -26,7 +26,7 @@ def test_csv_logger_writes_the_run_dir_layout(tmp_path):
 
 
 def test_tensorboard_logger_writes_events(tmp_path):
-    pytest.importorskip("tensorboard")
+    import tensorboard  # noqa: F401  (the dev extras install it: a missing one fails here, not skips)
     logger = make_logger("tensorboard", tmp_path)
     logger.log_scalar("train/loss", 0.5, step=1)
     logger.close()
@@ -48,7 +48,7 @@ def _wandb_env(monkeypatch, tmp_path: Path, mode: str | None) -> None:
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("env_mode", ["offline", None], ids=["WANDB_MODE=offline", "default"])
 def test_wandb_logger_offline(tmp_path, monkeypatch, env_mode):
-    pytest.importorskip("wandb")
+    import wandb  # noqa: F401  (the dev extras install it)
     _wandb_env(monkeypatch, tmp_path, env_mode)
     run_dir = tmp_path / "run"
     logger = make_logger("wandb", run_dir, exp_name="umaze-seed0", config={"seed": 7, "algo": {"name": "egrpo"}})
@@ -72,7 +72,7 @@ def test_wandb_logger_offline(tmp_path, monkeypatch, env_mode):
 @pytest.mark.timeout(120)
 def test_wandb_mode_from_environment(tmp_path, monkeypatch):
     """WANDB_MODE overrides the offline default (here: disabled, which writes no run)."""
-    pytest.importorskip("wandb")
+    import wandb  # noqa: F401  (the dev extras install it)
     _wandb_env(monkeypatch, tmp_path, "disabled")
     logger = make_logger("wandb", tmp_path / "run")
     logger.log_scalar("x", 1.0, step=0)
@@ -96,7 +96,7 @@ def test_missing_package_names_the_extra(tmp_path, monkeypatch, kind):
 @pytest.mark.timeout(300)
 def test_submitit_local_sweep(tmp_path):
     """Two egrpo-data jobs through the submitit launcher (the SLURM code path, run on this machine)."""
-    pytest.importorskip("hydra_plugins.hydra_submitit_launcher")
+    import hydra_plugins.hydra_submitit_launcher  # noqa: F401  (the dev extras install it)
     sweep = tmp_path / "sweep"
     env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "OMP_NUM_THREADS": "1"}
     proc = subprocess.run(

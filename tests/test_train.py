@@ -15,12 +15,14 @@ import pytest
 import torch
 from conftest import run_app
 
+from torchrl_egrpo.runs.checkpoint import load_checkpoint
+
 
 def _args(tmp_path, *args):
     return [
         "benchmark=pointmaze_umaze", "preset=tiny",
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / 'train'}", "progress=false", *args,
-    ]  # fmt: skip
+    ]
 
 
 def _cmd(tmp_path, *args):
@@ -98,7 +100,7 @@ def _to_old_layout(train_dir, run_dir):
         config["policy"]["num_samples"] = 32
         path.write_text(yaml.safe_dump(config))
     for path in (train_dir / "checkpoint.pt", run_dir / "checkpoint.pt"):
-        state = torch.load(path, map_location="cpu", weights_only=False)
+        state = load_checkpoint(path)
         state["config"]["policy"]["num_samples"] = 32
         torch.save(state, path)
 
@@ -116,9 +118,8 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
     assert proc.poll() is None, "the run ended before it could be killed"
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    import torch
 
-    saved = torch.load(ckpt, map_location="cpu", weights_only=False)["env_steps"]
+    saved = load_checkpoint(ckpt)["env_steps"]
     assert 0 < saved < 640
     out = _run(tmp_path, minari_root, *args)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -140,15 +141,17 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["online.batch_size=0"], "online.batch_size must be >= 1"),
         (["online.eval_max_episode_steps=0"], "online.eval_max_episode_steps must be >= 1 or null"),
         (["subgoal.interval=0"], "subgoal_interval must be >= 1"),
-        (["algo=sac", "algo.goal=subgoal"], "need the offline stage: algo.prior=observations"),
-        (["algo=explore", "algo.prior_ratio=0"], "algo.prior_ratio must be in (0, 1) with prior=transitions"),
-        (["algo=gcsl", "algo.rnd_coef=0.5"], "0 for the gcsl learner"),
-        (["algo=sac", "algo.learner=dqn"], "algo.learner must be one of"),
+        (["algo=sac", "algo.goal=subgoal"], "algo.goal is fixed by the registered algorithm 'sac' ('final')"),
+        (["algo=explore", "algo.prior_ratio=0"], "algo.prior_ratio must be in (0, 1) for an algorithm with prior"),
+        (["algo=gcsl", "algo.rnd_coef=0.5"], "algo 'gcsl' takes no RND bonus"),
+        (["algo=sac", "algo.learner=dqn"], "algo.learner is fixed by the registered algorithm 'sac'"),
         (["algo=sac_her", "hindsight.her_ratio=1.5"], "hindsight.her_ratio must be in [0, 1]"),
-        (["algo=gcsl", "algo.prior=transitions", "algo.prior_ratio=0.5"], "takes no prior transitions"),
+        (["algo=gcsl", "algo.prior=transitions", "algo.prior_ratio=0.5"], "algo.prior is fixed by the registered"),
         (["algo=explore", "algo.prior_ratio=0.999"], "both must be >= 1"),
         (["algo=sac", "tag=a__b"], "tag must not contain '__'"),
-        (["algo=ris", "algo.rnd_coef=0.5"], "the ris learner needs algo.ris"),
+        (["algo=ris", "algo.rnd_coef=0.5"], "algo 'ris' takes no RND bonus"),
+        (["algo=ris", "~algo.ris"], "algo ris needs its settings in algo.ris"),
+        (["algo=sac", "algo.name=mine", "+algo.module=no_such_module_here"], "No module named 'no_such_module_here'"),
         (["algo=ris", "algo.ris.num_subgoals=0"], "algo.ris.num_subgoals must be >= 1"),
         (["algo=egrpo", "algo.guide_goal=final"], "algo.guide_goal must be one of"),
         (["online.write=chunks"], "online.write must be steps or episodes"),
@@ -175,7 +178,7 @@ def test_bad_config_error_reaches_the_command_line(tmp_path, minari_root):
     env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
     out = subprocess.run(_cmd(tmp_path, "algo=sac", "algo.goal=subgoal"), capture_output=True, text=True, env=env)
     assert out.returncode != 0
-    assert "need the offline stage: algo.prior=observations" in out.stderr + out.stdout
+    assert "algo.goal is fixed by the registered algorithm 'sac'" in out.stderr + out.stdout
 
 
 def test_dataset_of_another_maze_is_refused(tmp_path, minari_root, umaze_tiny):
@@ -294,9 +297,10 @@ def test_runs_on_another_map_name_their_maze():
 
 def test_evaluation_subgoals_leave_the_training_stream_alone():
     """pi_h's training draws must not depend on how often the policy is evaluated (online.eval_every)."""
-    from egrpo_recipes.setup import make_env
+    from egrpo_recipes.environment import make_env
     from omegaconf import OmegaConf
 
+    from torchrl_egrpo.algorithms import algorithm_of
     from torchrl_egrpo.envs import find_subgoal_transform
     from torchrl_egrpo.modules.diffusion import DiffusionSubgoalPolicy, SubgoalDenoiser, VPSchedule
     from torchrl_egrpo.modules.normalization import Normalizer
@@ -304,12 +308,13 @@ def test_evaluation_subgoals_leave_the_training_stream_alone():
     policy = DiffusionSubgoalPolicy(
         SubgoalDenoiser(2, 4, 2, hidden=16, depth=1), VPSchedule(5), Normalizer(2), num_samples=2,
         generator=torch.Generator().manual_seed(0),
-    )  # fmt: skip
+    )
     stage = type("Stage", (), {"policy": policy})()
     cfg = OmegaConf.create(_config("algo=egrpo_no_guidance"))
     common = dict(num_envs=2, max_episode_steps=100, exploration_reward=False)
-    train_env = make_env(cfg.benchmark, cfg.algo, cfg.subgoal, stage, seed=0, **common)
-    eval_env = make_env(cfg.benchmark, cfg.algo, cfg.subgoal, stage, seed=10_000, evaluation=True, **common)
+    spec = algorithm_of(cfg.algo)
+    train_env = make_env(cfg.benchmark, spec, cfg.subgoal, stage, seed=0, **common)
+    eval_env = make_env(cfg.benchmark, spec, cfg.subgoal, stage, seed=10_000, evaluation=True, **common)
     eval_policy = find_subgoal_transform(eval_env).policy
     assert find_subgoal_transform(train_env).policy.generator is policy.generator
     assert eval_policy.generator is not policy.generator and eval_policy.denoiser is policy.denoiser
@@ -321,7 +326,7 @@ def test_evaluation_subgoals_leave_the_training_stream_alone():
 
 
 def test_evaluation_episodes_may_be_longer_than_training_episodes():
-    from egrpo_recipes.setup import episode_steps as _steps
+    from egrpo_recipes.environment import episode_steps as _steps
     from omegaconf import OmegaConf
 
     def episode_steps(cfg, evaluation=False):
@@ -383,7 +388,7 @@ def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
         sys.executable, script, "run", "--benchmark", "pointmaze_umaze", "--preset", "tiny", "--seeds", "0",
         "--algos", "egrpo,egrpo_no_guidance", "--pretrain-seed", "0", "--jobs", "2",
         "--archive", str(tmp_path / "no_archive"), "--", "online.env_steps=320",
-    ]  # fmt: skip
+    ]
     out = subprocess.run(cmd, cwd=tmp_path, capture_output=True, text=True, env=env, timeout=900)
     log = out.stdout + out.stderr
     assert out.returncode == 0, log[-3000:]

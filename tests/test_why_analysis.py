@@ -219,7 +219,7 @@ def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
     for seed in (0, 1):
         out = run_app("egrpo_recipes.train", "benchmark=pointmaze_umaze", "preset=tiny", "progress=false",
                       f"seed={seed}", "pretrain_seed=0", "online.env_steps=320", f"run_dir={tmp_path / 'pretrain'}",
-                      f"train_dir={tmp_path / f'train{seed}'}")  # fmt: skip
+                      f"train_dir={tmp_path / f'train{seed}'}")
         assert out.returncode == 0, out.stderr[-2000:]
     stage, runs, out = tmp_path / "pretrain", [tmp_path / "train0", tmp_path / "train1"], tmp_path / "figures"
     rows = run(["value-error", "--run-dir", str(stage), "--out", str(out)])["rows"]

@@ -2,18 +2,25 @@
 #   egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
 #   egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=0
 # The offline stage is egrpo-pretrain's run in run_dir (trained first when missing or short).
-# algo: egrpo | egrpo_no_subgoal | egrpo_no_guidance | sac | sac_her | sac_rnd | gcsl | explore | ris | iql | awac | cql | cal_ql | pex | spot
-# (conf/algo/*.yaml: each sets `algo` and may override hindsight.*; it comes after this file).
+# algo: one of conf/algo/*.yaml, each an algorithm registered in torchrl_egrpo.algorithms (algorithm_names());
+# it sets algo.name and the algorithm's own settings, and may override hindsight.*, low_level.* (it comes after
+# this file). algo.module: the module that registers an algorithm defined outside torchrl_egrpo.
 defaults:
   - pretrain
   - _self_
   - algo: egrpo
 
+algo:                        # what the algorithm's registered spec says, recorded with the run (not settings)
+  prior: ${egrpo_algo:${algo.name},prior,${oc.select:algo.module,null}}
+  goal: ${egrpo_algo:${algo.name},goal,${oc.select:algo.module,null}}
+  guidance: ${egrpo_algo:${algo.name},guidance,${oc.select:algo.module,null}}
+  learner: ${egrpo_algo:${algo.name},learner,${oc.select:algo.module,null}}
+
 train_dir: runs/train/${run_benchmark}__${algo.name}${tag}__${preset.name}__seed${seed}
 tag: ""                      # a variant's label after the algo's name (no '__'), e.g. tag=_k15 with benchmark.subgoal_steps=15
 pretrain_seed: null          # the offline stage's seed (null: the run's seed); a sweep may share one
-# the offline-to-online baselines (algo.prior=actions: iql, awac, cql, cal_ql, pex, spot): their offline phase on the dataset's actions,
-# shared like the offline stage (pretrain_seed); then the same loss goes on online. PEX's phase is IQL's (algo.offline_phase)
+# the offline-to-online baselines (algo.prior=actions): their offline phase on the dataset's actions, shared like the
+# offline stage (pretrain_seed); then the same loss goes on online. PEX's phase is IQL's (algo.offline_phase)
 offline_rl_dir: runs/pretrain_rl/${run_benchmark}__${oc.select:algo.offline_phase,${algo.name}}__${preset.name}__seed${seed}
 offline_rl:
   updates: ${preset.offline_rl.updates}
@@ -34,7 +41,7 @@ online:
   collector: sync            # sync: collect in this process | multisync: in a worker process, waited for | async: a worker collects the next batch during the updates
   collector_workers: 1        # multisync / async: worker processes, each with num_envs envs
   collector_backend: process  # multisync / async: TorchRL's Collector backend (process | ray | rpc | distributed | submitit)
-  write: steps                # steps: sampled from as collected | episodes (null; runs before 2026-12-17's second sitting): a step waits for its episode's end
+  write: steps                # steps: sampled from as collected | episodes (null): a step waits for its episode's end
   max_episode_steps: ${oc.select:preset.online.max_episode_steps,null}   # null: the env's own limit (umaze 300, medium 600, large 800)
   eval_max_episode_steps: ${oc.select:preset.online.eval_max_episode_steps,null}  # evaluation episodes' length (null: max_episode_steps'); e.g. shorter training episodes on ultra
   eval_every: ${preset.online.eval_every}         # env steps

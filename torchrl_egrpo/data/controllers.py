@@ -73,13 +73,16 @@ class AntController(nn.Module):
         from torchrl.data import Bounded
 
         from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+        from torchrl_egrpo.runs.checkpoint import load_checkpoint
 
         path = Path(path) if path is not None else DEFAULT_CONTROLLER
         if not path.is_file():
             raise FileNotFoundError(
                 f"no ant controller at {path}; train one with `egrpo-ant-controller` (README, AntMaze)"
             )
-        blob = torch.load(path, map_location="cpu", weights_only=False)
+        blob = load_checkpoint(
+            path, hint="train one again with `egrpo-ant-controller` (the committed one: git checkout that file)"
+        )
         cfg = LowLevelConfig(**blob["config"])
         spec = Bounded(-1.0, 1.0, (ACTION_DIM,))
         actor, _, _ = make_low_level_networks(ANT_OBS_DIM, 2, spec, cfg, goal_key="target")

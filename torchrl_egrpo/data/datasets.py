@@ -29,6 +29,8 @@ import numpy as np
 import torch
 from tensordict import TensorDict
 
+from torchrl_egrpo.envs.goal_env import MAZE_FAMILIES
+
 __all__ = [
     "DatasetError",
     "DatasetNotFoundError",
@@ -48,8 +50,9 @@ __all__ = [
 ]
 
 GENERATOR_METADATA_KEY = "egrpo_generator"
+# our maze datasets' ids (the data apps' dataset.id): egrpo/<maze family>/<maze>-<variant>[-<preset>]-v<version>
 _ID_RE = re.compile(
-    r"^egrpo/(?P<family>pointmaze|antmaze)/(?P<maze>[A-Za-z0-9_]+)-(?P<variant>play|diverse)(?:-(?P<preset>tiny|learn|cpu))?-v\d+$"
+    rf"^egrpo/(?P<family>{'|'.join(MAZE_FAMILIES)})/(?P<maze>[A-Za-z0-9_]+)-(?P<variant>play|diverse)(?:-(?P<preset>tiny|learn|cpu))?-v\d+$"
 )
 ACTION_KEYS = ("action", ("next", "reward"), "reward")
 

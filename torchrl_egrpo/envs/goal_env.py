@@ -106,6 +106,9 @@ BENCHMARK_FAMILIES = {
     **{name: "antmaze" for name in ANTMAZE_BENCHMARKS},
     **{name: name.split("_")[0] for name in MANIPULATION_BENCHMARKS},  # fetch, sawyer
 }
+# the benchmark families (each with its env and its data generator), and those that are mazes
+FAMILIES = tuple(dict.fromkeys(BENCHMARK_FAMILIES.values()))
+MAZE_FAMILIES = ("pointmaze", "antmaze")
 
 
 def _unknown(benchmark: str) -> ValueError:
@@ -119,8 +122,6 @@ def benchmark_family(benchmark: str) -> str:
     except KeyError:
         raise _unknown(benchmark) from None
 
-
-MAZE_FAMILIES = ("pointmaze", "antmaze")
 
 
 def is_maze(benchmark: str, family: str | None = None) -> bool:
@@ -272,6 +273,8 @@ def make_goal_env(
 
 __all__ = [
     "BENCHMARK_FAMILIES",
+    "FAMILIES",
+    "MAZE_FAMILIES",
     "MAZE_MAPS",
     "POINTMAZE_BENCHMARKS",
     "MazeTaskWrapper",

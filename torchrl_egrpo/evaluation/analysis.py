@@ -93,7 +93,7 @@ def weighted_coverage(positions, env_steps, layout: MazeLayout, goal_xy, window:
     keep = cell >= 0
     window_of, value = (env_steps[keep] - 1) // window, weight[keep]
     return [{"env_steps": int((w + 1) * window), "weighted_coverage": float(value[window_of == w].mean()),
-             "visits": int((window_of == w).sum())} for w in np.unique(window_of)]  # fmt: skip
+             "visits": int((window_of == w).sum())} for w in np.unique(window_of)]
 
 
 def cell_coverage(positions, env_steps, layout: MazeLayout, every: int = 1000) -> list[dict]:
@@ -134,7 +134,7 @@ def value_spread_by_distance(values, distances, bin_width: float, smooth: int = 
         v = values[bins == b]
         if v.size >= 2:
             rows.append({"distance": (b + 0.5) * bin_width, "std": float(v.std()), "mean": float(v.mean()),
-                         "count": int(v.size)})  # fmt: skip
+                         "count": int(v.size)})
     stds = np.array([r["std"] for r in rows])
     for i, row in enumerate(rows):  # centred window of `smooth` bins, cut at the ends
         lo = max(0, i - smooth // 2)
@@ -197,7 +197,7 @@ def value_of(value_fn, observation_fn: Callable = pointmaze_observation) -> Call
 
 
 def value_error(value_fn, layout: MazeLayout, goal_xy, *, observation_fn: Callable = pointmaze_observation,
-                smooth: int = 10) -> list[dict]:  # fmt: skip
+                smooth: int = 10) -> list[dict]:
     """:func:`value_spread_by_distance` of V(., goal) on the half-cell grid (at-rest states), grouped by the
     states' maze distance to the goal at half-cell resolution."""
     points = half_cell_grid(layout)
@@ -207,7 +207,7 @@ def value_error(value_fn, layout: MazeLayout, goal_xy, *, observation_fn: Callab
 
 
 def guidance_fields(value_fn, policy, layout: MazeLayout, goal_xy, *, observation_fn: Callable = pointmaze_observation,
-                    seed: int = 0, eps: float | None = None) -> dict:  # fmt: skip
+                    seed: int = 0, eps: float | None = None) -> dict:
     """The two guidance fields on the half-cell grid, for the final goal ``goal_xy``:
 
     - ``without``: the direction that raises V(., g), guidance from the final goal alone;
@@ -233,7 +233,7 @@ def guidance_fields(value_fn, policy, layout: MazeLayout, goal_xy, *, observatio
         "points": points, "without": without, "with": with_sub, "subgoals": subgoals,
         "agreement": {"without": path_agreement(without, points, layout, goal),
                       "with": path_agreement(with_sub, points, layout, goal)},
-    }  # fmt: skip
+    }
 
 
 def plot_value_error(rows: list[dict], path: str | Path, title: str = "") -> Path:
@@ -263,13 +263,13 @@ def plot_guidance(fields: dict, layout: MazeLayout, goal_xy, path: str | Path, t
     axes = fig.subplots(1, 2)
     p = fields["points"]
     for ax, key, label in ((axes[0], "without", "grad V(., g): the final goal alone"),
-                           (axes[1], "with", "grad V(., pi_h(s, g)): towards the subgoal")):  # fmt: skip
+                           (axes[1], "with", "grad V(., pi_h(s, g)): towards the subgoal")):
         draw_maze(ax, layout)
         a = fields[key]
         n = np.linalg.norm(a, axis=-1, keepdims=True)
         u = np.divide(a, n, out=np.zeros_like(a), where=n > 0)  # directions only: V's scale varies along the maze
         ax.quiver(p[:, 0], p[:, 1], u[:, 0], u[:, 1], angles="xy", scale_units="xy", scale=2.5 / layout.scaling,
-                  width=0.004, color="tab:blue")  # fmt: skip
+                  width=0.004, color="tab:blue")
         ax.scatter(*np.asarray(goal_xy)[:2], marker="*", s=200, c="tab:orange", edgecolors="k", zorder=5)
         ax.set_title(f"{label}\nalong the shortest path (45 deg): {fields['agreement'][key]:.0%}", fontsize=9)
     fig.suptitle(title, fontsize=9)

@@ -173,7 +173,7 @@ def subgoal_quality(
         if reach is not None:
             reachable[free] = layout.geodesic_distance(s_xy[free], sub[free]) <= reach
     shares = {"closer": closer} if reach is None else {"closer": closer, "reachable": reachable,
-                                                        "reachable_closer": reachable & closer}  # fmt: skip
+                                                        "reachable_closer": reachable & closer}
     # by the pair's maze distance (in cells): where V is flat (past its horizon) the AWR term has no
     # direction to give, and the far bins fall to chance or below (subgoals into walls)
     by_distance = []
@@ -192,7 +192,7 @@ def subgoal_quality(
     out = {"subgoal_closer": float(closer.mean()), "subgoal_free": float(free.mean())}
     if reach is not None:
         out.update(subgoal_reach=reach, subgoal_reachable=float(reachable.mean()),
-                   subgoal_reachable_closer=float((reachable & closer).mean()))  # fmt: skip
+                   subgoal_reachable_closer=float((reachable & closer).mean()))
     return {**out, "n_pairs": n_pairs, "subgoal_closer_by_distance": by_distance}
 
 
@@ -207,7 +207,7 @@ def format_by_distance(by_distance: list[dict], share: str = "closer") -> str:
 
 
 QUALITY_TARGETS = {"value_spearman": 0.9, "subgoal_closer": 0.9, "subgoal_free": 0.95, "subgoal_reachable": 0.9,
-                   "chain_valid": 0.9}  # fmt: skip
+                   "chain_valid": 0.9}
 """The offline stage's quality targets: value Spearman, and subgoals closer, in free space and reachable (overall;
 closer and reachable in every distance bin too); and the subgoal chains from the evaluation tasks' starts that
 reach the goal without crossing a wall (:func:`task_chains`)."""
@@ -248,7 +248,7 @@ def quality_shortfalls(
     lr = settings.get("policy.lr")
     lr_knobs = [] if lr is not None and lr >= 1e-3 else [
         "set policy.lr=1e-3 (pi_h under-trained" + (f"; now {lr:g})" if lr is not None else ")")
-    ]  # fmt: skip
+    ]
     now = settings.get("subgoal.support")
     support = {  # per share: the support that fixes it, unless the run has it
         share: [] if now in moved else ["set subgoal.support=reachable (a query setting)"]
@@ -264,7 +264,7 @@ def quality_shortfalls(
     rho = result.get("value_spearman")
     if rho is not None and rho < targets["value_spearman"]:
         out.append(f"value Spearman {rho:.3f} < {targets['value_spearman']}: raise pretrain.updates "
-                   "(or value.lr, value.polyak)")  # fmt: skip
+                   "(or value.lr, value.polyak)")
     bins = result.get("subgoal_closer_by_distance") or []
     for share, key in (("closer", "subgoal_closer"), ("reachable", "subgoal_reachable")):
         if key not in result:
@@ -286,7 +286,7 @@ def quality_shortfalls(
         where = f" ({'; '.join(bad)})" if bad else ""
         first = "" if now == "reachable" else "set subgoal.support=reachable (a query setting), or "
         out.append(f"subgoal chains from the evaluation starts valid {chains:.0%} < {targets['chain_valid']:.0%}"
-                   f"{where}: {first}raise pretrain.updates (online the agent is guided along these chains: a task whose chain crosses a wall may stay unsolved)")  # fmt: skip
+                   f"{where}: {first}raise pretrain.updates (online the agent is guided along these chains: a task whose chain crosses a wall may stay unsolved)")
     free = result.get("subgoal_free")
     if free is not None and free < targets["subgoal_free"]:
         out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: {free_knob}")
@@ -372,7 +372,7 @@ def task_chains(
     for i, t in enumerate(tasks):
         rows = slice(i * draws, (i + 1) * draws)
         per_task.append({"task": i, "start": list(t.start), "goal": list(t.goal), "solved": float(solved[rows].mean()),
-                         "shortcut": float(shortcut[rows].mean()), "valid": float(valid[rows].mean())})  # fmt: skip
+                         "shortcut": float(shortcut[rows].mean()), "valid": float(valid[rows].mean())})
     return {
         "chain_valid": float(valid.mean()),
         "chain_solved": float(solved.mean()),

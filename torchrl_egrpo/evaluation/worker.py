@@ -86,7 +86,7 @@ class EvaluationWorker:
             args=(CloudpickleWrapper(make_env), policy, CloudpickleWrapper(evaluate), int(threads), self._requests,
                   self._results),
             daemon=True,
-        )  # fmt: skip
+        )
         self._process.start()
         self.pending = 0  # requests submitted and not yet returned
 

@@ -3,7 +3,7 @@
 from torchrl_egrpo.learners.gcsl import GCSLLearner
 from torchrl_egrpo.learners.loop import OnlineLoop
 from torchrl_egrpo.learners.offline import OfflineStage, PolicyConfig, ValueConfig
-from torchrl_egrpo.learners.online import OnlineLearner, make_online_learner
+from torchrl_egrpo.learners.online import OnlineLearner, make_online_learner, offline_rl_learner
 
 __all__ = [
     "GCSLLearner",
@@ -13,4 +13,5 @@ __all__ = [
     "PolicyConfig",
     "ValueConfig",
     "make_online_learner",
+    "offline_rl_learner",
 ]

@@ -209,7 +209,7 @@ class OnlineLoop:
         return Collector(
             [env] * self.workers, TensorDictSequential(policy, self.update_count), backend=self.backend,
             sync=self.collector == "multisync", init_fn=die_with_parent, **kwargs,
-        )  # fmt: skip
+        )
 
     def run(self, env, policy, *, random_frames: int, updates_from: int) -> None:
         """Collect until ``total`` env steps: ``random_frames`` of uniform random actions first, no update
@@ -230,7 +230,7 @@ class OnlineLoop:
         collector = self.make_collector(
             env, policy, total_frames=-(-remaining // self.frames_per_batch) * self.frames_per_batch,
             random_frames=random_frames,
-        )  # fmt: skip
+        )
         self.collection_started()
         self.t_loop = time.perf_counter()
         bar = tqdm(total=self.total, initial=self.env_steps, desc=self.desc, unit="step", disable=not self.progress)

@@ -33,7 +33,7 @@ from torchrl_egrpo.modules import (
 from torchrl_egrpo.modules.networks import ObservationSelect
 from torchrl_egrpo.objectives import GoalValueLoss, SubgoalDiffusionLoss
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
-from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save, load_checkpoint
 from torchrl_egrpo.runs.device import rng_state, set_rng_state, to_device
 
 __all__ = ["ValueConfig", "PolicyConfig", "OfflineStage"]
@@ -372,7 +372,9 @@ class OfflineStage:
     def load(self, run_dir: str | Path) -> dict:
         path = Path(run_dir) / CHECKPOINT
         try:
-            state = torch.load(path, map_location="cpu", weights_only=False)
+            state = load_checkpoint(
+                path, hint="delete it to train the offline stage again (egrpo-pretrain), or pass another run_dir"
+            )
         except FileNotFoundError:
             raise FileNotFoundError(f"no pretrain checkpoint at {path}: run egrpo-pretrain first") from None
         self.load_state_dict(state)

@@ -19,16 +19,11 @@ from torch import nn
 
 from torchrl_egrpo.learners.optim import adam
 from torchrl_egrpo.modules.low_level import LowLevelConfig
-from torchrl_egrpo.objectives.awac import AWACLoss
-from torchrl_egrpo.objectives.cql import CalQLLoss, CQLLoss
 from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss
 from torchrl_egrpo.objectives.guided_sac import GuidedSACLoss
-from torchrl_egrpo.objectives.iql import GoalIQLLoss
-from torchrl_egrpo.objectives.pex import PEXLoss
 from torchrl_egrpo.objectives.ris import RISConfig, RISLoss
 from torchrl_egrpo.objectives.rnd import RNDBonus
 from torchrl_egrpo.objectives.soft_update import ForeachSoftUpdate
-from torchrl_egrpo.objectives.spot import SPOTLoss
 
 
 class OnlineLearner:
@@ -193,47 +188,13 @@ def make_online_learner(
     )
 
 
-# the offline-to-online baselines' losses, by algo.learner (their settings: algo.settings)
-OFFLINE_RL_LOSSES = {"iql": GoalIQLLoss, "awac": AWACLoss, "cql": CQLLoss, "cal_ql": CalQLLoss, "pex": PEXLoss,
-                     "spot": SPOTLoss}  # fmt: skip
-
-
-def make_offline_rl_learner(
-    kind: str,
-    actor,
-    qnet,
-    cfg: LowLevelConfig,
-    settings: Mapping | None = None,
-    *,
-    value=None,
-    vae=None,
-    action_spec=None,
-) -> OnlineLearner:
-    """The learner of an offline-to-online baseline (``kind`` in :data:`OFFLINE_RL_LOSSES`), for both phases:
-    the same loss trains on the dataset's transitions first, then on the online mix.
-
-    ``settings`` are the loss's own keyword arguments (IQL: ``expectile``, ``temperature``; AWAC: ``lam``,
-    ``max_weight``; CQL and Cal-QL: ``cql_alpha``, ``lagrange``, ``target_gap``, ...; PEX: IQL's and
-    ``inv_temperature``; SPOT: ``lam``, ``density_updates``, ...); IQL and PEX also need ``value``, V(s, g);
-    SPOT a deterministic ``actor``, its ``vae`` (:class:`~torchrl_egrpo.objectives.spot.ActionVAE`) and the
-    ``action_spec`` (a bounded spec).
-    """
-    if kind not in OFFLINE_RL_LOSSES:
-        raise ValueError(f"unknown offline-to-online learner {kind!r}; known: {sorted(OFFLINE_RL_LOSSES)}")
-    settings = dict(settings or {})
-    if kind in ("iql", "pex"):
-        if value is None:
-            raise ValueError(f"{kind} needs its state-value network (value=...)")
-        loss = OFFLINE_RL_LOSSES[kind](actor, qnet, value, **settings)
-    elif kind == "spot":
-        if vae is None or action_spec is None:
-            raise ValueError("SPOT needs its density model (vae=...) and the action_spec")
-        loss = SPOTLoss(actor, qnet, vae, action_spec=action_spec, **settings)
-    else:
-        loss = OFFLINE_RL_LOSSES[kind](actor, qnet, action_spec=actor.spec, loss_function="l2", **settings)
-    loss = loss.to(next(actor.parameters()).device)
+def offline_rl_learner(loss, cfg: LowLevelConfig) -> OnlineLearner:
+    """The learner of an offline-to-online baseline's ``loss`` (:class:`~torchrl_egrpo.objectives.iql.GoalIQLLoss`,
+    AWAC, CQL, Cal-QL, PEX or SPOT's), for both of its phases: the same loss trains on the dataset's transitions
+    first, then on the online mix. ``cfg`` gives the discount, the Polyak rate and the learning rates."""
+    loss = loss.to(next(loss.actor_network.parameters()).device)
     loss.make_value_estimator(gamma=cfg.gamma)
     return OnlineLearner(loss, polyak=cfg.polyak, actor_lr=cfg.actor_lr, critic_lr=cfg.critic_lr)
 
 
-__all__ = ["OFFLINE_RL_LOSSES", "OnlineLearner", "make_offline_rl_learner", "make_online_learner"]
+__all__ = ["OnlineLearner", "make_online_learner", "offline_rl_learner"]

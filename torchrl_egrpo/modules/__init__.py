@@ -1,3 +1,4 @@
+from torchrl_egrpo.modules.baselines import ActionVAE, LaplaceSubgoalNet, TanhActor, make_deterministic_actor
 from torchrl_egrpo.modules.diffusion import (
     DiffusionSubgoalPolicy,
     NearestPoint,
@@ -8,7 +9,7 @@ from torchrl_egrpo.modules.diffusion import (
     value_to_steps,
 )
 from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
-from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks
+from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_networks, make_state_value_network
 from torchrl_egrpo.modules.networks import (
     ConcatMLP,
     GaussianHead,
@@ -20,10 +21,12 @@ from torchrl_egrpo.modules.networks import (
 from torchrl_egrpo.modules.normalization import Normalizer
 
 __all__ = [
+    "ActionVAE",
     "ConcatMLP",
     "DiffusionSubgoalPolicy",
     "GaussianHead",
     "GoalValueNetwork",
+    "LaplaceSubgoalNet",
     "LengthNormalizedGoalEncoder",
     "LowLevelConfig",
     "Mish",
@@ -31,10 +34,13 @@ __all__ = [
     "Normalizer",
     "ReachableFrom",
     "SubgoalDenoiser",
+    "TanhActor",
     "VPSchedule",
     "ensemble_forward",
     "functional_forward",
+    "make_deterministic_actor",
     "make_low_level_networks",
+    "make_state_value_network",
     "mlp",
     "sinusoidal_embedding",
     "supports_ensemble",

@@ -51,7 +51,7 @@ class CQLLoss(EnsembleSACLoss):
     def __init__(self, actor_network, qvalue_network, *, cql_alpha: float = 5.0, num_actions: int = 10,
                  temperature: float = 1.0, lagrange: bool = True, target_gap: float = 0.8,
                  clip_min: float = -200.0, clip_max: float = math.inf, max_target_backup: bool = True,
-                 backup_entropy: bool = False, **kwargs):  # fmt: skip
+                 backup_entropy: bool = False, **kwargs):
         if not cql_alpha >= 0 or int(num_actions) < 1 or not temperature > 0 or not clip_min < clip_max:
             raise ValueError(
                 f"CQL needs cql_alpha >= 0, num_actions >= 1, temperature > 0 and clip_min < clip_max; got "
@@ -73,7 +73,7 @@ class CQLLoss(EnsembleSACLoss):
         keys.discard(self.tensor_keys.action)
         td = tensordict.select(*keys, strict=False)
         return TensorDict({k: v.repeat(self.num_actions, *([1] * (v.dim() - 1))) for k, v in td.items()},
-                          batch_size=[self.num_actions * td.shape[0]])  # fmt: skip
+                          batch_size=[self.num_actions * td.shape[0]])
 
     def _bounds(self, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """The action box (the uniform draws' support): the loss's action spec, else the actor's."""
@@ -82,7 +82,7 @@ class CQLLoss(EnsembleSACLoss):
             spec = spec[self.tensor_keys.action]
         space = spec.space
         return (torch.as_tensor(space.low, dtype=like.dtype, device=like.device),
-                torch.as_tensor(space.high, dtype=like.dtype, device=like.device))  # fmt: skip
+                torch.as_tensor(space.high, dtype=like.dtype, device=like.device))
 
     def _q(self, rep: TensorDictBase, action: torch.Tensor, params, batch: int) -> torch.Tensor:
         """Q_i of ``[N * B]`` repeated rows: ``[E, N, B]``."""

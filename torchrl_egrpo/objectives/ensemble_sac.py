@@ -295,7 +295,7 @@ class EnsembleSACLoss(LeanCalls, SACLoss):
             batch_size=[],
         )
         self._clear_weakrefs(tensordict, out, "actor_network_params", "qvalue_network_params",
-                             "target_actor_network_params", "target_qvalue_network_params")  # fmt: skip
+                             "target_actor_network_params", "target_qvalue_network_params")
         return out, {k: v for k, v in actor_info.items() if k != "log_prob"}
 
     # ------------------------------------------------------------ optimiser

@@ -42,10 +42,10 @@ class GoalIQLLoss(LeanCalls, IQLLoss):
     """
 
     _TREE_SETS = ("qvalue_network_params", "target_qvalue_network_params", "actor_network_params",
-                  "value_network_params")  # fmt: skip
+                  "value_network_params")
 
     def __init__(self, actor_network, qvalue_network, value_network, *, expectile: float = 0.9,
-                 temperature: float = 10.0, lean: bool = True, **kwargs):  # fmt: skip
+                 temperature: float = 10.0, lean: bool = True, **kwargs):
         if not 0 < expectile < 1 or not temperature >= 0:
             raise ValueError(f"IQL needs 0 < expectile < 1 and temperature >= 0, got {expectile} and {temperature}")
         extra = set(qvalue_network.in_keys) - set(actor_network.in_keys) - {"action"}
@@ -55,7 +55,7 @@ class GoalIQLLoss(LeanCalls, IQLLoss):
             )
         kwargs.setdefault("loss_function", "l2")
         super().__init__(actor_network, qvalue_network, value_network, expectile=expectile,
-                         temperature=temperature, num_qvalue_nets=2, **kwargs)  # fmt: skip
+                         temperature=temperature, num_qvalue_nets=2, **kwargs)
         self._lean_actor = self._find_lean_actor()
         nets_ok = all(
             type(n) is TensorDictModule and supports_ensemble(n.module) for n in (qvalue_network, value_network)
@@ -101,7 +101,7 @@ class GoalIQLLoss(LeanCalls, IQLLoss):
         q = ensemble_forward(qnet.module, self._module_tree(self.qvalue_network_params), *q_inputs(tensordict))
         loss_qvalue = (q.squeeze(-1) - y).pow(2).sum(0).mean()
         return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_value": loss_value,
-                           "entropy": -log_prob.detach().mean()}, batch_size=[])  # fmt: skip
+                           "entropy": -log_prob.detach().mean()}, batch_size=[])
 
     def param_groups(self, actor_lr: float, critic_lr: float) -> list[dict]:
         """Adam groups: the actor at ``actor_lr``, the twin critics and V at ``critic_lr``."""

@@ -33,7 +33,7 @@ class PolicyExpansion(TensorDictModuleBase):
     """
 
     def __init__(self, offline_actor, online_actor, qvalue_network, qvalue_params, inv_temperature: float,
-                 generator: torch.Generator | None = None):  # fmt: skip
+                 generator: torch.Generator | None = None):
         super().__init__()
         self.offline_actor, self.online_actor = offline_actor, online_actor
         self.qvalue_params = qvalue_params  # [E, ...]: the loss's critics, shared
@@ -94,7 +94,7 @@ class PEXLoss(GoalIQLLoss):
         if self._policy is None:
             qnet = self.__dict__.get("qvalue_network", getattr(self, "qvalue_network", None))
             self.__dict__["_policy"] = PolicyExpansion(self.offline_actor, self.actor_network, qnet,
-                                                       self.qvalue_network_params, self.inv_temperature)  # fmt: skip
+                                                       self.qvalue_network_params, self.inv_temperature)
         return self._policy
 
     # Before the expansion PEX is IQL, and its state is IQL's: pi_off (a placeholder until then) and the flag

@@ -43,51 +43,10 @@ from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import ProbabilisticTensorDictSequential, TensorDictModule, dispatch
 from tensordict.utils import NestedKey
 from torch import nn
-from torch.distributions import Independent, Laplace
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 from torchrl.objectives import SACLoss
 
-from torchrl_egrpo.modules.networks import ConcatMLP
-from torchrl_egrpo.modules.normalization import Normalizer
 from torchrl_egrpo.objectives.ensemble_sac import EnsembleSACLoss, actor_rsample
-
-
-class LaplaceSubgoalNet(nn.Module):
-    """pi_H(s_g | s, g): a diagonal Laplace over states (RIS's high-level policy).
-
-    Works in the state normaliser's units (the net predicts a normalised state,
-    so one scale range fits every dimension) and returns the distribution in
-    raw state units.
-
-    Example:
-        >>> net = LaplaceSubgoalNet(4, 2, hidden=32)
-        >>> net(torch.zeros(5, 4), torch.zeros(5, 2)).sample().shape
-        torch.Size([5, 4])
-    """
-
-    def __init__(
-        self,
-        obs_dim: int,
-        goal_dim: int,
-        *,
-        hidden: int = 256,
-        depth: int = 2,
-        obs_normalizer: Normalizer | None = None,
-        goal_normalizer: Normalizer | None = None,
-        log_scale_bounds: tuple[float, float] = (-5.0, 2.0),
-    ):
-        super().__init__()
-        self.obs_norm = obs_normalizer if obs_normalizer is not None else Normalizer(obs_dim)
-        goal_norm = goal_normalizer if goal_normalizer is not None else Normalizer(goal_dim)
-        self.net = ConcatMLP([obs_dim, goal_dim], 2 * obs_dim, hidden=hidden, depth=depth,
-                             normalizers=[self.obs_norm, goal_norm])  # fmt: skip
-        self.log_scale_bounds = log_scale_bounds
-
-    def forward(self, observation: torch.Tensor, goal: torch.Tensor) -> Independent:
-        loc, log_scale = self.net(observation, goal).chunk(2, -1)
-        log_scale = log_scale.clamp(*self.log_scale_bounds)
-        scale = self.obs_norm.scale
-        return Independent(Laplace(self.obs_norm.inverse(loc), log_scale.exp() * scale), 1)
 
 
 @dataclass
@@ -211,7 +170,7 @@ class RISLoss(EnsembleSACLoss):
     def value(self, states: torch.Tensor, goals: torch.Tensor) -> torch.Tensor:
         """V(s, g) = min_i Q_i(s, mean pi(s, g), g), clipped to [-1 / (1 - gamma), 0]; shape ``states.shape[:-1]``."""
         td = TensorDict({self.tensor_keys.observation: states, self.tensor_keys.goal: goals},
-                        batch_size=states.shape[:-1])  # fmt: skip
+                        batch_size=states.shape[:-1])
         with (
             set_exploration_type(ExplorationType.DETERMINISTIC),
             self.actor_network_params.to_module(self.actor_network, preserve_module_state=False),
@@ -299,4 +258,4 @@ class RISLoss(EnsembleSACLoss):
         ]
 
 
-__all__ = ["LaplaceSubgoalNet", "RISConfig", "RISLoss"]
+__all__ = ["RISConfig", "RISLoss"]

@@ -19,39 +19,12 @@ from __future__ import annotations
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential, dispatch
-from torch import nn
 from torchrl.modules import AdditiveGaussianModule
 from torchrl.objectives import TD3Loss
 
+from torchrl_egrpo.modules.baselines import ActionVAE, TanhActor
 from torchrl_egrpo.modules.ensemble import ensemble_forward, functional_forward, supports_ensemble
-from torchrl_egrpo.modules.networks import ConcatMLP
 from torchrl_egrpo.objectives.ensemble_sac import LeanCalls
-
-
-class ActionVAE(nn.Module):
-    """A conditional VAE of the data's actions given (s, g) (BCQ's and SPOT's): encoder q(z | s, g, a), decoder
-    a = max_action * tanh(d(s, g, z)); ``neg_elbo`` is the per-row loss, which is also SPOT's density penalty."""
-
-    def __init__(self, obs_dim: int, goal_dim: int, action_dim: int, *, hidden: int = 750, latent: int | None = None,
-                 normalizers=(None, None), beta: float = 0.5):  # fmt: skip
-        super().__init__()
-        self.latent = latent or 2 * action_dim
-        o, g = normalizers
-        self.encoder = ConcatMLP([obs_dim, goal_dim, action_dim], 2 * self.latent, hidden=hidden, depth=2,
-                                 act="relu", normalizers=[o, g, None])  # fmt: skip
-        self.decoder = ConcatMLP([obs_dim, goal_dim, self.latent], action_dim, hidden=hidden, depth=2, act="relu",
-                                 normalizers=[o, g, None])  # fmt: skip
-        self.beta = float(beta)
-
-    def neg_elbo(self, obs: torch.Tensor, goal: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
-        """-ELBO per row: the squared reconstruction error (mean over the action's entries) plus beta * KL
-        (mean over the latent's), one latent draw (SPOT's ``elbo_loss`` with one sample)."""
-        mean, log_std = self.encoder(obs, goal, action).chunk(2, -1)
-        std = log_std.clamp(-4.0, 15.0).exp()
-        z = mean + std * torch.randn_like(std)
-        recon = torch.tanh(self.decoder(obs, goal, z))
-        kl = -0.5 * (1 + 2 * std.log() - mean.pow(2) - std.pow(2)).mean(-1)
-        return (recon - action).pow(2).mean(-1) + self.beta * kl
 
 
 class SPOTLoss(LeanCalls, TD3Loss):
@@ -72,11 +45,11 @@ class SPOTLoss(LeanCalls, TD3Loss):
     """
 
     _TREE_SETS = ("qvalue_network_params", "target_qvalue_network_params", "actor_network_params",
-                  "target_actor_network_params")  # fmt: skip
+                  "target_actor_network_params")
 
     def __init__(self, actor_network, qvalue_network, vae: ActionVAE, *, lam: float = 0.05, density_updates: int = 0,
                  policy_delay: int = 2, lambda_floor: float = 0.2, exploration_noise: float = 0.1,
-                 vae_lr: float = 1e-3, **kwargs):  # fmt: skip
+                 vae_lr: float = 1e-3, **kwargs):
         if not lam >= 0 or int(density_updates) < 0 or int(policy_delay) < 1 or not 0 <= lambda_floor <= 1:
             raise ValueError(
                 f"SPOT needs lam >= 0, density_updates >= 0, policy_delay >= 1 and 0 <= lambda_floor <= 1; got "
@@ -94,7 +67,7 @@ class SPOTLoss(LeanCalls, TD3Loss):
         self.vae.requires_grad_(self.density_phase)
         q = self.qvalue_network
         self.lean = (isinstance(getattr(actor_network, "module", None), TanhActor) and type(q) is TensorDictModule
-                     and supports_ensemble(q.module) and supports_ensemble(actor_network.module.net))  # fmt: skip
+                     and supports_ensemble(q.module) and supports_ensemble(actor_network.module.net))
 
     # ------------------------------------------------------------ schedule
     @property
@@ -135,7 +108,7 @@ class SPOTLoss(LeanCalls, TD3Loss):
         if self.__dict__["_policy"] is None:
             noise = AdditiveGaussianModule(self.actor_network.spec if hasattr(self.actor_network, "spec") else
                                            self._action_spec, sigma_init=self.exploration_noise,
-                                           sigma_end=self.exploration_noise, annealing_num_steps=1)  # fmt: skip
+                                           sigma_end=self.exploration_noise, annealing_num_steps=1)
             self.__dict__["_policy"] = TensorDictSequential(self.actor_network, noise)
         return self.__dict__["_policy"]
 
@@ -217,30 +190,4 @@ class SPOTLoss(LeanCalls, TD3Loss):
         ]
 
 
-class TanhActor(nn.Module):
-    """pi(s, g) = the action box's centre + half-width * tanh(MLP(s, g)) (a module of its own: it is pickled
-    into evaluation and collector workers)."""
-
-    def __init__(self, obs_dim: int, goal_dim: int, action_spec, *, hidden: int, depth: int, act: str = "relu",
-                 normalizers=(None, None)):  # fmt: skip
-        super().__init__()
-        self.net = ConcatMLP([obs_dim, goal_dim], action_spec.shape[-1], hidden=hidden, depth=depth, act=act,
-                             normalizers=list(normalizers))  # fmt: skip
-        low, high = (torch.as_tensor(x, dtype=torch.float32) for x in (action_spec.space.low, action_spec.space.high))
-        self.register_buffer("mid", (high + low) / 2)
-        self.register_buffer("radius", (high - low) / 2)
-
-    def forward(self, obs: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-        return self.mid + self.radius * torch.tanh(self.net(obs, goal))
-
-
-def make_deterministic_actor(obs_dim: int, goal_dim: int, action_spec, *, hidden: int, depth: int, act: str = "relu",
-                             normalizers=(None, None), goal_key: str = "subgoal") -> TensorDictModule:  # fmt: skip
-    """TD3's and SPOT's actor: a :class:`TanhActor` writing ``action``."""
-    from torchrl.modules import Actor
-
-    net = TanhActor(obs_dim, goal_dim, action_spec, hidden=hidden, depth=depth, act=act, normalizers=normalizers)
-    return Actor(net, in_keys=["observation", goal_key], out_keys=["action"], spec=action_spec)
-
-
-__all__ = ["ActionVAE", "SPOTLoss", "TanhActor", "make_deterministic_actor"]
+__all__ = ["SPOTLoss"]

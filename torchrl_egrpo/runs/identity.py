@@ -2,16 +2,24 @@
 
 A run's directory holds its resolved config (``config.yaml``, and in every
 checkpoint). Run again, an app resumes only when the settings that change its
-results are the same; settings that may change between sittings (the budget,
-the logging and checkpoint cadence, per-preset budgets of other apps) are left
-out. Keys added after runs were written are mapped onto what those runs did
-(the ``LEGACY`` constants), so the archived runs keep resuming and counting.
+results are the same; settings that may change from one invocation to the next
+(the budget, the logging and checkpoint cadence, per-preset budgets of other
+apps) are left out. Stored configs that lack a key are read as the runs without
+it behaved (:mod:`torchrl_egrpo.runs.migrations`), so archived runs keep
+resuming and counting.
 """
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+
+from torchrl_egrpo.runs.migrations import (
+    ONLINE_WITHOUT_KEY,
+    POLICY_QUERY_KEYS,
+    POLICY_WITHOUT_KEY,
+    migrate_algo,
+)
 
 # The offline stage: what must match for its checkpoint to be continued (pretrain.updates may grow).
 OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
@@ -21,15 +29,11 @@ OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every", "eval_every")
 # algo.settings that act only online (PEX's choice between its two policies), not in the offline phase
 ONLINE_ONLY_SETTINGS = ("inv_temperature",)
 # Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
-# dataset_version -> dataset.id, spot_lambda -> algo.settings.lam), which count there.
+# dataset_version -> dataset.id; spot_lambda -> algo.settings.lam in stored configs), which count there.
 _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version", "spot_lambda")
-# Query settings that runs written before they had their own key stored in the policy section
-# (M, the pi_h samples per query, is now subgoal.num_samples): not part of the offline stage.
-_POLICY_QUERY_ONLY = ("num_samples",)
-# policy keys added later, and the value that is the behaviour of stages written before them
-_POLICY_OLD_VALUES = {"advantage": "value"}
-# online settings that may change between sittings (the budget grows; evaluation / checkpoint cadence;
-# where the envs are stepped: a run may continue in another collector mode, a comparison of modes takes a tag)
+# online settings that may change from one invocation to the next (the budget grows; evaluation / checkpoint
+# cadence; where the envs are stepped: a run may continue in another collector mode, a comparison of modes
+# takes a tag)
 _ONLINE_FREE = (
     "env_steps",
     "eval_every",
@@ -39,16 +43,12 @@ _ONLINE_FREE = (
     "collector_backend",
     "evaluation",
 )
-# online keys added later, and the value that is the behaviour of runs written before them (null means that too)
-_ONLINE_OLD_VALUES = {"eval_max_episode_steps": None, "write": "episodes"}
-# Runs written before the baselines existed stored algo = {name: egrpo}: EGR-PO with these settings.
-LEGACY_EGRPO = {"prior": "observations", "goal": "subgoal", "guidance": True, "learner": "sac", "rnd_coef": 0.0,
-                "rnd_input": "next_state", "prior_ratio": 0.0}  # fmt: skip
 
 
 def section(config: dict, key: str):
     """``config[key]`` as it counts for identity: the benchmark without its per-preset budgets (``cpu_*``)
-    and defaults-only keys, the policy without its query settings and without later keys at their old value."""
+    and defaults-only keys, the policy without its query settings and without keys at the value of runs that
+    lack them."""
     value = config.get(key)
     if key == "benchmark" and isinstance(value, dict):
         value = {k: v for k, v in value.items() if not k.startswith("cpu_") and k not in _BENCHMARK_DEFAULTS_ONLY}
@@ -56,7 +56,7 @@ def section(config: dict, key: str):
         value = {
             k: v
             for k, v in value.items()
-            if k not in _POLICY_QUERY_ONLY and not (k in _POLICY_OLD_VALUES and v == _POLICY_OLD_VALUES[k])
+            if k not in POLICY_QUERY_KEYS and not (k in POLICY_WITHOUT_KEY and v == POLICY_WITHOUT_KEY[k])
         }
     return value
 
@@ -76,17 +76,8 @@ def check_same_offline_run(
 
 
 def algo_config(config: dict) -> dict:
-    """The run's ``algo`` section, with the settings of runs written before a key existed."""
-    algo = dict(config.get("algo") or {})
-    if set(algo) == {"name"} and algo["name"] == "egrpo":
-        algo.update(LEGACY_EGRPO)
-    if algo.get("name") == "pex" and "offline_phase" not in algo:
-        algo["offline_phase"] = (
-            "iql"  # runs from before 2026-12-20: PEX's phase was IQL's loss in a directory of its own
-        )
-    if algo.get("guidance") and "guide_goal" not in algo:
-        algo["guide_goal"] = "relabelled"  # runs from before 2026-12-17 fitted Q_g on the relabelled goal
-    return algo
+    """The run's ``algo`` section as today's code reads it (:func:`~torchrl_egrpo.runs.migrations.migrate_algo`)."""
+    return migrate_algo(config)
 
 
 def online_run_identity(config: dict) -> dict:
@@ -94,7 +85,7 @@ def online_run_identity(config: dict) -> dict:
 
     Only the parts the algo uses count: a baseline without prior data does not
     depend on the dataset or the offline stage, one on the final goal not on
-    pi_h's sampling. ``online.env_steps`` may grow between sittings.
+    pi_h's sampling. ``online.env_steps`` may grow from one invocation to the next.
     """
     algo = algo_config(config)
     ident = {
@@ -106,7 +97,7 @@ def online_run_identity(config: dict) -> dict:
         "online": {
             k: v
             for k, v in (config.get("online") or {}).items()
-            if k not in _ONLINE_FREE and not (k in _ONLINE_OLD_VALUES and v in (None, _ONLINE_OLD_VALUES[k]))
+            if k not in _ONLINE_FREE and not (k in ONLINE_WITHOUT_KEY and v in (None, ONLINE_WITHOUT_KEY[k]))
         },
     }
     if algo.get("prior") != "none":
@@ -159,7 +150,7 @@ def offline_rl_identity(config: dict) -> dict:
     seed = config.get("pretrain_seed") if config.get("pretrain_seed") is not None else config.get("seed")
     phase = {k: v for k, v in (config.get("offline_rl") or {}).items() if k not in OFFLINE_RL_FREE}
     return {"seed": seed, "benchmark": section(config, "benchmark"), "dataset": config.get("dataset"),
-            "algo": offline_phase_algo(config), "low_level": config.get("low_level"), "offline_rl": phase}  # fmt: skip
+            "algo": offline_phase_algo(config), "low_level": config.get("low_level"), "offline_rl": phase}
 
 
 def check_same_offline_rl_run(run_dir: Path, stored: dict, config: dict) -> None:
@@ -192,7 +183,7 @@ def check_same_online_run(train_dir: Path, stored: dict, config: dict) -> None:
 def complete_summary(train_dir: Path, config: dict) -> dict | None:
     """summary.json of a finished run of this same config with at least ``online.env_steps``, else None.
 
-    What lets a sweep accumulate over several sittings: finished runs are not redone.
+    What lets a sweep accumulate over several invocations: finished runs are not redone.
     """
     path = Path(train_dir) / "summary.json"
     if not path.exists():
@@ -203,7 +194,6 @@ def complete_summary(train_dir: Path, config: dict) -> dict | None:
 
 
 __all__ = [
-    "LEGACY_EGRPO",
     "OFFLINE_IDENTITY",
     "OFFLINE_RL_FREE",
     "ONLINE_ONLY_SETTINGS",

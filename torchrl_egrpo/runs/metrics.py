@@ -55,7 +55,7 @@ class RunningMeans:
 def plot_curves(
     rows: Sequence[dict], path: str | Path, panels: Sequence[tuple[str, str]], *, title: str | None = None,
     ylim: tuple[float, float] | None = None, x: str = "env_steps",
-) -> Path:  # fmt: skip
+) -> Path:
     """One panel per ``(metric, label)`` of ``panels`` against ``x`` (env steps), saved to ``path``.
 
     A panel draws the rows that have its metric: a phase whose first updates train another model (SPOT's

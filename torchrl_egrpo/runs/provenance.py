@@ -13,7 +13,7 @@ from pathlib import Path
 
 # the packages whose versions change what a run computes
 PACKAGES = ("torchrl_egrpo", "torch", "torchrl", "tensordict", "gymnasium", "gymnasium_robotics", "mujoco",
-            "metaworld", "minari", "hydra-core", "numpy", "scipy")  # fmt: skip
+            "metaworld", "minari", "hydra-core", "numpy", "scipy")
 # the paths whose changes make the code "dirty": the package, the apps and their configs, the install's pins
 CODE_PATHS = ("torchrl_egrpo", "recipes", "pyproject.toml")
 

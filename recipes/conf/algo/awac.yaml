@@ -6,10 +6,6 @@
 # gamma 0.99); the online batches draw from the dataset and the replay buffer as CORL's single buffer (proportional).
 algo:
   name: awac
-  prior: actions
-  goal: final
-  guidance: false
-  learner: awac
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

@@ -12,5 +12,4 @@ defaults:
   - _self_
 algo:
   name: cal_ql
-  learner: cal_ql
   offline_ratio: 0.5

@@ -11,10 +11,6 @@
 # CORL's one buffer holding both (proportional).
 algo:
   name: cql
-  prior: actions
-  goal: final
-  guidance: false
-  learner: cql
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

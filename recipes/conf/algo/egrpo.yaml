@@ -3,11 +3,7 @@
 # Low-level SAC, hindsight and subgoal settings: the official code's (train.yaml).
 algo:
   name: egrpo
-  prior: observations     # none | observations (the offline stage: V and pi_h, action-free) | transitions (with actions)
-  goal: subgoal           # subgoal: pi_h's | final: the task's goal
-  guidance: true          # the guiding critic Q_g on r_g = tanh(eta dV)
   guide_goal: behavior    # Q_g's goal: behavior (the subgoal in force at collection, paper Sec. 4.2) | relabelled (ablation)
-  learner: sac            # sac | gcsl
   rnd_coef: 0.0           # > 0: an RND novelty bonus on the reward
   rnd_input: next_state   # next_state (Burda et al. 2019) | state_action (ExPLORe)
   prior_ratio: 0.0        # fraction of each batch drawn from the prior transitions (ExPLORe)

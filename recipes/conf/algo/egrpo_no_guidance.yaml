@@ -2,10 +2,6 @@
 # Ablation: no guiding critic (Q_g's weight 0: plain SAC on pi_h's subgoals); everything else as egrpo.
 algo:
   name: egrpo_no_guidance
-  prior: observations
-  goal: subgoal
-  guidance: false
-  learner: sac
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

@@ -3,11 +3,7 @@
 # (r_g = tanh(eta (V(s', g) - V(s, g))) with the pretrained V); everything else as egrpo.
 algo:
   name: egrpo_no_subgoal
-  prior: observations
-  goal: final
-  guidance: true
   guide_goal: behavior    # Q_g's goal: behavior (the subgoal in force at collection, paper Sec. 4.2) | relabelled (ablation)
-  learner: sac
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

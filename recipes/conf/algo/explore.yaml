@@ -11,10 +11,6 @@
 # UTD 1 and twin critics so every method gets the same update budget).
 algo:
   name: explore
-  prior: transitions
-  goal: final
-  guidance: false
-  learner: sac
   rnd_coef: 0.2
   rnd_input: state_action
   prior_ratio: 0.5

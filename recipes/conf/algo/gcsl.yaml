@@ -4,10 +4,6 @@
 # likelihood of the agent's own action; no critic. Exploration: the stochastic policy.
 algo:
   name: gcsl
-  prior: none
-  goal: final
-  guidance: false
-  learner: gcsl
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

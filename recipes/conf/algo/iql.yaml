@@ -7,10 +7,6 @@
 # draw from the dataset and the replay buffer as CORL's single buffer holding both (proportional).
 algo:
   name: iql
-  prior: actions
-  goal: final
-  guidance: false
-  learner: iql
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

@@ -10,7 +10,6 @@ defaults:
   - _self_
 algo:
   name: pex
-  learner: pex
   offline_phase: iql
   offline_ratio: 0.5
   settings:

@@ -8,10 +8,6 @@
 # relabelling is sac_her's (HER "future", 80% of each batch), the networks EGR-PO's low level.
 algo:
   name: ris
-  prior: none
-  goal: final
-  guidance: false
-  learner: ris
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

@@ -4,10 +4,6 @@
 # EGR-PO code, alpha 0.04 fixed, lr 3e-4 / 8e-4, UTD 1), so the comparison isolates the method.
 algo:
   name: sac
-  prior: none
-  goal: final
-  guidance: false
-  learner: sac
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

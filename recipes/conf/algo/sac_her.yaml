@@ -4,10 +4,6 @@
 # of the same episode, uniformly. SAC settings as sac.yaml.
 algo:
   name: sac_her
-  prior: none
-  goal: final
-  guidance: false
-  learner: sac
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0

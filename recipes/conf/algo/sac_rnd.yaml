@@ -5,10 +5,6 @@
 # the goal still pays (our choice; with coef >= 1 the agent is paid to wander). SAC settings as sac.yaml.
 algo:
   name: sac_rnd
-  prior: none
-  goal: final
-  guidance: false
-  learner: sac
   rnd_coef: 0.1
   rnd_input: next_state
   prior_ratio: 0.0

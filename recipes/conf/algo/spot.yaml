@@ -4,22 +4,18 @@
 # loss is -Q / mean|Q| + lambda * (-ELBO of its action). Fine-tuned online with the same loss at UTD 1 and lambda
 # cooled as lambda * max(0.2, 1 - t / T) over the online updates; hindsight relabelling on the final goal.
 # Settings: SPOT's code and CORL's algorithms/finetune/spot.py: VAE hidden 750, latent 2 |A|, KL weight 0.5,
-# lr 1e-3; lambda 0.25 / 0.05 / 0.025 on small / medium / large mazes (benchmark.spot_lambda); TD3's target
+# lr 1e-3; lambda 0.25 / 0.05 / 0.025 on small / medium / large mazes (spot_lambda_by_maze); TD3's target
 # noise 0.2 clipped at 0.5, the actor every 2 updates, exploration noise 0.1; lr 1e-4 actor, 3e-4 critic.
 # The VAE's updates (density_updates) come before offline_rl.updates of TD3. Online batches: the dataset and the
 # replay buffer as CORL's one buffer holding both (proportional).
 algo:
   name: spot
-  prior: actions
-  goal: final
-  guidance: false
-  learner: spot
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0
   offline_ratio: proportional
   settings:
-    lam: ${oc.select:benchmark.spot_lambda,0.05}
+    lam: ${oc.select:spot_lambda_by_maze.${oc.select:benchmark.maze,none},0.05}   # 0.05 without a maze
     density_updates: ${oc.select:preset.offline_rl.density_updates,10000}
     vae_hidden: 750
     vae_beta: 0.5
@@ -37,3 +33,11 @@ online:
 hindsight:
   her_ratio: 0.8
   offsets: future
+# SPOT's density weight by the maze's size (SPOT's code, CORL: 0.25 / 0.05 / 0.025 on small / medium / large
+# mazes); giant and ultra are larger than large
+spot_lambda_by_maze:
+  umaze: 0.25
+  medium: 0.05
+  large: 0.025
+  giant: 0.025
+  ultra: 0.025

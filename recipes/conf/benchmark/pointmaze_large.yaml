@@ -28,4 +28,3 @@ cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.999,${benchmark.name},${bench
 cpu_pretrain_updates: ${egrpo_for_map:cpu_pretrain_updates,120000,${benchmark.name},${benchmark.maze_map}}
 # On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).
-spot_lambda: 0.025         # SPOT's density weight on a large maze (SPOT, CORL: 0.25 / 0.05 / 0.025 small / medium / large)

@@ -18,4 +18,3 @@ subgoal_mode: ${egrpo_for_map:subgoal_mode,abs,${benchmark.name},${benchmark.maz
 cpu_value_gamma: ${egrpo_for_map:cpu_value_gamma,0.99,${benchmark.name},${benchmark.maze_map}}   # V's discount at the cpu preset (paper 0.99)
 # On a custom map (maze_map set) the two above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).
-spot_lambda: 0.05          # SPOT's density weight on a medium maze (SPOT, CORL: 0.25 / 0.05 / 0.025 small / medium / large)

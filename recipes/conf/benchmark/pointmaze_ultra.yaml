@@ -22,4 +22,3 @@ cpu_policy_lr: ${egrpo_for_map:cpu_policy_lr,1.0e-3,${benchmark.name},${benchmar
 # 0.63 final success against 0.53, as much as an 80k-update stage gave.
 # On a custom map (maze_map set) the settings above are scaled to its size instead of this map's values
 # (torchrl_egrpo.envs.mazes.scaled_offline_defaults: ~165 D^2 updates for a diameter of D cells, diff from D = 15).
-spot_lambda: 0.025         # SPOT's density weight on a large maze (SPOT, CORL: 0.25 / 0.05 / 0.025 small / medium / large)

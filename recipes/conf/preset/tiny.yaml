@@ -28,7 +28,7 @@ online:                     # egrpo-train (seconds)
   num_samples: 4            # pi_h samples averaged per query
   checkpoint_every: 320
   max_episode_steps: 100    # short episodes, so a few hundred steps complete some
-offline_rl:                 # the offline phase of the offline-to-online baselines (egrpo-train algo=iql|awac|cql|cal_ql|pex|spot)
+offline_rl:                 # the offline phase of the offline-to-online baselines (algorithms with prior actions)
   updates: 40
   eval_every: 20      # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 20     # SPOT's VAE updates before the RL ones

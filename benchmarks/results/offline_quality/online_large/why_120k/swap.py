@@ -15,16 +15,14 @@ import json
 import shutil
 from pathlib import Path
 
-import torch
-
-from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save
+from torchrl_egrpo.runs.checkpoint import CHECKPOINT, atomic_save, load_checkpoint
 from torchrl_egrpo.runs.identity import check_same_offline_run
 
 
 def load(run_dir: Path) -> dict:
     if not (run_dir / CHECKPOINT).exists():
         raise SystemExit(f"{run_dir} has no {CHECKPOINT}: not an offline stage's run directory")
-    return torch.load(run_dir / CHECKPOINT, map_location="cpu", weights_only=False)
+    return load_checkpoint(run_dir / CHECKPOINT)
 
 
 def main() -> None:
@@ -45,10 +43,10 @@ def main() -> None:
     atomic_save(swapped, args.out / CHECKPOINT)
     shutil.copy(args.value / "config.yaml", args.out / "config.yaml")
     provenance = {"value": str(args.value), "value_updates": value["step"], "policy": str(args.policy),
-                  "policy_updates": policy["step"], "step": swapped["step"]}  # fmt: skip
+                  "policy_updates": policy["step"], "step": swapped["step"]}
     (args.out / "swap.json").write_text(json.dumps(provenance, indent=2))
     print(f"wrote {args.out}: V from {args.value} ({value['step']} updates), pi_h from {args.policy} "
-          f"({policy['step']} updates)")  # fmt: skip
+          f"({policy['step']} updates)")
 
 
 if __name__ == "__main__":
