@@ -36,8 +36,8 @@ QUERY_SETTINGS = ("subgoal.num_samples", "subgoal.support", "subgoal.select")
 
 def query_settings(cfg, settings: list[str]):
     """``cfg`` with ``settings`` (``subgoal.<key>=<value>``, Hydra's syntax) merged in. Only the query's keys:
-    the others define the stage's weights, which its checkpoint fixes. (A stage's config from before a key
-    existed takes it too.)"""
+    the others define the stage's weights, which its checkpoint fixes. (A stage's config without such a key
+    takes it too.)"""
     for item in settings:
         key, sep, _ = item.partition("=")
         if not sep or key not in QUERY_SETTINGS:
@@ -99,7 +99,7 @@ def _runs_by_method(train_dirs: list[Path]) -> dict[str, list[tuple[Path, dict]]
     groups: dict[str, list[tuple[Path, dict]]] = {}
     for d in train_dirs:
         if not (d / "config.yaml").exists() or not (d / VISITS).exists():
-            raise SystemExit(f"{d}: not an egrpo-train run with {VISITS} (runs write it since issue 26)")
+            raise SystemExit(f"{d}: not an egrpo-train run with {VISITS} (every step's achieved goal, which egrpo-train writes)")
         cfg = OmegaConf.to_container(OmegaConf.load(d / "config.yaml"), resolve=False)
         method = f"{cfg['algo']['name']}{cfg.get('tag') or ''}"
         groups.setdefault(method, []).append((d, cfg))

@@ -82,8 +82,8 @@ def relabel_transitions(transitions, stored_config: dict | None, cfg: DictConfig
     The reward is linear in the healthy reward (``AntTargetEnv.step``: ``+ healthy_reward``
     on every step that does not end the episode), and whether a step ends it on the ant's
     back is a function of the stored next observation, so a run resumed with other values
-    relabels what it stored instead of mixing two tasks in one buffer. Runs from before
-    ``terminate_when_flipped`` existed did not end on a flip.
+    relabels what it stored instead of mixing two tasks in one buffer. Runs whose config lacks
+    ``terminate_when_flipped`` did not end on a flip.
     """
     env = (stored_config or {}).get("env", {})
     if not env:

@@ -37,8 +37,8 @@ def run_diagnose(cfg: DictConfig) -> dict:
     td, layout = load_dataset(cfg)
     stage = build_offline_stage(cfg, td)
     state = stage.load(run_dir)
-    # the same settings as the run's (a default that changed since, e.g. a custom map's subgoal mode, would
-    # load the same weights into another pi_h and diagnose that)
+    # the same settings as the run's (another default, e.g. a custom map's subgoal mode, would load the same
+    # weights into another pi_h and diagnose that)
     check_same_offline_run(run_dir, state.get("config", {}), OmegaConf.to_container(cfg, resolve=True))
     result = diagnose(stage, layout, run_dir, int(cfg.pretrain.diag_pairs), cfg.dataset.id)
     print(json.dumps(result, indent=2))

@@ -282,7 +282,7 @@ def test_tanh_normal_rsample_is_torchrls_tanh_normal(loc_shift, bounds):
 
 
 def _loss_pair(spec, **kw):
-    """Two identical GuidedSACLosses: one on the lean actor / target path, one on SACLoss's own."""
+    """Two identical GuidedSACLosses: one calling its actor leanly, one SACLoss's way (the distribution)."""
     losses = []
     for lean in (True, False):
         torch.manual_seed(0)

@@ -171,10 +171,9 @@ def test_iql_at_zero_temperature_is_behaviour_cloning():
     td = _batch(64)
     loc, scale = actor.module[0](td)["loc"], actor.module[0](td)["scale"]
     nll = -tanh_normal_log_prob(td["action"], loc, scale).mean()
-    for lean in (True, False):  # our lean path and torchrl's own forward
-        loss = GoalIQLLoss(actor, _hand_q(1.5, -2.0), _value(-1.0), temperature=0.0, lean=lean)
-        loss.make_value_estimator(gamma=0.9)
-        assert loss(td.clone())["loss_actor"].item() == pytest.approx(nll.item(), rel=1e-4)  # every weight 1
+    loss = GoalIQLLoss(actor, _hand_q(1.5, -2.0), _value(-1.0), temperature=0.0)  # hand networks: vmap, to_module
+    loss.make_value_estimator(gamma=0.9)
+    assert loss(td.clone())["loss_actor"].item() == pytest.approx(nll.item(), rel=1e-4)  # every weight 1
     with pytest.raises(ValueError, match="temperature >= 0"):
         GoalIQLLoss(actor, _hand_q(1.5, -2.0), _value(-1.0), temperature=-1.0)
 
@@ -466,30 +465,6 @@ def test_spot_trains_its_density_model_first_then_delays_the_actor_and_cools_lam
         _spot(policy_delay=0)
 
 
-def test_iql_lean_losses_are_iqllosss_values_and_gradients():
-    from torchrl_egrpo.modules.low_level import make_state_value_network
-
-    cfg = LowLevelConfig(hidden=16, depth=2)
-    actor, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
-    value = make_state_value_network(4, 2, cfg)
-    losses = [GoalIQLLoss(actor, qnet, value, lean=lean) for lean in (True, False)]
-    for loss in losses:
-        loss.make_value_estimator(gamma=0.95)
-    losses[1].load_state_dict(losses[0].state_dict())  # the same twin heads and targets
-    assert losses[0].lean and not losses[1].lean
-    td = _batch(64)
-    outs = [loss(td.clone()) for loss in losses]
-    for key in ("loss_actor", "loss_qvalue", "loss_value", "entropy"):
-        assert outs[0][key].item() == pytest.approx(outs[1][key].item(), rel=1e-4, abs=1e-5), key
-    grads = []
-    for loss, out in zip(losses, outs):
-        loss.zero_grad()
-        (out["loss_actor"] + out["loss_qvalue"] + out["loss_value"]).backward()
-        grads.append([p.grad.clone() for p in loss.parameters() if p.grad is not None])
-    assert len(grads[0]) == len(grads[1]) > 0
-    assert all(torch.allclose(a, b, rtol=1e-3, atol=1e-5) for a, b in zip(grads[0], grads[1]))
-
-
 def _learner(kind):
     from torchrl_egrpo.learners.online import offline_rl_learner
     from torchrl_egrpo.modules.baselines import ActionVAE, make_deterministic_actor
@@ -537,28 +512,3 @@ def test_each_term_trains_only_its_own_networks_and_targets_move_only_by_polyak(
     after, online = loss.target_qvalue_network_params, loss.qvalue_network_params
     expect = before.apply(lambda t, o: t + 0.1 * (o - t), online)
     assert all(torch.allclose(a, e, atol=1e-6) for a, e in zip(after.values(True, True), expect.values(True, True)))
-
-
-def test_spot_lean_terms_are_td3losss():
-    from torchrl_egrpo.modules.baselines import ActionVAE, make_deterministic_actor
-    from torchrl_egrpo.objectives.spot import SPOTLoss
-
-    cfg = LowLevelConfig(hidden=16, depth=2)
-    _, qnet, _ = make_low_level_networks(4, 2, SPEC, cfg)
-    loss = SPOTLoss(make_deterministic_actor(4, 2, SPEC, hidden=16, depth=2), qnet, ActionVAE(4, 2, 2, hidden=16),
-                    action_spec=SPEC, loss_function="l2")
-    loss.make_value_estimator(gamma=0.9)
-    td = _batch(32)
-    values = []
-    for lean in (True, False):
-        loss.lean = lean
-        torch.manual_seed(0)
-        q_loss, _ = loss.value_loss(td.clone())
-        torch.manual_seed(0)
-        a_loss, _ = loss.actor_loss(td.clone())
-        grads = torch.autograd.grad(q_loss + a_loss, list(loss.actor_network_params.values(True, True))[-2:])
-        values.append((q_loss.detach(), a_loss.detach(), grads))
-    assert loss.__class__.__mro__[1].__name__ == "LeanCalls"
-    (q1, a1, g1), (q2, a2, g2) = values
-    assert torch.allclose(q1, q2, rtol=1e-5) and torch.allclose(a1, a2, rtol=1e-5)
-    assert all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in zip(g1, g2))

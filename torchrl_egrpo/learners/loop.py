@@ -15,7 +15,7 @@ Where collection runs is ``collector``, one of TorchRL's collectors:
   learner waits for each batch; the policy is the learner's own, so no lag.
 - ``"multisync"``: :class:`~torchrl.collectors.MultiSyncCollector`, the envs in
   ``workers`` worker processes. This process still waits for each batch, but
-  collection no longer shares its core with the updates.
+  collection does not share its core with the updates.
 - ``"async"``: :class:`~torchrl.collectors.MultiAsyncCollector`. A worker collects the
   next batch while this process trains on the last one, so the behaviour policy
   lags the learner by about one batch of updates (measured as ``policy_lag``).
@@ -137,7 +137,7 @@ class OnlineLoop:
         # per collected batch: the behaviour policy's lag in updates, and what the app's store() adds (batch_means)
         self.batch_means = RunningMeans(prefix="")
         self._bar = None  # the progress bar of run()
-        self.t_start: float | None = None  # this sitting's start
+        self.t_start: float | None = None  # when this process's run() started
         self.t_loop: float | None = None  # when its collection started
 
     # ------------------------------------------------------------ the app's part
@@ -180,7 +180,7 @@ class OnlineLoop:
 
     # ------------------------------------------------------------------- the loop
     def wall_time(self) -> float:
-        """Seconds spent on the run, over all its sittings (those before this one's :meth:`run`, before it starts)."""
+        """Seconds spent on the run, over every process that ran it (those before this :meth:`run`, until it starts)."""
         return self.wall_before + (time.perf_counter() - self.t_start if self.t_start is not None else 0.0)
 
     def loop_metrics(self) -> dict:

@@ -175,14 +175,14 @@ class EnsembleSACLoss(LeanCalls, SACLoss):
       :func:`functional_forward` on the loss's actor parameters and
       :func:`tanh_normal_rsample`, instead of swapping the parameters into the
       module and building the distribution (:meth:`actor_rsample`).
-    * the SAC v2 target (:meth:`_compute_target_v2`), with both of the above
-      and a TD(0) estimator: the same next action, twin target minimum and
-      entropy term, handed to SACLoss's estimator as ``next_value`` without
-      cloning the batch.
+    * the SAC v2 target (:meth:`_compute_target_v2`, the one implementation of it here), on both of the
+      above: the next action, twin target minimum and entropy term, handed to
+      SACLoss's TD(0) estimator as ``next_value`` without cloning the batch.
 
-    Same values and gradients (the tests compare both paths); less time per
-    update at the cpu preset (BENCHMARKS.md). Any other actor, critic or
-    estimator goes through SACLoss's own code.
+    The terms are combined by SACLoss's own ``forward`` (:meth:`sac_losses`). Same
+    values as SACLoss (``tests/test_reference_losses.py``); less time per update at
+    the cpu preset (BENCHMARKS.md). Actors and critics of other shapes are called
+    SACLoss's way (vmap, the distribution) by the same code.
     """
 
     ensemble_critics: bool = False  # what SACLoss.__init__'s own _make_vmap call sees
@@ -242,10 +242,13 @@ class EnsembleSACLoss(LeanCalls, SACLoss):
 
     # --------------------------------------------------------------- target
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
+        """r + gamma (1 - d) min_i [Q'_i(s', a', g) - alpha log pi(a' | s', g)], a' ~ pi(. | s', g)."""
         estimator = self.value_estimator
-        lean = self._lean_actor is not None and self._critics_by_ensemble and not self.skip_done_states
-        if not (lean and type(estimator) is TD0Estimator and not estimator.average_rewards):
-            return super()._compute_target_v2(tensordict)
+        if type(estimator) is not TD0Estimator or estimator.average_rewards or self.skip_done_states:
+            raise NotImplementedError(
+                f"{type(self).__name__}'s target is TD(0) on every row; got {type(estimator).__name__}, "
+                f"average_rewards {getattr(estimator, 'average_rewards', None)}, skip_done_states {self.skip_done_states}"
+            )
         with torch.no_grad():
             next_td = tensordict.get("next")
             action, log_prob = self.actor_rsample(next_td)
@@ -260,43 +263,30 @@ class EnsembleSACLoss(LeanCalls, SACLoss):
         return out
 
     def sac_losses(self, tensordict: TensorDictBase) -> tuple[TensorDictBase, dict]:
-        """SACLoss's terms (critic, actor, temperature) as its ``forward`` computes them, and the actor's info.
-
-        SACLoss's ``forward`` keeps only ``log_prob`` of what ``actor_loss`` returns;
-        the losses built on this one report more of it (Q_g's value, RIS's KL), so
-        they combine the terms themselves (as torchrl's IQLLoss.forward does), from
-        here. SAC v1 (a value network) and unreduced losses go through SACLoss's
-        own ``forward``; the losses that add terms of their own support neither.
+        """SACLoss's own ``forward`` (critic, actor and temperature terms), and what this loss's ``actor_loss``
+        reports beyond the log-probability, which that ``forward`` drops (Q_g's value, RIS's KL): the losses built
+        on this one add those to their outputs. SAC v1 (a value network) and unreduced losses are SACLoss's too;
+        the losses that add terms of their own support neither.
         """
-        if self._version == 1 or self.reduction == "none":
-            if type(self).forward is not EnsembleSACLoss.forward:
-                raise NotImplementedError(
-                    f"{type(self).__name__} supports SAC v2 (no value network) with a reduced loss; "
-                    f"got version {self._version}, reduction {self.reduction!r}"
-                )
-            return SACLoss.forward(self, tensordict), {}
-        loss_qvalue, value_info = self.qvalue_v2_loss(tensordict)
-        loss_actor, actor_info = self.actor_loss(tensordict)
-        if loss_actor.shape != loss_qvalue.shape:
-            raise RuntimeError(f"Losses shape mismatch: {loss_actor.shape} and {loss_qvalue.shape}")
-        weights = self._maybe_get_priority_weight(tensordict)
-        loss_alpha = self._reduce_loss(
-            self._alpha_loss(log_prob=actor_info["log_prob"]), tensordict=tensordict, weights=weights
-        )
-        tensordict.set(self.tensor_keys.priority, value_info["td_error"])
-        out = TensorDict(
-            {
-                "loss_actor": loss_actor,
-                "loss_qvalue": loss_qvalue,
-                "loss_alpha": loss_alpha,
-                "alpha": self._alpha,
-                "entropy": -actor_info["log_prob"].detach().mean(),
-            },
-            batch_size=[],
-        )
-        self._clear_weakrefs(tensordict, out, "actor_network_params", "qvalue_network_params",
-                             "target_actor_network_params", "target_qvalue_network_params")
-        return out, {k: v for k, v in actor_info.items() if k != "log_prob"}
+        if (self._version == 1 or self.reduction == "none") and type(self).forward is not EnsembleSACLoss.forward:
+            raise NotImplementedError(
+                f"{type(self).__name__} supports SAC v2 (no value network) with a reduced loss; "
+                f"got version {self._version}, reduction {self.reduction!r}"
+            )
+        info, actor_loss = {}, self.actor_loss
+
+        def actor_loss_keeping_info(td):
+            loss, metadata = actor_loss(td)
+            info.update(metadata)
+            return loss, metadata
+
+        # SACLoss.forward calls self.actor_loss: for this call, the instance attribute that keeps what it reports
+        self.__dict__["actor_loss"] = actor_loss_keeping_info
+        try:
+            out = SACLoss.forward(self, tensordict)
+        finally:
+            del self.__dict__["actor_loss"]
+        return out, {k: v for k, v in info.items() if k != "log_prob"}
 
     # ------------------------------------------------------------ optimiser
     def critic_parameters(self) -> list[torch.Tensor]:

@@ -39,9 +39,11 @@ class SPOTLoss(LeanCalls, TD3Loss):
         vae_lr: the VAE's learning rate (SPOT: 1e-3).
         **kwargs: TD3Loss's (``action_spec``, ``policy_noise``, ``noise_clip``...).
 
-    With :func:`make_deterministic_actor`'s actor and critics :func:`ensemble_forward` can evaluate, the critic
-    and actor terms are computed without parameter swaps or vmap (:meth:`_lean_q`, :meth:`_lean_pi`): the same
-    values as TD3Loss's (the tests compare them).
+    The critic and actor terms are written once each, on the networks' calls :meth:`_pi` and :meth:`_q`: for
+    :func:`make_deterministic_actor`'s actor and critics :func:`ensemble_forward` can evaluate
+    (:func:`~torchrl_egrpo.modules.low_level.make_low_level_networks`') on the loss's parameters without swapping
+    them into the modules, for other networks torchrl's way. The critic term is TD3Loss's ``value_loss``
+    (``tests/test_reference_losses.py``).
     """
 
     _TREE_SETS = ("qvalue_network_params", "target_qvalue_network_params", "actor_network_params",
@@ -56,7 +58,13 @@ class SPOTLoss(LeanCalls, TD3Loss):
                 f"{lam}, {density_updates}, {policy_delay}, {lambda_floor}"
             )
         kwargs.setdefault("loss_function", "l2")
+        if kwargs["loss_function"] != "l2":
+            raise NotImplementedError(f"SPOTLoss's critic loss is an MSE; got loss_function {kwargs['loss_function']!r}")
         super().__init__(actor_network, qvalue_network, **kwargs)
+        q = qvalue_network  # the networks ensemble_forward / functional_forward evaluate on their parameters
+        self._ensemble = {"qvalue": type(q) is TensorDictModule and supports_ensemble(q.module),
+                          "actor": isinstance(getattr(actor_network, "module", None), TanhActor)
+                          and supports_ensemble(actor_network.module.net)}
         self.vae = vae
         self.lam, self.lambda_floor = float(lam), float(lambda_floor)
         self.policy_delay, self.density_updates = int(policy_delay), int(density_updates)
@@ -65,9 +73,6 @@ class SPOTLoss(LeanCalls, TD3Loss):
             self.register_buffer(name, torch.zeros((), dtype=torch.long))
         self.__dict__["_policy"] = None
         self.vae.requires_grad_(self.density_phase)
-        q = self.qvalue_network
-        self.lean = (isinstance(getattr(actor_network, "module", None), TanhActor) and type(q) is TensorDictModule
-                     and supports_ensemble(q.module) and supports_ensemble(actor_network.module.net))
 
     # ------------------------------------------------------------ schedule
     @property
@@ -117,54 +122,49 @@ class SPOTLoss(LeanCalls, TD3Loss):
         obs, goal = (tensordict.get(k) for k in self.actor_network.in_keys)
         return self.vae.neg_elbo(obs, goal, tensordict.get(self.tensor_keys.action)).mean()
 
-    def _lean_pi(self, td: TensorDictBase, params) -> torch.Tensor:
-        """pi(s, g) on ``params`` (TanhActor's layout) without swapping them into the module."""
+    def _pi(self, td: TensorDictBase, params) -> torch.Tensor:
+        """pi(s, g) on ``params``: without swapping them into the module for :class:`TanhActor`'s layout."""
+        if not self._ensemble["actor"]:
+            with params.to_module(self.actor_network, preserve_module_state=False):
+                return self.actor_network(td.select(*self.actor_network.in_keys, strict=False)).get(
+                    self.tensor_keys.action)
         tree = self._module_tree(params)
         inputs = (td.get(k) for k in self.actor_network.in_keys)
         return tree["mid"] + tree["radius"] * torch.tanh(
             functional_forward(self.actor_network.module.net, tree["net"], *inputs)
         )
 
-    def _lean_q(self, td: TensorDictBase, action: torch.Tensor, params) -> torch.Tensor:
+    def _q(self, td: TensorDictBase, action: torch.Tensor, params) -> torch.Tensor:
         """Q_i(s, action, g) of every head on ``params``: ``[E, *batch]``."""
         net, key = self.qvalue_network, self.tensor_keys.action
+        if not self._ensemble["qvalue"]:  # torchrl's vmap over the stacked parameters
+            q_td = td.select(*net.in_keys, strict=False).set(key, action)
+            q_td = self._vmap_qvalue_network00(q_td.expand(self.num_qvalue_nets, *q_td.batch_size), params)
+            return q_td.get(self.tensor_keys.state_action_value).squeeze(-1)
         inputs = (action if k == key else td.get(k) for k in net.in_keys)
         return ensemble_forward(net.module, self._module_tree(params), *inputs).squeeze(-1)
 
     def value_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        if not (self.lean and self.loss_function == "l2"):
-            return super().value_loss(tensordict)
+        """TD3's critic loss: sum_i E[(Q_i(s, a, g) - r - gamma (1 - d) min_j Q'_j(s', pi'(s', g) + noise, g))^2],
+        the target policy's noise clipped (TD3's target smoothing)."""
         action = tensordict.get(self.tensor_keys.action)
         noise = (torch.randn_like(action) * self.policy_noise).clamp(
             -self.noise_clip, self.noise_clip
         )  # TD3Loss's draw
         with torch.no_grad():
             next_td = tensordict.get("next")
-            next_action = (self._lean_pi(next_td, self.target_actor_network_params) + noise).clamp(
+            next_action = (self._pi(next_td, self.target_actor_network_params) + noise).clamp(
                 self.min_action, self.max_action
             )
-            next_value = self._lean_q(next_td, next_action, self.target_qvalue_network_params).min(0)[0]
+            next_value = self._q(next_td, next_action, self.target_qvalue_network_params).min(0)[0]
             target = self.value_estimator.value_estimate(tensordict, next_value=next_value.unsqueeze(-1)).squeeze(-1)
-        q = self._lean_q(tensordict, action, self.qvalue_network_params)
+        q = self._q(tensordict, action, self.qvalue_network_params)
         return (q - target).pow(2).sum(0).mean(), {"td_error": (q - target).pow(2).detach()}
 
     def actor_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        if self.lean:
-            action = self._lean_pi(tensordict, self.actor_network_params)
-            q = self._lean_q(tensordict, action, self._cached_detach_qvalue_network_params)[0]
-        else:
-            td = tensordict.select(*self.actor_network.in_keys, strict=False)
-            with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
-                td = self.actor_network(td)
-            action = td.get(self.tensor_keys.action)
-            q = (
-                self._vmap_qvalue_network00(
-                    td.select(*self.qvalue_network.in_keys, strict=False).expand(self.num_qvalue_nets, *td.batch_size),
-                    self._cached_detach_qvalue_network_params,
-                )
-                .get(self.tensor_keys.state_action_value)[0]
-                .squeeze(-1)
-            )
+        """SPOT's actor loss: E[-Q_1(s, pi(s, g), g) / mean|Q_1| + lambda (-ELBO(pi(s, g) | s, g))]."""
+        action = self._pi(tensordict, self.actor_network_params)
+        q = self._q(tensordict, action, self._cached_detach_qvalue_network_params)[0]
         obs, goal = (tensordict.get(k) for k in self.actor_network.in_keys)
         penalty = self.vae.neg_elbo(obs, goal, action)
         loss = -q / q.abs().mean().detach() + self.lam_now * penalty

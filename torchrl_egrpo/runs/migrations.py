@@ -7,8 +7,7 @@ notebooks. :mod:`torchrl_egrpo.runs.identity` compares runs through them, ``load
 
 from __future__ import annotations
 
-# An algo section that is only {name: egrpo}: the runs written before any baseline existed, which ran EGR-PO
-# with these settings.
+# An algo section that is only {name: egrpo}: those runs ran EGR-PO with these settings.
 EGRPO_ONLY_ALGO = {"prior": "observations", "goal": "subgoal", "guidance": True, "learner": "sac", "rnd_coef": 0.0,
                    "rnd_input": "next_state", "prior_ratio": 0.0}
 # PEX without algo.offline_phase: its phase trained IQL's loss (in a directory of its own), as offline_phase iql.
