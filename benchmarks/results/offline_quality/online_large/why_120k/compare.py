@@ -25,7 +25,7 @@ print(table.to_string(index=False))
 table.to_csv(HERE / "guide_reward.csv", index=False)
 
 ve = {"20k": pd.read_csv(HERE / "large_g0.999_u20000_diff__value_error.csv"),
-      "120k": pd.read_csv(HERE.parents[2] / "why_it_works" / "large_g0.999_u120000" / "value_error.csv")}  # fmt: skip
+      "120k": pd.read_csv(HERE.parents[2] / "why_it_works" / "large_g0.999_u120000" / "value_error.csv")}
 print("\nV's mean slope (V per m of maze distance to the goal), least squares over the distance groups:")
 for lo, hi in [(0, 3), (3, 9), (9, 15), (15, 20)]:
     slopes = {}

@@ -47,7 +47,7 @@ def per_task(run: Path, radius: float, start_share: float) -> tuple[list[int], l
     for a, g, row in episodes(achieved, goals, int(cfg.online.num_envs)):
         if row < start_share * len(achieved):
             continue
-        same_goal = np.flatnonzero(np.linalg.norm(task_goals - task_goals[np.argmin(np.linalg.norm(task_goals - g, axis=-1))], axis=-1) < 1e-6)  # fmt: skip
+        same_goal = np.flatnonzero(np.linalg.norm(task_goals - task_goals[np.argmin(np.linalg.norm(task_goals - g, axis=-1))], axis=-1) < 1e-6)
         task = same_goal[np.argmin(np.linalg.norm(starts[same_goal] - a[0], axis=-1))]
         count[task] += 1
         solved[task] += bool((np.linalg.norm(a - g, axis=-1) < radius).any())

@@ -58,7 +58,7 @@ def step_measures(policy, obs_fn, layout, reach: float, n_pairs: int, seed: int)
             bins.append({"from": lo * layout.scaling, "n": int(m.sum()), "progress": float(progress[m].mean())})
     return {"progress": float(progress.mean()), "progress_by_distance": bins,
             "backwards": float((progress < 0).mean()), "jitter_move": float(np.mean(jitter_move)),
-            "jitter_draw": float(np.mean(jitter_draw))}  # fmt: skip
+            "jitter_draw": float(np.mean(jitter_draw))}
 
 
 def plot_chains(rows: list[dict], layout, path: Path) -> None:
@@ -86,7 +86,7 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--stage", action="append", required=True, help="NAME=RUN_DIR, an offline stage")
     p.add_argument("--support", nargs="+", default=["data", "points", "reachable"],
-                   help="subgoal.support values, each optionally with more query settings: reachable,select=path")  # fmt: skip
+                   help="subgoal.support values, each optionally with more query settings: reachable,select=path")
     p.add_argument("--pairs", type=int, default=1000)
     p.add_argument("--hops", type=int, default=60)
     p.add_argument("--seeds", type=int, default=10, help="chains per evaluation task")
@@ -110,17 +110,17 @@ def main() -> None:
             }
             rows.append(row)
             print({k: (round(v, 3) if isinstance(v, float) else v) for k, v in row.items()
-                   if not isinstance(v, list)}, flush=True)  # fmt: skip
+                   if not isinstance(v, list)}, flush=True)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "pi_h.json").write_text(json.dumps(rows, indent=2))
     plot_chains(rows, layout, args.out / "pi_h_chains.png")
     lines = ["| stage | support | progress (reaches/hop) | backwards | jitter, s moved 0.1 m | jitter, redrawn "
-             "| chain solved | chain valid | hops |", "|" + " --- |" * 9]  # fmt: skip
+             "| chain solved | chain valid | hops |", "|" + " --- |" * 9]
     for r in rows:
         hops = "-" if r["chain_hops"] is None else f"{r['chain_hops']:.1f}"
         lines.append(f"| {r['stage']} | {r['support']} | {r['progress']:.2f} | {r['backwards']:.1%} | "
                      f"{r['jitter_move']:.2f} | {r['jitter_draw']:.2f} | {r['chain_solved']:.0%} | "
-                     f"{r['chain_valid']:.0%} | {hops} |")  # fmt: skip
+                     f"{r['chain_valid']:.0%} | {hops} |")
     (args.out / "pi_h.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
