@@ -87,6 +87,7 @@ def test_sample_efficiency_notebook_runs_on_a_sweep(fake_sweep, monkeypatch):
     assert len(_execute("02_sample_efficiency.ipynb")) == 3  # aggregate curves, per-seed curves, steps to 0.5
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_why_it_works_notebook_runs_on_a_tiny_run_and_on_the_archive(tiny_run, monkeypatch, tmp_path):
     monkeypatch.setenv("EGRPO_STAGE", str(tiny_run.parent / "pretrain"))
     monkeypatch.setenv("EGRPO_RUNS", str(tiny_run))

@@ -67,6 +67,7 @@ def _train(tmp_path, minari_root, *args):
     return _score(tmp_path / "train")
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_egrpo_learns_umaze_at_the_learn_preset(tmp_path, minari_root):
     score, curve = _train(tmp_path, minari_root, "seed=0")
     assert score >= THRESHOLD, f"EGR-PO's success at 2k-3k env steps fell to {score:.2f} (< {THRESHOLD}); curve {curve}"

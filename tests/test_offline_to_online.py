@@ -47,6 +47,7 @@ def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, alg
     assert term in header and "train/loss_qvalue" in header
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_offline_phase_resumes_as_one_run_and_is_shared_by_seeds(tmp_path, minari_root):
     once = tmp_path / "once"
     assert _run(once, minari_root, "iql", "online.env_steps=0").returncode == 0
@@ -112,6 +113,7 @@ def test_bad_offline_to_online_settings_are_refused(tmp_path, minari_root, overr
     assert out.returncode != 0 and message in out.stderr, out.stderr[-2000:]
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
     import egrpo_recipes
     from hydra import compose, initialize_config_dir
@@ -135,6 +137,7 @@ def test_pex_goes_online_from_iql_s_offline_phase(tmp_path, minari_root):
     assert out.returncode != 0 and "different algo" in out.stderr  # IQL's settings still count
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_pex_resumes_online_with_its_policy_set(tmp_path, minari_root):
     from egrpo_recipes.train import load_run
 
@@ -146,6 +149,7 @@ def test_pex_resumes_online_with_its_policy_set(tmp_path, minari_root):
     assert bool(run.learner.loss.expanded) and type(run.learner.actor).__name__ == "PolicyExpansion"
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 @pytest.mark.parametrize("algo", ["spot", "pex"])
 def test_acting_policies_of_their_own_evaluate_in_a_worker_process(tmp_path, minari_root, algo):
     """SPOT's noisy deterministic actor and PEX's policy set are pickled into the evaluation worker."""

@@ -39,6 +39,7 @@ def test_multisync_collector_keeps_the_utd(tmp_path, minari_root):
     assert lag == 0.0  # the learner waits for each batch, collected with its current weights
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_async_loop_resumes_after_a_kill_and_keeps_the_utd(tmp_path, minari_root):
     """online.collector=async with online.evaluation=worker: killed with its workers after a checkpoint,
     then run again to the end."""

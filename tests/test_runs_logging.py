@@ -93,6 +93,7 @@ def test_missing_package_names_the_extra(tmp_path, monkeypatch, kind):
         make_logger(kind, tmp_path)
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 @pytest.mark.timeout(300)
 def test_submitit_local_sweep(tmp_path):
     """Two egrpo-data jobs through the submitit launcher (the SLURM code path, run on this machine)."""

@@ -105,6 +105,7 @@ def _to_old_layout(train_dir, run_dir):
         torch.save(state, path)
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_train_resumes_after_a_kill(tmp_path, minari_root):
     env = {**os.environ, "MINARI_DATASETS_PATH": minari_root}
     args = ["online.env_steps=640", "online.checkpoint_every=160", "online.eval_every=160"]
@@ -379,6 +380,7 @@ def test_giant_and_ultra_cpu_defaults():
     assert _config("benchmark=pointmaze_giant", "preset=paper")["value"]["gamma"] == 0.99  # the paper's
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     """``sample_efficiency.py run --jobs 2``: both jobs need the same (missing) dataset and offline stage;
     the file locks let one make each while the other waits, and both runs finish on them."""

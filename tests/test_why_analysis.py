@@ -208,6 +208,7 @@ def test_the_visit_log_orders_steps_by_time_and_resumes_at_the_checkpoint(tmp_pa
     assert resumed.goals().shape == (6, 2) and resumed.save(tmp_path / "empty.npz")
 
 
+@pytest.mark.slow  # an end-to-end run (make test-slow; .ci/run runs both marks)
 def test_egrpo_analyze_on_a_tiny_run(tmp_path, minari_root):
     import json
     import os
