@@ -124,14 +124,15 @@ def evaluate_tasks(env, policy, *, max_steps: int, distance, seed: int, step_mea
 
 
 def make_evaluation(cfg: DictConfig, stage: OfflineStage | None, *, seed: int, distance, actor,
-                    inline: bool = False) -> Evaluation:
+                    inline: bool = False, episodes: int | None = None) -> Evaluation:
     """The evaluation env (``online.evaluation=inline``, or ``inline``) or a worker process holding it and a copy
-    of ``actor`` (``online.evaluation=worker``), on ``online.eval_episodes`` copies of the benchmark's evaluation
-    tasks."""
+    of ``actor`` (``online.evaluation=worker``), on ``episodes`` (default ``online.eval_episodes``) copies of the
+    benchmark's evaluation tasks."""
     max_steps = episode_steps(cfg.online, cfg.benchmark.name, evaluation=True)
     spec = algorithm_of(cfg.algo)
+    episodes = int(cfg.online.eval_episodes if episodes is None else episodes)
     make_eval_env = partial(
-        make_env, cfg.benchmark, spec, cfg.subgoal, stage, num_envs=int(cfg.online.eval_episodes), seed=seed,
+        make_env, cfg.benchmark, spec, cfg.subgoal, stage, num_envs=episodes, seed=seed,
         max_episode_steps=max_steps, exploration_reward=False, evaluation=True,
     )
     run = partial(evaluate_tasks, max_steps=max_steps, distance=distance, seed=seed, step_means=tuple(spec.step_means))

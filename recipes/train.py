@@ -276,10 +276,10 @@ def run(cfg: DictConfig) -> dict:
     warmup = int(cfg.online.warmup_frames)
     loop.run(env if sync else make_train_env, learner.actor, random_frames=max(0, warmup - loop.env_steps),
              updates_from=warmup)
-    summary = write_summary(cfg, loop, stage is not None, train_dir)
     env.close(raise_if_closed=False)
     loop.close()
-    return summary
+    final = final_evaluation(cfg, stage, learner, distance, seed)
+    return write_summary(cfg, loop, stage is not None, train_dir, final)
 
 
 def write_run_config(cfg: DictConfig, config: dict, train_dir: Path) -> None:
@@ -301,8 +301,23 @@ def offline_evaluation(cfg: DictConfig, learner, distance) -> Evaluation:
     return make_evaluation(cfg, None, seed=seed, distance=distance, actor=learner.actor, inline=True)
 
 
-def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: Path) -> dict:
-    """summary.json and learning_curve.png of a run that reached its budget."""
+def final_evaluation(cfg: DictConfig, stage, learner, distance, seed: int) -> dict:
+    """The final policy on ``online.final_eval_episodes`` episodes of the benchmark's evaluation tasks (paper: 50
+    rollouts), from a seed of its own: the number a results table reports (the curve's rows keep
+    ``online.eval_episodes``, so that every point of it costs the same)."""
+    episodes = int(cfg.online.final_eval_episodes)
+    evaluation = make_evaluation(cfg, stage, seed=seed + 20_000, distance=distance, actor=learner.actor,
+                                 inline=True, episodes=episodes)
+    metrics, seconds = evaluation.start(learner.actor)
+    evaluation.close()
+    return {"episodes": episodes, "success_rate": float(metrics["success_rate"]),
+            "progress": float(metrics["progress"]), "episode_steps": float(metrics["episode_steps"]),
+            "seconds": seconds}
+
+
+def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: Path, final_eval: dict) -> dict:
+    """summary.json and learning_curve.png of a run that reached its budget; ``final_eval``: its final policy on
+    ``online.final_eval_episodes`` episodes."""
     rows, final = loop.rows, loop.rows[-1]
     wall = loop.wall_time()
     summary = {
@@ -312,6 +327,7 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
         "final_success_rate": float(final["success_rate"]),
         "best_success_rate": max(float(r["success_rate"]) for r in rows),
         "final_progress": float(final.get("progress", float("nan"))),
+        "final_eval": final_eval,
         "env_steps": loop.env_steps,
         "steps_to_0.9": next((int(float(r["env_steps"])) for r in rows if float(r["success_rate"]) >= 0.9), None),
         "updates": loop.learner.updates,
@@ -325,8 +341,9 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
     plot_curves(rows, train_dir / "learning_curve.png", [("success_rate", "success rate")], title=title,
                 ylim=(-0.03, 1.03))
     print(
-        f"{cfg.benchmark.name} {cfg.algo.name}: final success rate {summary['final_success_rate']:.2f} "
-        f"after {loop.env_steps} env steps ({wall / 60:.1f} min); curve: {train_dir / 'learning_curve.png'}"
+        f"{cfg.benchmark.name} {cfg.algo.name}: final success rate {final_eval['success_rate']:.2f} over "
+        f"{final_eval['episodes']} episodes after {loop.env_steps} env steps ({wall / 60:.1f} min; the last of the "
+        f"curve's evaluations: {summary['final_success_rate']:.2f}); curve: {train_dir / 'learning_curve.png'}"
     )
     return summary
 

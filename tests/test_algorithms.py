@@ -145,3 +145,21 @@ def test_spot_lambda_follows_the_maze_size():
         }
     assert lam == {"pointmaze_umaze": 0.25, "antmaze_medium": 0.05, "pointmaze_large": 0.025,
                    "pointmaze_ultra": 0.025, "fetch_reach": 0.05}
+
+
+@pytest.mark.parametrize("benchmark", ["pointmaze_umaze", "pointmaze_medium", "pointmaze_large", "antmaze_large"])
+def test_one_budget_and_discount_rule_for_every_offline_phase(benchmark):
+    """The offline-to-online baselines' offline phase gets the updates of EGR-PO's offline stage on the maze, and
+    their Q the discount of its V."""
+    with initialize_config_module("egrpo_recipes.conf", version_base="1.3"):
+        egrpo = compose("train", overrides=[f"benchmark={benchmark}", "preset=cpu", "algo=egrpo"])
+        for name in algorithm_names():
+            if algorithm(name).prior != "actions":
+                continue
+            cfg = compose("train", overrides=[f"benchmark={benchmark}", "preset=cpu", f"algo={name}"])
+            assert cfg.offline_rl.updates == egrpo.pretrain.updates, name
+            assert cfg.low_level.gamma == egrpo.value.gamma, name
+    assert egrpo.pretrain.updates == {"pointmaze_umaze": 5000, "pointmaze_medium": 20000, "pointmaze_large": 120000,
+                                      "antmaze_large": 40000}[benchmark]
+    assert egrpo.value.gamma == (0.999 if benchmark == "pointmaze_large" else 0.99)
+    assert egrpo.low_level.gamma == 0.99  # EGR-PO's own online SAC keeps 0.99

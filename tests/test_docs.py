@@ -76,6 +76,7 @@ def test_notebooks_are_all_tested():
     ]
 
 
+@pytest.mark.slow  # trains a tiny run first
 def test_walkthrough_notebook_runs_on_a_tiny_run(tiny_run, monkeypatch):
     monkeypatch.setenv("EGRPO_RUN", str(tiny_run))
     assert len(_execute("01_pointmaze_walkthrough.ipynb")) >= 5  # dataset, value heatmap, subgoal chain, rollout, curve

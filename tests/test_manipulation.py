@@ -141,7 +141,7 @@ def test_reaching_the_goal_ends_a_training_episode_not_an_evaluation_one(benchma
         assert steps < 50 and td["next", "success"].item() and td["next", "terminated"].item()
 
 
-@pytest.mark.parametrize("copies", [5, 10, 20])
+@pytest.mark.parametrize("copies", [5, pytest.param(10, marks=pytest.mark.slow), pytest.param(20, marks=pytest.mark.slow)])
 def test_an_evaluation_covers_the_same_tasks_every_time(copies):
     from torchrl_egrpo.evaluation import evaluate_success
 

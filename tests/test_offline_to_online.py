@@ -26,9 +26,10 @@ def _run(tmp_path, minari_root, algo, *args):
 
 @pytest.mark.parametrize(
     "algo, term",
-    [("iql", "train/loss_value"), ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"),
-     ("cal_ql", "train/cql_gap"), ("pex", "train/loss_value"), ("spot", "train/spot_penalty"),
-     ("bc", "train/loss_actor")],
+    # IQL's in the default suite, the others in make test-slow (about 10 s each)
+    [("iql", "train/loss_value"), *[pytest.param(a, t, marks=pytest.mark.slow) for a, t in [
+        ("awac", "train/awac_weight_mean"), ("cql", "train/alpha_prime"), ("cal_ql", "train/cql_gap"),
+        ("pex", "train/loss_value"), ("spot", "train/spot_penalty"), ("bc", "train/loss_actor")]]],
 )
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
     out = _run(tmp_path, minari_root, algo, "online.env_steps=320")

@@ -31,6 +31,7 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
+@pytest.mark.slow  # a collector worker process and a tiny run
 def test_multisync_collector_keeps_the_utd(tmp_path, minari_root):
     out = run_app("egrpo_recipes.train", *_args(tmp_path, "online.collector=multisync", "online.env_steps=160"))
     assert out.returncode == 0, out.stderr[-3000:]

@@ -55,6 +55,9 @@ def test_train_writes_metrics_summary_and_curve_then_extends(tmp_path, minari_ro
     # UTD 1 from the end of the 80-step warm-up: the steps reach the buffer as they are collected
     # (online.write=steps), not when their 100-step episodes end
     assert summary["env_steps"] == 320 and summary["updates"] == 320 - 80 and "config" in summary
+    final = summary["final_eval"]  # the final policy on online.final_eval_episodes episodes (tiny: 4)
+    assert final["episodes"] == 4 and 0 <= final["success_rate"] <= 1 and final["episode_steps"] > 0
+    assert "over 4 episodes after 320 env steps" in first.stdout
     # the run records what it ran on: this checkout's commit and the package versions, in summary and config
     import yaml
 

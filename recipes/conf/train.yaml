@@ -23,7 +23,7 @@ pretrain_seed: null          # the offline stage's seed (null: the run's seed); 
 # offline stage (pretrain_seed); then the same loss goes on online. PEX's phase is IQL's (algo.offline_phase)
 offline_rl_dir: runs/pretrain_rl/${run_benchmark}__${oc.select:algo.offline_phase,${algo.name}}__${preset.name}__seed${seed}
 offline_rl:
-  updates: ${preset.offline_rl.updates}
+  updates: ${pretrain.updates}   # one budget rule: the updates of EGR-PO's offline stage on this maze (and preset)
   batch_size: ${preset.online.batch_size}
   mixture: [0.2, 0.5, 0.3]    # current / trajectory (geometric at low_level.gamma) / random goals, as V's (paper App. A.2)
   action_eps: 1.0e-4          # the dataset's actions clamped inside (-1, 1): a tanh policy's support
@@ -47,6 +47,7 @@ online:
   eval_every: ${preset.online.eval_every}         # env steps
   evaluation: inline          # inline: in this process, training waits | worker: a worker process evaluates a copy of the weights while training goes on
   eval_episodes: ${preset.online.eval_episodes}
+  final_eval_episodes: ${oc.select:preset.online.final_eval_episodes,50}   # the final policy's evaluation (paper: 50 rollouts)
   checkpoint_every: ${preset.online.checkpoint_every}
 subgoal:
   interval: 1                 # query pi_h every step (official); k steps is the paper's alternative

@@ -32,8 +32,8 @@ ONLINE_ONLY_SETTINGS = ("inv_temperature",)
 # dataset_version -> dataset.id; spot_lambda -> algo.settings.lam in stored configs), which count there.
 _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version", "spot_lambda")
 # online settings that may change from one invocation to the next (the budget grows; evaluation / checkpoint
-# cadence; where the envs are stepped: a run may continue in another collector mode, a comparison of modes
-# takes a tag)
+# cadence and the final evaluation's episodes; where the envs are stepped: a run may continue in another
+# collector mode, a comparison of modes takes a tag)
 _ONLINE_FREE = (
     "env_steps",
     "eval_every",
@@ -42,6 +42,7 @@ _ONLINE_FREE = (
     "collector_workers",
     "collector_backend",
     "evaluation",
+    "final_eval_episodes",
 )
 
 

@@ -6,9 +6,12 @@
 # Settings: CORL's algorithms/finetune/cql.py AntMaze config: alpha 5 offline and online with the Lagrange
 # variant (target gap 0.8), 10 sampled actions with importance sampling, the max-target backup, the gap
 # clipped at -200, no entropy in the backup, the SAC temperature tuned to entropy -|A|; policy lr 1e-4,
-# Q lr 3e-4, tau 0.005, gamma 0.99. CORL also rescales AntMaze's 0/1 reward (10 r - 5); ours is already
-# -1 per step and 0 at the goal, and is left as it is. Online batches: the dataset and the replay buffer as
-# CORL's one buffer holding both (proportional).
+# Q lr 3e-4, tau 0.005. Online batches: the dataset and the replay buffer as CORL's one buffer holding both
+# (proportional). Not yet as CORL: its reward 10 r - 5 on AntMaze's 0/1 reward (10 r + 5 on ours, a scale of
+# 10 that CQL's gap does not share) and its deeper critics (5 hidden layers; Cal-QL's 4); ours are the low level's.
+# Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets
+# the updates of EGR-PO's offline stage on the maze (offline_rl.updates = pretrain.updates) and Q the discount of
+# its V (value.gamma: 0.999 on large, where a 0.99 value was measured flat beyond about 10 m; 0.99 elsewhere).
 algo:
   name: cql
   rnd_coef: 0.0
@@ -25,6 +28,7 @@ algo:
     max_target_backup: true
     backup_entropy: false
 low_level:
+  gamma: ${value.gamma}       # one discount rule: V's in EGR-PO's offline stage on this maze (0.999 where it uses it)
   actor_lr: 1.0e-4
   critic_lr: 3.0e-4
   fixed_alpha: false

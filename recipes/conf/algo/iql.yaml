@@ -3,8 +3,11 @@
 # actions* (which EGR-PO never sees), goals from V's mixture and rewards recomputed for them, then fine-tuned
 # online with the same loss at UTD 1, hindsight relabelling on the final goal (as sac_her).
 # Settings: CORL's algorithms/finetune/iql.py AntMaze config (expectile 0.9, beta 10, weights clipped at 100,
-# learning rates 3e-4 for actor, critics and V, tau 0.005, gamma 0.99, MSE critic loss); the online batches
+# learning rates 3e-4 for actor, critics and V, tau 0.005, MSE critic loss); the online batches
 # draw from the dataset and the replay buffer as CORL's single buffer holding both (proportional).
+# Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets
+# the updates of EGR-PO's offline stage on the maze (offline_rl.updates = pretrain.updates) and Q the discount of
+# its V (value.gamma: 0.999 on large, where a 0.99 value was measured flat beyond about 10 m; 0.99 elsewhere).
 algo:
   name: iql
   rnd_coef: 0.0
@@ -15,6 +18,7 @@ algo:
     expectile: 0.9
     temperature: 10.0
 low_level:
+  gamma: ${value.gamma}       # one discount rule: V's in EGR-PO's offline stage on this maze (0.999 where it uses it)
   actor_lr: 3.0e-4
   critic_lr: 3.0e-4
 online:

@@ -8,6 +8,9 @@
 # noise 0.2 clipped at 0.5, the actor every 2 updates, exploration noise 0.1; lr 1e-4 actor, 3e-4 critic.
 # The VAE's updates (density_updates) come before offline_rl.updates of TD3. Online batches: the dataset and the
 # replay buffer as CORL's one buffer holding both (proportional).
+# Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets
+# the updates of EGR-PO's offline stage on the maze (offline_rl.updates = pretrain.updates) and Q the discount of
+# its V (value.gamma: 0.999 on large, where a 0.99 value was measured flat beyond about 10 m; 0.99 elsewhere).
 algo:
   name: spot
   rnd_coef: 0.0
@@ -26,6 +29,7 @@ algo:
     exploration_noise: 0.1
     lambda_floor: 0.2
 low_level:
+  gamma: ${value.gamma}       # one discount rule: V's in EGR-PO's offline stage on this maze (0.999 where it uses it)
   actor_lr: 1.0e-4
   critic_lr: 3.0e-4
 online:

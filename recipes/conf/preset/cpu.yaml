@@ -30,6 +30,5 @@ online:                     # egrpo-train: minutes on 2 cores (a benchmark may s
   num_samples: 32
   checkpoint_every: 5000
 offline_rl:                 # the offline phase of the offline-to-online baselines (algorithms with prior actions)
-  updates: 20000   # the references use 1M (CORL); what 20k reaches offline: BENCHMARKS.md
   eval_every: 2500    # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 5000   # SPOT's VAE updates before the RL ones

@@ -31,6 +31,5 @@ online:
   max_episode_steps: 150    # training episodes (more of them); evaluation keeps the env's 300 steps
   eval_max_episode_steps: 300
 offline_rl:                 # the offline phase of the offline-to-online baselines (algorithms with prior actions)
-  updates: 1500
   eval_every: 500     # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 20     # SPOT's VAE updates before the RL ones

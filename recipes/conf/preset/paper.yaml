@@ -28,6 +28,5 @@ online:                     # official code sizes
   num_samples: 32
   checkpoint_every: 10000
 offline_rl:                 # the offline phase of the offline-to-online baselines (algorithms with prior actions)
-  updates: 1000000   # the references' (CORL: 1M offline updates)
   eval_every: 50000   # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 100000 # SPOT's VAE updates before the RL ones (SPOT: 1e5)

@@ -25,10 +25,10 @@ online:                     # egrpo-train (seconds)
   depth: 2
   eval_every: 320
   eval_episodes: 2
+  final_eval_episodes: 4   # the final policy's evaluation
   num_samples: 4            # pi_h samples averaged per query
   checkpoint_every: 320
   max_episode_steps: 100    # short episodes, so a few hundred steps complete some
 offline_rl:                 # the offline phase of the offline-to-online baselines (algorithms with prior actions)
-  updates: 40
   eval_every: 20      # updates between its evaluations on the tasks (before, every N, after)
   density_updates: 20     # SPOT's VAE updates before the RL ones
