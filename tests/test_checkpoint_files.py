@@ -6,6 +6,7 @@ import random
 import numpy as np
 import pytest
 import torch
+from conftest import replay_episodes as _episodes
 from tensordict import TensorDict
 from torchrl.data import Bounded
 
@@ -41,30 +42,6 @@ def _batch(n=8, seed=0):
         },
         [n],
     )  # fmt: skip
-
-
-def _episodes(lengths):
-    """Steps whose achieved goal encodes (episode, step), as the replay buffer stores them."""
-    tds = []
-    for e, n in enumerate(lengths):
-        t = torch.arange(n, dtype=torch.float32)
-        ag = torch.stack([10 * e + t, torch.zeros(n)], -1)
-        done = torch.zeros(n, 1, dtype=torch.bool)
-        done[-1] = True
-        tds.append(
-            TensorDict(
-                {
-                    "observation": torch.cat([ag, torch.full((n, 1), float(e)), t[:, None]], -1),
-                    "achieved_goal": ag,
-                    "subgoal": torch.full((n, 2), 1000.0),
-                    "next": {"achieved_goal": ag + torch.tensor([1.0, 0.0]), "subgoal": torch.full((n, 2), 1000.0),
-                             "reward": torch.zeros(n, 1), "done": done, "terminated": done.clone(),
-                             "truncated": torch.zeros(n, 1, dtype=torch.bool)},
-                },
-                [n],
-            )
-        )  # fmt: skip
-    return tds
 
 
 def _buffer(seed=0):

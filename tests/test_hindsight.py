@@ -2,40 +2,12 @@
 
 import pytest
 import torch
+from conftest import replay_episodes as _episodes
 from tensordict import TensorDict
 from torchrl.data import LazyTensorStorage
 
 from torchrl_egrpo.data.hindsight import EpisodeWriter, FilledRowsStorage, HindsightReplayBuffer
 from torchrl_egrpo.runs.checkpoint import load_checkpoint
-
-
-def _episodes(lengths, env_of=None):
-    """Steps whose achieved goal encodes (episode, step): next achieved goal = [10 e + t + 1, 0]."""
-    tds = []
-    for e, n in enumerate(lengths):
-        t = torch.arange(n, dtype=torch.float32)
-        ag = torch.stack([10 * e + t, torch.zeros(n)], -1)
-        done = torch.zeros(n, 1, dtype=torch.bool)
-        done[-1] = True
-        tds.append(
-            TensorDict(
-                {
-                    "observation": torch.cat([ag, torch.full((n, 1), float(e)), t[:, None]], -1),
-                    "achieved_goal": ag,
-                    "subgoal": torch.full((n, 2), 1000.0),  # never reached: reward -1 unless relabelled
-                    "next": {
-                        "achieved_goal": ag + torch.tensor([1.0, 0.0]),
-                        "subgoal": torch.full((n, 2), 1000.0),
-                        "reward": torch.zeros(n, 1),
-                        "done": done,
-                        "terminated": done.clone(),
-                        "truncated": torch.zeros(n, 1, dtype=torch.bool),
-                    },
-                },
-                [n],
-            )
-        )
-    return tds
 
 
 @pytest.mark.parametrize("offsets", ["exponential", "future"])
