@@ -5,7 +5,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: demo test test-slow lint bench venv clean
+.PHONY: demo test test-slow test-long lint bench venv clean
 
 venv: $(STAMP)
 
@@ -24,11 +24,15 @@ demo: $(STAMP)
 ## The default test suite (the slow mark excluded): the minutes a change needs; .ci/run runs both.
 test: $(STAMP)
 	$(BIN)/ruff check torchrl_egrpo recipes tests benchmarks
-	$(BIN)/python -m pytest -m "not slow" -q --durations=15
+	$(BIN)/python -m pytest -m "not slow and not long" -q --durations=15
 
 ## The slow tests: longer end-to-end runs (every algorithm, kills and resumes, sweeps, notebooks).
 test-slow: $(STAMP)
-	$(BIN)/python -m pytest -m slow -q --durations=15
+	$(BIN)/python -m pytest -m "slow and not long" -q --durations=15
+
+## The results checks (EGR-PO against SAC+HER on PointMaze medium): about 45 minutes on 2 cores.
+test-long: $(STAMP)
+	$(BIN)/python -m pytest -m long -q --durations=15
 
 lint: $(STAMP)
 	$(BIN)/ruff check torchrl_egrpo recipes tests benchmarks

@@ -93,7 +93,7 @@ def medium_root(tmp_path_factory):
     return tmp_path_factory.mktemp("medium")
 
 
-@pytest.mark.slow  # ~35 min on 2 cores: the offline stage (20k updates), then two 20k-step runs
+@pytest.mark.long  # ~35 min on 2 cores: the offline stage (20k updates), then two 20k-step runs (make test-long)
 @pytest.mark.timeout(3600)  # over the suite's 600 s per test
 def test_egrpo_beats_sac_her_on_pointmaze_medium(medium_root, minari_root):
     """At 15k-20k env steps EGR-PO's five archived seeds score 0.70-0.85 (mean of the last two
@@ -104,7 +104,7 @@ def test_egrpo_beats_sac_her_on_pointmaze_medium(medium_root, minari_root):
     assert late(egrpo) >= late(sac_her) + 0.3, (egrpo, sac_her)
 
 
-@pytest.mark.slow  # ~10 min more (the egrpo run of the test above is reused when it ran first)
+@pytest.mark.long  # ~10 min more (the egrpo run of the test above is reused when it ran first)
 @pytest.mark.timeout(3600)
 def test_the_guiding_critic_speeds_up_learning_on_pointmaze_medium(medium_root, minari_root):
     """With Q_g on the behaviour subgoal, EGR-PO's success at 5k env steps was 0.4-0.8 in five seeds,
