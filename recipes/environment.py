@@ -141,4 +141,18 @@ def make_evaluation(cfg: DictConfig, stage: OfflineStage | None, *, seed: int, d
     return Evaluation(make_eval_env(), None, run)
 
 
-__all__ = ["Evaluation", "episode_steps", "evaluate_tasks", "make_env", "make_evaluation"]
+def final_evaluation(cfg: DictConfig, stage, learner, distance, seed: int) -> dict:
+    """The final policy on ``online.final_eval_episodes`` episodes of the benchmark's evaluation tasks (paper: 50
+    rollouts), from a seed of its own: the number a results table reports (the curve's rows keep
+    ``online.eval_episodes``, so that every point of it costs the same)."""
+    episodes = int(cfg.online.final_eval_episodes)
+    evaluation = make_evaluation(cfg, stage, seed=seed + 20_000, distance=distance, actor=learner.actor,
+                                 inline=True, episodes=episodes)
+    metrics, seconds = evaluation.start(learner.actor)
+    evaluation.close()
+    return {"episodes": episodes, "success_rate": float(metrics["success_rate"]),
+            "progress": float(metrics["progress"]), "episode_steps": float(metrics["episode_steps"]),
+            "seconds": seconds}
+
+
+__all__ = ["Evaluation", "episode_steps", "evaluate_tasks", "final_evaluation", "make_env", "make_evaluation"]

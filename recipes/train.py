@@ -66,7 +66,7 @@ from torchrl_egrpo.runs.provenance import run_provenance
 from torchrl_egrpo.runs.visits import VISITS, VisitLog
 
 from .checks import check_config, num_prior
-from .environment import Evaluation, episode_steps, make_env, make_evaluation
+from .environment import Evaluation, episode_steps, final_evaluation, make_env, make_evaluation
 from .learner import make_learner
 from .prior_data import load_prior, offline_rl_phase, stage_if_used, transition_data
 from .replay import HINDSIGHT_OFFSET, batch_sampler, make_buffer, make_writer, offline_rl_sampler
@@ -299,20 +299,6 @@ def offline_evaluation(cfg: DictConfig, learner, distance) -> Evaluation:
     share the phase share its evaluations)."""
     seed = int(offline_config(cfg).seed) + 10_000
     return make_evaluation(cfg, None, seed=seed, distance=distance, actor=learner.actor, inline=True)
-
-
-def final_evaluation(cfg: DictConfig, stage, learner, distance, seed: int) -> dict:
-    """The final policy on ``online.final_eval_episodes`` episodes of the benchmark's evaluation tasks (paper: 50
-    rollouts), from a seed of its own: the number a results table reports (the curve's rows keep
-    ``online.eval_episodes``, so that every point of it costs the same)."""
-    episodes = int(cfg.online.final_eval_episodes)
-    evaluation = make_evaluation(cfg, stage, seed=seed + 20_000, distance=distance, actor=learner.actor,
-                                 inline=True, episodes=episodes)
-    metrics, seconds = evaluation.start(learner.actor)
-    evaluation.close()
-    return {"episodes": episodes, "success_rate": float(metrics["success_rate"]),
-            "progress": float(metrics["progress"]), "episode_steps": float(metrics["episode_steps"]),
-            "seconds": seconds}
 
 
 def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: Path, final_eval: dict) -> dict:
