@@ -26,9 +26,17 @@ def state_value(inputs: LearnerInputs):
     )
 
 
-def build_iql(inputs: LearnerInputs):
-    value = state_value(inputs)
-    return offline_rl_learner(GoalIQLLoss(inputs.actor, inputs.qvalue, value, **settings(inputs)), inputs.low_level)
+def iql_builder(loss_cls=GoalIQLLoss):
+    """The builder of a learner on IQL's loss or one built on it (PEX's): pi_l, the twin critics and V(s, g)."""
+
+    def build(inputs: LearnerInputs):
+        value = state_value(inputs)
+        return offline_rl_learner(loss_cls(inputs.actor, inputs.qvalue, value, **settings(inputs)), inputs.low_level)
+
+    return build
+
+
+build_iql = iql_builder()
 
 
 IQL = register(
@@ -52,4 +60,4 @@ BC = register(
     )
 )
 
-__all__ = ["BC", "IQL", "build_iql", "state_value"]
+__all__ = ["BC", "IQL", "build_iql", "iql_builder", "state_value"]

@@ -4,17 +4,10 @@ the online policy's action was taken (``pex_online_share``)."""
 
 from __future__ import annotations
 
-from torchrl_egrpo.algorithms.common import refuse_rnd, settings
-from torchrl_egrpo.algorithms.iql import state_value
-from torchrl_egrpo.algorithms.registry import Algorithm, LearnerInputs, register
-from torchrl_egrpo.learners.online import offline_rl_learner
+from torchrl_egrpo.algorithms.common import refuse_rnd
+from torchrl_egrpo.algorithms.iql import iql_builder
+from torchrl_egrpo.algorithms.registry import Algorithm, register
 from torchrl_egrpo.objectives.pex import CHOICE_KEY, PEXLoss
-
-
-def build_pex(inputs: LearnerInputs):
-    value = state_value(inputs)
-    return offline_rl_learner(PEXLoss(inputs.actor, inputs.qvalue, value, **settings(inputs)), inputs.low_level)
-
 
 PEX = register(
     Algorithm(
@@ -23,7 +16,7 @@ PEX = register(
         prior="actions",
         learner="pex",
         check=refuse_rnd,
-        build=build_pex,
+        build=iql_builder(PEXLoss),
         step_means={CHOICE_KEY: "pex_online_share"},
     )
 )
