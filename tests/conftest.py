@@ -197,3 +197,25 @@ def replay_episodes(lengths, env_of=None):
             )
         )
     return tds
+
+
+def goal_batch(n=16, seed=0) -> TensorDict:
+    """Random goal-conditioned transitions (4-d states, 2-d goals and actions), a quarter of them ending at the goal."""
+    g = torch.Generator().manual_seed(seed)
+    r = lambda *s: torch.randn(*s, generator=g)  # noqa: E731
+    done = torch.rand(n, 1, generator=g) < 0.25
+    return TensorDict(
+        {
+            "observation": r(n, 4),
+            "subgoal": r(n, 2),
+            "action": torch.rand(n, 2, generator=g) * 1.8 - 0.9,
+            "next": {
+                "observation": r(n, 4),
+                "subgoal": r(n, 2),
+                "reward": done.float() - 1.0,
+                "done": done,
+                "terminated": done,
+            },
+        },
+        [n],
+    )

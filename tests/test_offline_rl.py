@@ -4,7 +4,7 @@ import math
 
 import pytest
 import torch
-from tensordict import TensorDict
+from conftest import goal_batch as _batch
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.data import Bounded
@@ -17,27 +17,6 @@ from torchrl_egrpo.objectives.ensemble_sac import tanh_normal_log_prob
 from torchrl_egrpo.objectives.iql import GoalIQLLoss
 
 SPEC = Bounded(-1.0, 1.0, shape=(2,))
-
-
-def _batch(n=16, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    r = lambda *s: torch.randn(*s, generator=g)  # noqa: E731
-    done = torch.rand(n, 1, generator=g) < 0.25
-    return TensorDict(
-        {
-            "observation": r(n, 4),
-            "subgoal": r(n, 2),
-            "action": torch.rand(n, 2, generator=g) * 1.8 - 0.9,
-            "next": {
-                "observation": r(n, 4),
-                "subgoal": r(n, 2),
-                "reward": done.float() - 1.0,
-                "done": done,
-                "terminated": done,
-            },
-        },
-        [n],
-    )
 
 
 class ActionSumQ(nn.Module):

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 import torch
-from tensordict import TensorDict
+from conftest import goal_batch
 from torchrl.data import Bounded
 from torchrl.objectives import IQLLoss, SACLoss, TD3Loss
 
@@ -22,19 +22,7 @@ CFG = LowLevelConfig(hidden=16, depth=2)
 
 
 def _batch(n=64, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    r = lambda *s: torch.randn(*s, generator=g)  # noqa: E731
-    done = torch.rand(n, 1, generator=g) < 0.25
-    return TensorDict(
-        {
-            "observation": r(n, 4),
-            "subgoal": r(n, 2),
-            "action": torch.rand(n, 2, generator=g) * 1.8 - 0.9,
-            "next": {"observation": r(n, 4), "subgoal": r(n, 2), "reward": done.float() - 1.0, "done": done,
-                     "terminated": done},
-        },
-        [n],
-    )
+    return goal_batch(n, seed)
 
 
 def _same_weights(ours, reference):
