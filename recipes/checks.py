@@ -41,7 +41,7 @@ def check_algo(a: DictConfig, online: DictConfig) -> None:
 
 
 def check_online(o: DictConfig) -> None:
-    for key in ("env_steps", "warmup_frames"):
+    for key in ("env_steps", "warmup_frames", "update_after"):
         if int(o[key]) < 0:
             raise ValueError(f"online.{key} must be >= 0, got {o[key]}")
     for key in ("num_envs", "frames_per_batch", "batch_size", "eval_every", "eval_episodes", "checkpoint_every"):

@@ -102,7 +102,9 @@ def offline_rl_sampler(buffer, data: GoalConditionedDataset, cfg: DictConfig, ge
     ``lower_bound_key`` (Cal-QL's return bound; the buffer must write ``HINDSIGHT_OFFSET``): a replay row
     whose goal was relabelled to the one its episode reached Δ steps later gets that path's return,
     -(1 - gamma^Δ) / (1 - gamma), as the dataset rows do (0 where this step reaches it). A row that keeps
-    its episode's goal gets 0 where it reaches it and -1 / (1 - gamma) elsewhere: valid, but loose.
+    its episode's goal gets its episode's return-to-go, as Cal-QL's online replay: the same path's return when
+    the episode ends on that goal Δ steps on, -1 / (1 - gamma) when it does not (or not yet). The bound is of
+    the -1 / 0 reward; a loss that rescales the reward (CQL's ``reward_scale``) rescales the bound with it.
     """
     batch, share, gamma = int(cfg.online.batch_size), cfg.algo.offline_ratio, float(cfg.low_level.gamma)
     never = -1.0 / (1.0 - gamma)

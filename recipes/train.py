@@ -275,7 +275,7 @@ def run(cfg: DictConfig) -> dict:
         env.close(raise_if_closed=False)
     warmup = int(cfg.online.warmup_frames)
     loop.run(env if sync else make_train_env, learner.actor, random_frames=max(0, warmup - loop.env_steps),
-             updates_from=warmup)
+             updates_from=max(warmup, int(cfg.online.update_after)))
     env.close(raise_if_closed=False)
     loop.close()
     final = final_evaluation(cfg, stage, learner, distance, seed)

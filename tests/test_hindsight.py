@@ -290,3 +290,36 @@ def test_the_one_gather_draw_is_herreplaybuffers_draw(streamed, offsets):
         assert (a["next", "reward"] == 0).any()  # relabelled goals reached: the stored ones never are
         for key in b.keys(True, True):
             assert torch.equal(a.get(key), b.get(key)), (draw, key)
+
+
+def test_rows_that_keep_their_goal_get_the_steps_to_an_episode_end_that_reaches_it():
+    """Cal-QL's online return-to-go: the offset of a kept-goal row is the steps to its episode's last step where
+    that step reaches the goal, else -1 (the plain buffer, whole episodes)."""
+    episodes = _episodes([8, 9, 7])
+    reached = episodes[1]  # its goal: the achieved goal of its last step, [19, 0]
+    for key in ("subgoal", ("next", "subgoal")):
+        reached.set(key, torch.tensor([19.0, 0.0]).expand(9, 2).clone())
+    rb = HindsightReplayBuffer(storage=LazyTensorStorage(100), batch_size=2000, threshold=0.5, her_ratio=0.0,
+                               offset_key="hindsight_offset")
+    for ep in episodes:
+        rb.extend(ep)
+    b = rb.sample()
+    episode, t = b["observation"][:, 2].long(), b["observation"][:, 3].long()
+    expect = torch.where(episode == 1, 8 - t, torch.full_like(t, -1))
+    assert torch.equal(b["hindsight_offset"], expect) and (episode == 1).any() and (episode != 1).any()
+
+
+def test_streamed_rows_that_keep_their_goal_count_the_steps_to_their_own_env_s_episode_end():
+    from torchrl_egrpo.data.hindsight import StepHindsightReplayBuffer
+
+    num_envs, steps = 2, 4
+    rb = StepHindsightReplayBuffer(storage=FilledRowsStorage(2 * num_envs * steps), batch_size=400, threshold=0.5,
+                                   her_ratio=0.0, num_envs=num_envs, steps=steps, offset_key="hindsight_offset")
+    data = _stream_batch(0, num_envs, steps, {(0, 2), (1, 3)})
+    data["subgoal"] = torch.tensor([[0.0, 2.0], [5.0, 5.0]]).unsqueeze(1).expand(num_envs, steps, 2).clone()
+    rb.extend(data)  # env 0's episode ends at step 2 on its goal (0, 2); env 1's at step 3, away from (5, 5)
+    rb.extend(_stream_batch(1, num_envs, steps, set()))  # goal (-100, -100): unfinished episodes, never reached
+    b = rb.sample()
+    env, t = b["observation"].long().unbind(-1)
+    expect = torch.where((env == 0) & (t <= 2), 2 - t, torch.full_like(t, -1))
+    assert torch.equal(b["hindsight_offset"], expect) and ((env == 0) & (t <= 2)).any()

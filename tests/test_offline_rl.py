@@ -231,6 +231,34 @@ def test_cal_ql_bounds_the_policys_q_below_and_needs_the_bound():
         loss.regularizer(td, q_data)
 
 
+def test_cql_rescales_the_reward_and_cal_ql_its_bound_as_the_return_of_the_rescaled_reward():
+    g, scale, bias = 0.9, 10.0, 5.0
+    loss, _ = _cql(CalQLLoss, reward_scale=scale, reward_bias=bias)
+    loss.make_value_estimator(gamma=g)
+    # a goal reached (the episode ending) n steps on: rewards -1 (n - 1 times) then 0, rescaled
+    for n in (1, 2, 5, 40):
+        rewards = [scale * -1.0 + bias] * (n - 1) + [bias]
+        direct = sum(r * g**t for t, r in enumerate(rewards))
+        bound = -(1 - g ** (n - 1)) / (1 - g)
+        assert loss.scaled_bound(torch.tensor(bound)).item() == pytest.approx(direct, rel=1e-5)
+    never = loss.scaled_bound(torch.tensor(-1 / (1 - g))).item()
+    assert never == pytest.approx((bias - scale) / (1 - g), rel=1e-5)  # -5 every step, forever
+    td = _batch(8)
+    scaled = loss.scaled_reward(td)
+    assert torch.equal(scaled["next", "reward"], scale * td["next", "reward"] + bias)
+    assert torch.equal(td["next", "reward"], _batch(8)["next", "reward"])  # the batch itself is left alone
+    # the backup sees the rescaled reward: the same loss as a plain CQL on a batch rescaled beforehand
+    plain, _ = _cql()
+    plain.make_value_estimator(gamma=g)
+    plain.load_state_dict(loss.state_dict(), strict=False)
+    torch.manual_seed(9)
+    y = loss._compute_target_v2(loss.scaled_reward(td))
+    torch.manual_seed(9)
+    assert torch.allclose(y, plain._compute_target_v2(scaled))
+    with pytest.raises(ValueError, match="reward_scale"):
+        _cql(reward_scale=0.0)
+
+
 def test_cql_lagrange_trains_alpha_prime_alone_towards_the_target_gap():
     loss, _ = _cql(cql_alpha=5.0, lagrange=True, target_gap=0.8)
     out = loss(_batch(8))
@@ -295,7 +323,68 @@ def test_pex_picks_between_its_two_policies_by_the_softmax_of_their_values():
     assert picked_on.float().mean().item() == pytest.approx(p_on.item(), abs=0.03)
     assert torch.equal(out["action"][picked_on], a_on.expand(int(picked_on.sum()), 2))
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        assert (pex(td.clone())["pex_choice"] == 1).all()  # the better-valued one
+        evaluated = pex(td.clone())["pex_choice"].squeeze(-1) == 1
+    # an evaluation is epsilon-greedy at 0.1: the better-valued one, the softmax's draw on a tenth of the rows
+    assert evaluated.float().mean().item() == pytest.approx(0.9 + 0.1 * p_on.item(), abs=0.02)
+    pex.eval_epsilon = 0.0
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        assert (pex(td.clone())["pex_choice"] == 1).all()
+
+
+def _pex(k=1.0, c=0.0, v=0.0):
+    from torchrl_egrpo.objectives.pex import PEXLoss
+
+    torch.manual_seed(0)
+    actor, _ = _actor()
+    loss = PEXLoss(actor, _hand_q(k, c), _value(v))
+    loss.make_value_estimator(gamma=0.9)
+    for p in actor.parameters():  # a trained-looking pi_off whose modes differ from row to row
+        p.data.normal_(0.0, 0.5)
+    loss.start_online()
+    return loss
+
+
+def test_pex_acts_with_pi_off_s_mode_and_pi_on_s_sample_and_evaluates_pi_on_s_mode():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    loss = _pex()
+    pex, td = loss.acting_policy, _batch(400)
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        mode_off = loss.offline_actor(td.clone())["action"]
+        mode_on = loss.actor_network(td.clone())["action"]
+    with set_exploration_type(ExplorationType.RANDOM):
+        out = pex(td.clone())
+    on = out["pex_choice"].squeeze(-1) == 1
+    assert on.any() and (~on).any()
+    assert torch.allclose(out["action"][~on], mode_off[~on])  # pi_off: its mode, also when collecting
+    assert not torch.allclose(out["action"][on], mode_on[on], atol=1e-3)  # pi_on: a sample
+    pex.eval_epsilon = 0.0
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = pex(td.clone())
+    on = out["pex_choice"].squeeze(-1) == 1
+    assert torch.allclose(out["action"][on], mode_on[on]) and torch.allclose(out["action"][~on], mode_off[~on])
+
+
+def test_pex_online_regresses_pi_on_onto_the_policy_set_s_own_actions():
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    k, c, v = 2.0, 0.5, -1.0
+    loss = _pex(k, c, v)
+    td = _batch(64)
+    q_target, value = torch.zeros(64), torch.full((64,), v)
+    torch.manual_seed(7)
+    action, advantage = loss.regression_targets(td, q_target, value)
+    torch.manual_seed(7)
+    with set_exploration_type(ExplorationType.RANDOM):
+        drawn = loss.acting_policy(td.clone())["action"]
+    assert torch.equal(action, drawn) and not torch.allclose(action, td["action"])
+    # advantage: the target critics' minimum at the policy set's action (Q = k sum(a) + c) minus V
+    assert torch.allclose(advantage, k * action.sum(-1) + c - v, atol=1e-5)
+    out = loss(td)
+    pi_on = [p for p in loss.actor_network_params.flatten_keys().values() if p.requires_grad]
+    grads = torch.autograd.grad(out["loss_actor"], pi_on, allow_unused=True)
+    assert any(g is not None and g.abs().sum() > 0 for g in grads)  # pi_on learns; pi_off stays frozen
+    assert not any(p.requires_grad for p in loss.offline_actor.parameters())
 
 
 def test_pex_expansion_freezes_the_trained_actor_and_starts_a_new_one_once():
@@ -442,6 +531,36 @@ def test_spot_trains_its_density_model_first_then_delays_the_actor_and_cools_lam
     assert int(fresh.updates) == 15 and not any(p.requires_grad for p in fresh.vae.parameters())
     with pytest.raises(ValueError, match="policy_delay"):
         _spot(policy_delay=0)
+    with pytest.raises(ValueError, match="online_gamma"):
+        SPOTLoss(actor, loss.qvalue_network, vae, action_spec=SPEC, online_gamma=1.0)
+
+
+@pytest.mark.parametrize("gamma, online", [(0.99, 0.995), (0.999, 0.999)])
+def test_spot_goes_online_with_fresh_optimisers_and_its_discount_raised_never_lowered(gamma, online):
+    from torchrl_egrpo.learners.online import offline_rl_learner
+    from torchrl_egrpo.objectives.spot import SPOTLoss
+
+    cfg = LowLevelConfig(hidden=16, depth=2, gamma=gamma)
+    loss, actor, vae = _spot(density_updates=1, policy_delay=1)
+    spot = SPOTLoss(actor, loss.qvalue_network, vae, action_spec=SPEC, density_updates=1, policy_delay=1,
+                    online_gamma=0.995)
+    learner = offline_rl_learner(spot, cfg)
+    for _ in range(3):
+        learner.update(_batch(32))
+    trained = [p for p in (*spot.actor_network_params.flatten_keys().values(),
+                           *spot.qvalue_network_params.flatten_keys().values()) if p.requires_grad]
+    assert trained and all(p in learner.optim.state for p in trained)
+    learner.start_online(10)
+    assert not any(p in learner.optim.state for p in trained)  # CORL: new optimisers for actor and critics
+    assert float(spot.value_estimator.gamma) == pytest.approx(online)
+    learner.update(_batch(32))
+    resumed = offline_rl_learner(SPOTLoss(actor, loss.qvalue_network, vae, action_spec=SPEC, density_updates=1,
+                                          policy_delay=1, online_gamma=0.995), LowLevelConfig(hidden=16, depth=2))
+    resumed.load_state_dict(learner.state_dict())  # a resumed online run keeps the online discount
+    assert float(resumed.loss.value_estimator.gamma) == pytest.approx(online)
+    state = {id(p): v for p, v in learner.optim.state.items()}
+    learner.start_online(10)  # once: the optimisers and the discount are left as they are
+    assert {id(p) for p in learner.optim.state} == set(state)
 
 
 def _learner(kind):

@@ -32,7 +32,9 @@ def _run(tmp_path, minari_root, algo, *args):
         ("pex", "train/loss_value"), ("spot", "train/spot_penalty"), ("bc", "train/loss_actor")]]],
 )
 def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, algo, term):
-    out = _run(tmp_path, minari_root, algo, "online.env_steps=320")
+    # PEX waits online.update_after env steps (its code: 5000) before the first online update: 160 here
+    wait = 160 if algo == "pex" else 0
+    out = _run(tmp_path, minari_root, algo, "online.env_steps=320", f"online.update_after={wait}")
     assert out.returncode == 0, out.stderr[-3000:]
     phase = json.loads((tmp_path / "phase" / "offline_rl.json").read_text())
     assert phase["updates"] == 40 + (20 if algo == "spot" else 0) and all(  # SPOT: its VAE's updates first
@@ -42,7 +44,7 @@ def test_offline_phase_then_online_with_the_same_loss(tmp_path, minari_root, alg
     summary = json.loads((tmp_path / "train" / "summary.json").read_text())
     # no random warm-up: the pretrained policy acts from the first step, updates once the buffer holds a batch
     offline = phase["updates"]
-    assert summary["env_steps"] == 320 and offline + 320 - 2 * 40 <= summary["updates"] <= offline + 320
+    assert summary["env_steps"] == 320 and offline + 320 - wait - 2 * 40 <= summary["updates"] <= offline + 320 - wait
     with open(tmp_path / "train" / "metrics.csv") as f:
         header = f.readline().strip().split(",")
     assert term in header and "train/loss_qvalue" in header

@@ -35,6 +35,7 @@ online:
   num_envs: ${preset.online.num_envs}
   frames_per_batch: ${preset.online.frames_per_batch}
   warmup_frames: ${preset.online.warmup_frames}   # random actions first, no updates
+  update_after: 0             # env steps, the policy acting, before the first update (PEX's code: 5000)
   utd: 1.0                    # updates per env step (official: 20 updates every 20 steps)
   batch_size: ${preset.online.batch_size}
   buffer_size: 1000000

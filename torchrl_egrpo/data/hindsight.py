@@ -105,8 +105,10 @@ class HindsightReplayBuffer(HERReplayBuffer):
         generator: ``torch.Generator`` for the exponential offsets (``"future"``
             offsets draw from torch's global RNG, as HERReplayBuffer's do).
         offset_key: where sampling writes each row's hindsight offset: the steps from the row
-            to the one that reached its relabelled goal (0: this step), -1 where the row keeps
-            its goal. ``None`` (default): not written. Cal-QL's return bound is exact from it.
+            to the one that reached its relabelled goal (0: this step); for a row that keeps its
+            goal, the steps to its episode's last step if that step reaches the goal, else -1 (the
+            episode, so far, does not end on it). ``None`` (default): not written. Cal-QL's return
+            bound is exact from it.
         Other keyword arguments go to :class:`HERReplayBuffer` (``storage``,
         ``batch_size``, ``sampler``, ``transform``...).
     """
@@ -193,6 +195,26 @@ class HindsightReplayBuffer(HERReplayBuffer):
         offsets = self._draw_offsets(span)
         return (her_idx + offsets) % storage_len, offsets
 
+    def _episode_tail(self, idx, episode_ends) -> tuple[torch.Tensor, torch.Tensor]:
+        """(the storage row of each index's episode's last step, the steps from the index to it)."""
+        starts, ends = self._get_episode_range(idx, episode_ends)
+        span = (ends - idx.to(ends.device)).clamp_min(0)
+        return (idx.to(ends.device) + span) % len(self._storage), span
+
+    def _steps_to_goal_at_end(self, idx, goal, episode_ends) -> torch.Tensor:
+        """For rows that keep their goal: the steps to their episode's last step where that step reaches the
+        goal (the episode ended on it), else -1. An online episode's return-to-go, as Cal-QL's replay
+        computes it when the episode ends: a lower bound of the return, exact where the goal ends the episode."""
+        end_rows, span = self._episode_tail(idx, episode_ends)
+        stored = getattr(self._storage, "_storage", None)
+        achieved = (
+            stored.get(self.achieved_goal_key)[end_rows.to(goal.device)]
+            if stored is not None
+            else self._storage.get(end_rows).get(self.achieved_goal_key)
+        )
+        reached = (achieved - goal).norm(dim=-1) < self.threshold
+        return torch.where(reached, span.to(goal.device), torch.full_like(span.to(goal.device), -1))
+
     def _draw_offsets(self, span: torch.Tensor) -> torch.Tensor:
         """Future offsets, each at most its ``span`` (the steps left in its episode)."""
         n = span.shape[0]
@@ -238,6 +260,8 @@ class HindsightReplayBuffer(HERReplayBuffer):
                 offset = torch.full(goal.shape[:1], -1, dtype=torch.long, device=goal.device)
                 if len(episode_ends) and n_her:
                     offset[:n_her] = offsets.to(goal.device)
+                if len(episode_ends) and n_her < idx.shape[0]:  # the rows that keep their goal
+                    offset[n_her:] = self._steps_to_goal_at_end(idx[n_her:], goal[n_her:], episode_ends)
                 data.set(self.offset_key, offset)
             data.set(self.goal_key, goal)  # in place already, unless the batch is a lazy stack
             data.set(self._next_goal_key, goal)
@@ -348,6 +372,12 @@ class StepHindsightReplayBuffer(HindsightReplayBuffer):
         same_env = first < (env + 1) * self.stream_len
         end = torch.where(same_env, first - env * self.stream_len, torch.full_like(position, self._written_steps() - 1))
         return position, end
+
+    def _episode_tail(self, idx, episode_ends) -> tuple[torch.Tensor, torch.Tensor]:
+        position, end = self._get_episode_range(idx, episode_ends)
+        env = (torch.as_tensor(idx).long().to(position.device) % self.block) // self.steps
+        span = (end - position).clamp_min(0)
+        return self._row(env, position + span), span
 
     def _goal_sources(self, her_idx, ep_starts, ep_ends, storage_len) -> tuple[torch.Tensor, torch.Tensor]:
         # ep_starts: the positions _get_episode_range found for these rows (HER passes them on)

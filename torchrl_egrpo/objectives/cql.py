@@ -17,6 +17,11 @@ into the critics; and it has no hook for Cal-QL's bound. The math below is CORL'
 
 Cal-QL lower-bounds Q of the policy's actions (a_cur, a_next) by a reference value before the
 logsumexp: the batch's ``return_lower_bound``, a lower bound of the data's own return for its goal.
+
+The reward is rescaled as r' = reward_scale * r + reward_bias before the backup, as CORL's AntMaze configs
+do to its 0/1 reward (10 r - 5): on the -1/0 reward here that is 10 r + 5, the same -5 per step and +5 at
+the goal. The scale matters to CQL, whose gap holds terms that do not scale with the reward (the
+log-densities). Cal-QL's bound comes in for the -1/0 reward and is rescaled with it (:meth:`scaled_bound`).
 """
 
 from __future__ import annotations
@@ -43,6 +48,8 @@ class CQLLoss(EnsembleSACLoss):
         clip_min, clip_max: the gap's clip (CORL AntMaze: -200, none).
         max_target_backup: the best of N next actions in the backup (CORL AntMaze: on).
         backup_entropy: subtract alpha log pi in the backup (CORL AntMaze: off).
+        reward_scale, reward_bias: r' = reward_scale * r + reward_bias in the backup (CORL AntMaze: 10 r - 5
+            on a 0/1 reward, so 10 and 5 on the -1/0 reward here; default 1 and 0, the reward as it is).
         **kwargs: :class:`EnsembleSACLoss`'s (the temperature is tuned unless ``fixed_alpha``).
     """
 
@@ -51,12 +58,14 @@ class CQLLoss(EnsembleSACLoss):
     def __init__(self, actor_network, qvalue_network, *, cql_alpha: float = 5.0, num_actions: int = 10,
                  temperature: float = 1.0, lagrange: bool = True, target_gap: float = 0.8,
                  clip_min: float = -200.0, clip_max: float = math.inf, max_target_backup: bool = True,
-                 backup_entropy: bool = False, **kwargs):
+                 backup_entropy: bool = False, reward_scale: float = 1.0, reward_bias: float = 0.0, **kwargs):
         if not cql_alpha >= 0 or int(num_actions) < 1 or not temperature > 0 or not clip_min < clip_max:
             raise ValueError(
                 f"CQL needs cql_alpha >= 0, num_actions >= 1, temperature > 0 and clip_min < clip_max; got "
                 f"{cql_alpha}, {num_actions}, {temperature}, ({clip_min}, {clip_max})"
             )
+        if not reward_scale > 0 or not math.isfinite(reward_bias):
+            raise ValueError(f"CQL's reward_scale must be > 0 and reward_bias finite, got {reward_scale}, {reward_bias}")
         kwargs.setdefault("fixed_alpha", False)
         kwargs.setdefault("loss_function", "l2")
         super().__init__(actor_network, qvalue_network, **kwargs)
@@ -65,6 +74,7 @@ class CQLLoss(EnsembleSACLoss):
         self.clip_min, self.clip_max = float(clip_min), float(clip_max)
         self.max_target_backup, self.backup_entropy = bool(max_target_backup), bool(backup_entropy)
         self.log_alpha_prime = nn.Parameter(torch.zeros(())) if self.lagrange else None
+        self.reward_scale, self.reward_bias = float(reward_scale), float(reward_bias)
 
     # ------------------------------------------------------------- helpers
     def _repeat(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -87,6 +97,28 @@ class CQLLoss(EnsembleSACLoss):
     def _q(self, rep: TensorDictBase, action: torch.Tensor, params, batch: int) -> torch.Tensor:
         """Q_i of ``[N * B]`` repeated rows: ``[E, N, B]``."""
         return self.critic_values(rep, action, params).unflatten(-1, (self.num_actions, batch))
+
+    # --------------------------------------------------------------- reward
+    def scaled_reward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """The batch with r' = reward_scale * r + reward_bias (a shallow copy; the batch is left as it is)."""
+        if self.reward_scale == 1.0 and self.reward_bias == 0.0:
+            return tensordict
+        next_td = tensordict.get("next").copy()
+        next_td.set("reward", self.reward_scale * next_td.get("reward") + self.reward_bias)
+        td = tensordict.copy()
+        td.set("next", next_td)
+        return td
+
+    def scaled_bound(self, bound: torch.Tensor) -> torch.Tensor:
+        """A return of the -1/0 reward, -(1 - gamma^(n-1)) / (1 - gamma) for a goal reached (and the episode
+        ended) n steps on, as the return of r' on the same path: reward_scale * bound +
+        reward_bias * (1 - gamma^n) / (1 - gamma), with gamma^n = gamma (1 + (1 - gamma) bound) (0 for the
+        never-reached -1 / (1 - gamma))."""
+        if self.reward_scale == 1.0 and self.reward_bias == 0.0:
+            return bound
+        gamma = float(self.value_estimator.gamma)
+        gamma_n = (gamma * (1.0 + (1.0 - gamma) * bound)).clamp(0.0, 1.0)
+        return self.reward_scale * bound + self.reward_bias * (1.0 - gamma_n) / (1.0 - gamma)
 
     # --------------------------------------------------------------- target
     def _compute_target_v2(self, tensordict: TensorDictBase) -> torch.Tensor:
@@ -137,7 +169,7 @@ class CQLLoss(EnsembleSACLoss):
         return loss, info
 
     def qvalue_v2_loss(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, dict]:
-        target = self._compute_target_v2(tensordict)
+        target = self._compute_target_v2(self.scaled_reward(tensordict))
         q_data = self.critic_values(tensordict, tensordict.get(self.tensor_keys.action), self.qvalue_network_params)
         loss_td = ((q_data - target) ** 2).sum(0).mean()
         loss_cql, info = self.regularizer(tensordict, q_data)
@@ -168,7 +200,7 @@ class CalQLLoss(CQLLoss):
         bound = tensordict.get(self.lower_bound_key, None)
         if bound is None:
             raise KeyError(f"Cal-QL's batches need {self.lower_bound_key!r}, a lower bound of the return for the goal")
-        return torch.maximum(q, bound.reshape(1, 1, -1).to(q.dtype))
+        return torch.maximum(q, self.scaled_bound(bound.reshape(1, 1, -1).to(q.dtype)))
 
 
 __all__ = ["CQLLoss", "CalQLLoss"]

@@ -110,13 +110,19 @@ class GoalIQLLoss(LeanCalls, IQLLoss):
         v = self._state_value(tensordict)
         diff = q_target - v
         loss_value = (torch.where(diff > 0, self.expectile, 1 - self.expectile) * diff.pow(2)).mean()
-        log_prob = self.actor_log_prob(tensordict, tensordict.get(self.tensor_keys.action))
-        weights = torch.exp((q_target - v.detach()) * self.temperature).clamp_max(100.0)
+        action, advantage = self.regression_targets(tensordict, q_target, v.detach())
+        log_prob = self.actor_log_prob(tensordict, action)
+        weights = torch.exp(advantage * self.temperature).clamp_max(100.0)
         loss_actor = -(weights * log_prob).mean()
         q = self._q_heads(tensordict, self.qvalue_network_params)
         loss_qvalue = (q - y).pow(2).sum(0).mean()
         return TensorDict({"loss_actor": loss_actor, "loss_qvalue": loss_qvalue, "loss_value": loss_value,
                            "entropy": -log_prob.detach().mean()}, batch_size=[])
+
+    def regression_targets(self, tensordict: TensorDictBase, q_target: torch.Tensor, v: torch.Tensor):
+        """(the actions the actor regresses onto, their advantages): the batch's actions and
+        min_i Q'_i(s, a, g) - V(s, g). A subclass may regress onto other actions (PEX's policy set's)."""
+        return tensordict.get(self.tensor_keys.action), q_target - v
 
     def param_groups(self, actor_lr: float, critic_lr: float) -> list[dict]:
         """Adam groups: the actor at ``actor_lr``, the twin critics and V at ``critic_lr``."""

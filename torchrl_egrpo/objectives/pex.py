@@ -2,11 +2,15 @@
 
 Offline, PEX is IQL (:class:`~torchrl_egrpo.objectives.iql.GoalIQLLoss`). Online, the trained policy is
 frozen as pi_off and a new policy pi_on joins it: the policy set {pi_off, pi_on}. Each step, both propose an
-action, a_1 ~ pi_off(. | s, g) and a_2 ~ pi_on(. | s, g), and one is taken with probabilities
-softmax(alpha [Q(s, a_1, g), Q(s, a_2, g)]) (Q the twin minimum, inverse temperature alpha = 10); an
-evaluation takes both policies' modes and the better-valued one. The critics and V go on from the offline
-phase with IQL's losses, and IQL's advantage-weighted regression trains pi_on alone. Settings as PEX's own
-code (``inv_temperature`` 10, IQL's AntMaze settings).
+action, a_1 = the mode of pi_off(. | s, g) and a_2 ~ pi_on(. | s, g), and one is taken with probabilities
+softmax(alpha [Q(s, a_1, g), Q(s, a_2, g)]) (Q the twin minimum of the online critics, inverse temperature
+alpha = 10). An evaluation is epsilon-greedy at 0.1 twice over, as PEX's own code: pi_on's mode except on a
+random tenth of the rows (its sample there), and the better-valued action except on a random tenth (the
+softmax's draw there). The critics and V go on from the offline phase with IQL's losses on the batch's
+actions; pi_on alone trains, by IQL's advantage-weighted regression onto the policy set's own action
+a ~ {pi_off, pi_on}(s, g), weighted by exp(beta (min_i Q'_i(s, a, g) - V(s, g))): where pi_off's action is the
+better one, pi_on distils it. Settings as PEX's code (``inv_temperature`` 10, IQL's AntMaze settings; its
+5000 env steps before the first online update are ``online.update_after`` in ``algo/pex.yaml``).
 """
 
 from __future__ import annotations
@@ -33,8 +37,11 @@ class PolicyExpansion(TensorDictModuleBase):
     """
 
     def __init__(self, offline_actor, online_actor, qvalue_network, qvalue_params, inv_temperature: float,
-                 generator: torch.Generator | None = None):
+                 generator: torch.Generator | None = None, eval_epsilon: float = 0.1):
         super().__init__()
+        if not 0 <= eval_epsilon <= 1:
+            raise ValueError(f"PEX's evaluation epsilon must be in [0, 1], got {eval_epsilon}")
+        self.eval_epsilon = float(eval_epsilon)
         self.offline_actor, self.online_actor = offline_actor, online_actor
         self.qvalue_params = qvalue_params  # [E, ...]: the loss's critics, shared
         self.__dict__["qvalue_network"] = qvalue_network  # stateless: called with qvalue_params
@@ -57,17 +64,27 @@ class PolicyExpansion(TensorDictModuleBase):
         q = torch.stack([self.min_q(tensordict, a_off), self.min_q(tensordict, a_on)], -1)
         return (self.inv_temperature * q).softmax(-1)
 
+    def _random(self, like: torch.Tensor) -> torch.Tensor:
+        """Uniform draws, one per row of ``like`` (an action batch)."""
+        return torch.rand(like.shape[:-1], generator=self.generator, device=like.device)
+
+    def _actions(self, actor, tensordict: TensorDictBase, kind: ExplorationType) -> torch.Tensor:
+        with set_exploration_type(kind):
+            return actor(tensordict.copy()).get("action")
+
     @torch.no_grad()
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        deterministic = exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE)
-        with set_exploration_type(ExplorationType.DETERMINISTIC if deterministic else ExplorationType.RANDOM):
-            a_off = self.offline_actor(tensordict.copy()).get("action")
-            a_on = self.online_actor(tensordict.copy()).get("action")
+        evaluating = exploration_type() in (ExplorationType.DETERMINISTIC, ExplorationType.MODE)
+        a_off = self._actions(self.offline_actor, tensordict, ExplorationType.DETERMINISTIC)  # pi_off: its mode
+        a_on = self._actions(self.online_actor, tensordict, ExplorationType.RANDOM)
+        batch = a_on.shape[:-1]
+        if evaluating:  # pi_on's mode, but its sample on a random eval_epsilon of the rows
+            mode = self._actions(self.online_actor, tensordict, ExplorationType.DETERMINISTIC)
+            a_on = torch.where((self._random(a_on) < self.eval_epsilon).unsqueeze(-1), a_on, mode)
         probs = self.choice_probs(tensordict, a_off, a_on)
-        if deterministic:
-            choice = probs.argmax(-1)
-        else:
-            choice = torch.multinomial(probs.reshape(-1, 2), 1, generator=self.generator).reshape(probs.shape[:-1])
+        choice = torch.multinomial(probs.reshape(-1, 2), 1, generator=self.generator).reshape(batch)
+        if evaluating:  # the better-valued action, but the softmax's draw on a random eval_epsilon of the rows
+            choice = torch.where(self._random(a_on) < self.eval_epsilon, choice, probs.argmax(-1))
         tensordict.set("action", torch.where((choice == 1).unsqueeze(-1), a_on, a_off))
         tensordict.set(CHOICE_KEY, choice.unsqueeze(-1))
         return tensordict
@@ -78,12 +95,15 @@ class PEXLoss(GoalIQLLoss):
     loss's actor (pi_on) trained afresh. ``acting_policy`` is what collects and is evaluated: the actor
     before the expansion, the :class:`PolicyExpansion` after it."""
 
-    def __init__(self, actor_network, qvalue_network, value_network, *, inv_temperature: float = 10.0, **kwargs):
+    def __init__(self, actor_network, qvalue_network, value_network, *, inv_temperature: float = 10.0,
+                 eval_epsilon: float = 0.1, **kwargs):
         if not inv_temperature > 0:
             raise ValueError(f"PEX's inverse temperature must be > 0, got {inv_temperature}")
+        if not 0 <= eval_epsilon <= 1:
+            raise ValueError(f"PEX's evaluation epsilon must be in [0, 1], got {eval_epsilon}")
         super().__init__(actor_network, qvalue_network, value_network, **kwargs)
         self.offline_actor = copy.deepcopy(actor_network).requires_grad_(False)
-        self.inv_temperature = float(inv_temperature)
+        self.inv_temperature, self.eval_epsilon = float(inv_temperature), float(eval_epsilon)
         self.register_buffer("expanded", torch.zeros((), dtype=torch.bool))
         self.__dict__["_policy"] = None  # built on demand, not a submodule: the state dict holds what it is made of
 
@@ -94,8 +114,22 @@ class PEXLoss(GoalIQLLoss):
         if self._policy is None:
             qnet = self.__dict__.get("qvalue_network", getattr(self, "qvalue_network", None))
             self.__dict__["_policy"] = PolicyExpansion(self.offline_actor, self.actor_network, qnet,
-                                                       self.qvalue_network_params, self.inv_temperature)
+                                                       self.qvalue_network_params, self.inv_temperature,
+                                                       eval_epsilon=self.eval_epsilon)
         return self._policy
+
+    def regression_targets(self, tensordict: TensorDictBase, q_target: torch.Tensor, v: torch.Tensor):
+        """Before the expansion, IQL's (the batch's actions). After it, the policy set's own action at each
+        row's (s, g), drawn as when collecting, and its advantage min_i Q'_i(s, a, g) - V(s, g) (PEX's
+        ``policy_update``: the target critics score it, the online ones chose it)."""
+        if not bool(self.expanded):
+            return super().regression_targets(tensordict, q_target, v)
+        with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+            td = tensordict.select(*self.acting_policy.in_keys, strict=False).copy()
+            action = self.acting_policy(td).get("action")
+            td.set(self.tensor_keys.action, action)
+            q = self._q_heads(td, self.target_qvalue_network_params).min(0)[0]
+        return action, q - v
 
     # Before the expansion PEX is IQL, and its state is IQL's: pi_off (a placeholder until then) and the flag
     # are left out of the state dict, so that PEX and IQL runs share one offline phase's checkpoint.

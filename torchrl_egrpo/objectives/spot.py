@@ -8,7 +8,9 @@ actor's action is the penalty:
 
 the actor and the targets updated every ``policy_delay`` critic updates; the critic is TD3's (target
 policy noise 0.2 clipped at 0.5, twin minimum). Online, lambda is cooled as lambda * max(floor, 1 - t / T)
-over the online updates. Settings as SPOT's code and CORL's ``algorithms/finetune/spot.py``: VAE hidden 750,
+over the online updates. At the switch to online, as CORL's fine-tuning: the actor's and the critics'
+optimiser states start afresh, and the discount rises to ``online_gamma`` (CORL: 0.99 offline, 0.995 online;
+a discount already above it is kept). Settings as SPOT's code and CORL's ``algorithms/finetune/spot.py``: VAE hidden 750,
 latent 2 |A|, KL weight 0.5, lr 1e-3; lambda 0.25 / 0.05 / 0.025 on small / medium / large mazes; exploration
 noise 0.1. torchrl's :class:`~torchrl.objectives.TD3Loss` is the base (its critic, targets and noise); it
 computes the actor's loss at every call, so the delay is kept here.
@@ -37,6 +39,8 @@ class SPOTLoss(LeanCalls, TD3Loss):
         lambda_floor: the online cooling's floor (0.2).
         exploration_noise: the acting policy's Gaussian noise (0.1 of the action range's half-width).
         vae_lr: the VAE's learning rate (SPOT: 1e-3).
+        online_gamma: the discount from the switch to online on, when above the offline one (CORL: 0.995;
+            default None: unchanged).
         **kwargs: TD3Loss's (``action_spec``, ``policy_noise``, ``noise_clip``...).
 
     The critic and actor terms are written once each, on the networks' calls :meth:`_pi` and :meth:`_q`: for
@@ -51,7 +55,7 @@ class SPOTLoss(LeanCalls, TD3Loss):
 
     def __init__(self, actor_network, qvalue_network, vae: ActionVAE, *, lam: float = 0.05, density_updates: int = 0,
                  policy_delay: int = 2, lambda_floor: float = 0.2, exploration_noise: float = 0.1,
-                 vae_lr: float = 1e-3, **kwargs):
+                 vae_lr: float = 1e-3, online_gamma: float | None = None, **kwargs):
         if not lam >= 0 or int(density_updates) < 0 or int(policy_delay) < 1 or not 0 <= lambda_floor <= 1:
             raise ValueError(
                 f"SPOT needs lam >= 0, density_updates >= 0, policy_delay >= 1 and 0 <= lambda_floor <= 1; got "
@@ -60,7 +64,10 @@ class SPOTLoss(LeanCalls, TD3Loss):
         kwargs.setdefault("loss_function", "l2")
         if kwargs["loss_function"] != "l2":
             raise NotImplementedError(f"SPOTLoss's critic loss is an MSE; got loss_function {kwargs['loss_function']!r}")
+        if online_gamma is not None and not 0 < online_gamma < 1:
+            raise ValueError(f"SPOT's online_gamma must be in (0, 1), got {online_gamma}")
         super().__init__(actor_network, qvalue_network, **kwargs)
+        self.online_gamma = None if online_gamma is None else float(online_gamma)
         q = qvalue_network  # the networks ensemble_forward / functional_forward evaluate on their parameters
         self._ensemble = {"qvalue": type(q) is TensorDictModule and supports_ensemble(q.module),
                           "actor": isinstance(getattr(actor_network, "module", None), TanhActor)
@@ -97,11 +104,17 @@ class SPOTLoss(LeanCalls, TD3Loss):
         self.vae.requires_grad_(self.density_phase)  # frozen once trained
 
     def start_online(self, total_updates: int = 0) -> list:
-        """The online phase begins: lambda cools from here over ``total_updates``."""
-        if int(self.online_total) == 0:
-            self.online_start.fill_(int(self.updates))
-            self.online_total.fill_(max(int(total_updates), 1))
-        return []
+        """The online phase begins: lambda cools from here over ``total_updates``, the discount rises to
+        ``online_gamma``; returns the actor's and the critics' parameters, whose optimiser state the learner
+        resets. Once: a loss already online (a resumed run, its discount in the state dict) is left as it is."""
+        if int(self.online_total) != 0:
+            return []
+        self.online_start.fill_(int(self.updates))
+        self.online_total.fill_(max(int(total_updates), 1))
+        gamma = self.value_estimator.gamma
+        if self.online_gamma is not None and self.online_gamma > float(gamma):
+            gamma.fill_(self.online_gamma)
+        return [*self.actor_network_params.flatten_keys().values(), *self.qvalue_network_params.flatten_keys().values()]
 
     def _load_from_state_dict(self, *args, **kwargs):
         super()._load_from_state_dict(*args, **kwargs)

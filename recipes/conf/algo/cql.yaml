@@ -7,8 +7,12 @@
 # variant (target gap 0.8), 10 sampled actions with importance sampling, the max-target backup, the gap
 # clipped at -200, no entropy in the backup, the SAC temperature tuned to entropy -|A|; policy lr 1e-4,
 # Q lr 3e-4, tau 0.005. Online batches: the dataset and the replay buffer as CORL's one buffer holding both
-# (proportional). Not yet as CORL: its reward 10 r - 5 on AntMaze's 0/1 reward (10 r + 5 on ours, a scale of
-# 10 that CQL's gap does not share) and its deeper critics (5 hidden layers; Cal-QL's 4); ours are the low level's.
+# (proportional). The reward as CORL's AntMaze configs rescale it: 10 r - 5 on a 0/1 reward, so 10 r + 5 on our
+# -1/0 reward (-5 per step, +5 at the goal); the scale matters to CQL, whose gap holds terms that do not scale.
+# Not as CORL: the critics are the preset's low-level networks that every method gets (cpu: 2 x 256), not
+# CORL's 5 x 256 critic and 3 x 256 actor. Measured (benchmarks/offline_rl_rates.py, one thread): CORL's
+# networks make 1.35 updates/s against 4.27 for ours (30.6 against 8.4 GFLOP per update), so the 20k offline
+# updates alone would take 4.1 h, past a run's 2.5 h on this machine.
 # Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets
 # the updates of EGR-PO's offline stage on the maze (offline_rl.updates = pretrain.updates) and Q the discount of
 # its V (value.gamma: 0.999 on large, where a 0.99 value was measured flat beyond about 10 m; 0.99 elsewhere).
@@ -27,6 +31,8 @@ algo:
     clip_min: -200.0
     max_target_backup: true
     backup_entropy: false
+    reward_scale: 10.0        # CORL AntMaze: 10 r - 5 on 0/1, i.e. 10 r + 5 on -1/0
+    reward_bias: 5.0
 low_level:
   gamma: ${value.gamma}       # one discount rule: V's in EGR-PO's offline stage on this maze (0.999 where it uses it)
   actor_lr: 1.0e-4

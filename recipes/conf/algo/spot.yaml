@@ -6,8 +6,10 @@
 # Settings: SPOT's code and CORL's algorithms/finetune/spot.py: VAE hidden 750, latent 2 |A|, KL weight 0.5,
 # lr 1e-3; lambda 0.25 / 0.05 / 0.025 on small / medium / large mazes (spot_lambda_by_maze); TD3's target
 # noise 0.2 clipped at 0.5, the actor every 2 updates, exploration noise 0.1; lr 1e-4 actor, 3e-4 critic.
-# The VAE's updates (density_updates) come before offline_rl.updates of TD3. Online batches: the dataset and the
-# replay buffer as CORL's one buffer holding both (proportional).
+# The VAE's updates (density_updates) come before offline_rl.updates of TD3. At the switch to online, as CORL's
+# fine-tuning: fresh optimiser states for the actor and the critics, and the discount raised to 0.995 (online_gamma;
+# CORL: 0.99 offline, 0.995 online), never lowered (PointMaze large keeps its 0.999). Online batches: the
+# dataset and the replay buffer as CORL's one buffer holding both (proportional).
 # Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets
 # the updates of EGR-PO's offline stage on the maze (offline_rl.updates = pretrain.updates) and Q the discount of
 # its V (value.gamma: 0.999 on large, where a 0.99 value was measured flat beyond about 10 m; 0.99 elsewhere).
@@ -28,6 +30,7 @@ algo:
     noise_clip: 0.5
     exploration_noise: 0.1
     lambda_floor: 0.2
+    online_gamma: 0.995
 low_level:
   gamma: ${value.gamma}       # one discount rule: V's in EGR-PO's offline stage on this maze (0.999 where it uses it)
   actor_lr: 1.0e-4

@@ -1,0 +1,159 @@
+"""The offline-to-online table: AWAC, IQL, CQL, Cal-QL, SPOT and PEX fine-tuned online, with BC and EGR-PO
+alongside, on one PointMaze benchmark at the cpu preset, every run from one recorded commit.
+
+    # one lane: runs one after another, one torch thread each (start two lanes side by side)
+    python benchmarks/studies/offline_to_online.py run --benchmark pointmaze_medium iql:0 iql:1 pex:0
+    # the table (markdown), its CSV and the success curves, from the archive
+    python benchmarks/studies/offline_to_online.py aggregate --benchmark pointmaze_medium
+
+The budget rule is the recipes' own (``offline_rl.updates = pretrain.updates``, Q's discount = V's), so
+nothing here sets a budget: each baseline's offline phase gets the updates and the discount of EGR-PO's
+offline stage on the maze, and the online runs the benchmark's ``cpu_online_env_steps``. The phases and the
+stage are shared by the seeds (``pretrain_seed=0``), PEX's phase is IQL's. Each run is archived as soon as
+it ends (config, metrics, summary; its phase's ``offline_rl.json`` and ``offline_eval.csv``; the stage's
+diagnostics), under ``benchmarks/results/offline_to_online_table/<benchmark>/``. A run that stopped resumes
+from its checkpoint when the same command runs again (egrpo-train's own resume), and a finished one is skipped.
+
+``aggregate`` refuses runs from more than one commit (or from a dirty checkout): a table is one commit.
+Its columns: the offline phase's success (its last evaluation, over the evaluation tasks) beside each
+seed's final success (the final policy over ``online.final_eval_episodes``: 50 episodes), with 95%
+bootstrap intervals over seeds.
+
+``PY`` (default: this interpreter) runs the recipes; ``PYTHONPATH`` may point at another copy of the code
+(e.g. a git worktree at the table's commit, with ``egrpo_recipes`` linked to its ``recipes``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from torchrl_egrpo.evaluation.statistics import (
+    aggregate_curves,
+    mean,
+    plot_comparison,
+    read_run,
+    stratified_bootstrap_ci,
+    summarize,
+    write_csv,
+)
+
+ARCHIVE = Path(__file__).resolve().parents[1] / "results" / "offline_to_online_table"
+ORDER = ("egrpo", "bc", "iql", "awac", "cql", "cal_ql", "spot", "pex")
+RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")
+PHASE_FILES = ("offline_rl.json", "offline_eval.csv")
+STAGE_FILES = ("config.yaml", "diagnostics.json")
+
+
+def phase_name(benchmark: str, algo: str) -> str:
+    return f"{benchmark}__{'iql' if algo == 'pex' else algo}"  # PEX's phase is IQL's (algo/pex.yaml)
+
+
+def run_one(args, algo: str, seed: int) -> Path:
+    root, b = args.root.resolve(), args.benchmark
+    train = root / "train" / f"{b}__{algo}__s{seed}"
+    cmd = [
+        os.environ.get("PY", sys.executable), "-m", "egrpo_recipes.train", f"benchmark={b}", f"algo={algo}",
+        "preset=cpu", f"seed={seed}", "pretrain_seed=0", "progress=false", f"train_dir={train}",
+        f"run_dir={root / 'stage' / b}", f"offline_rl_dir={root / 'phase' / phase_name(b, algo)}",
+        f"hydra.run.dir={root / 'hydra' / train.name}", *args.overrides,
+    ]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    print("+", " ".join(cmd), flush=True)
+    subprocess.run(cmd, check=True, env=env)
+    return archive_run(args, train, algo)
+
+
+def archive_run(args, train: Path, algo: str) -> Path:
+    out = args.archive / args.benchmark
+    dest = out / "runs" / train.name
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in RUN_FILES:
+        shutil.copy2(train / name, dest / name)
+    root = args.root.resolve()
+    if algo == "egrpo":  # EGR-PO's offline stage: its config and diagnostics
+        src, target, names = root / "stage" / args.benchmark, out / "stage", STAGE_FILES
+    else:  # the baseline's offline phase: its evaluations and final losses
+        name = phase_name(args.benchmark, algo)
+        src, target, names = root / "phase" / name, out / "phases" / name, PHASE_FILES
+    target.mkdir(parents=True, exist_ok=True)
+    for name in names:
+        if (src / name).exists():
+            shutil.copy2(src / name, target / name)
+    print(f"archived {train.name} to {dest}", flush=True)
+    return dest
+
+
+def offline_success(out: Path, benchmark: str, algo: str) -> float:
+    """The offline phase's last evaluation (success over the evaluation tasks), NaN without one."""
+    path = out / "phases" / phase_name(benchmark, algo) / "offline_rl.json"
+    if algo == "egrpo" or not path.exists():
+        return float("nan")
+    evaluations = json.loads(path.read_text()).get("evaluations") or []
+    return float(evaluations[-1]["success_rate"]) if evaluations else float("nan")
+
+
+def aggregate(args) -> list[dict]:
+    out = args.archive / args.benchmark
+    paths = sorted((out / "runs").glob("*__s*"))
+    if not paths:
+        raise SystemExit(f"no archived runs under {out / 'runs'}")
+    summaries = {p: json.loads((p / "summary.json").read_text()) for p in paths}
+    commits = {(s["provenance"]["commit"], s["provenance"]["dirty"]) for s in summaries.values()}
+    if len(commits) != 1 or next(iter(commits))[1]:
+        raise SystemExit(f"the runs come from more than one commit or a dirty checkout: {sorted(commits)}")
+    commit = next(iter(commits))[0]
+    runs = [read_run(p) for p in paths]
+    rows = []
+    for algo in sorted({s["algo"] for s in summaries.values()}, key=lambda a: (ORDER + (a,)).index(a)):
+        finals = np.array([s["final_eval"]["success_rate"] for s in summaries.values() if s["algo"] == algo])
+        episodes = {s["final_eval"]["episodes"] for s in summaries.values() if s["algo"] == algo}
+        low, high = stratified_bootstrap_ci(finals, mean, reps=args.reps)
+        rows.append({"algo": algo, "seeds": len(finals), "offline_success": offline_success(out, args.benchmark, algo),
+                     "final_success": float(finals.mean()), "final_ci_low": low, "final_ci_high": high,
+                     "final_episodes": "/".join(str(e) for e in sorted(episodes)),
+                     "per_seed": " ".join(f"{x:.2f}" for x in finals), "commit": commit[:12]})
+    write_csv(rows, out / "table.csv")
+    curves = aggregate_curves(runs, reps=args.reps)
+    plot_comparison(curves, summarize(runs, reps=args.reps), out / "success.png",
+                    f"{args.benchmark}, offline to online, commit {commit[:7]}")
+    print(f"{args.benchmark}, commit {commit[:12]}\n")
+    print("| method | seeds | offline phase | final success [95% CI] | per seed |")
+    print("| --- | --- | --- | --- | --- |")
+    for r in rows:
+        off = "" if np.isnan(r["offline_success"]) else f"{r['offline_success']:.2f}"
+        print(f"| {r['algo']} | {r['seeds']} | {off} | {r['final_success']:.2f} "
+              f"[{r['final_ci_low']:.2f}, {r['final_ci_high']:.2f}] | {r['per_seed']} |")
+    print(f"\nwrote {out / 'table.csv'} and {out / 'success.png'}")
+    return rows
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("command", choices=["run", "aggregate"])
+    p.add_argument("runs", nargs="*", help="run: ALGO:SEED pairs, in order")
+    p.add_argument("--benchmark", default="pointmaze_medium")
+    p.add_argument("--root", type=Path, default=Path("runs/studies/offline_to_online"))
+    p.add_argument("--archive", type=Path, default=ARCHIVE)
+    p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
+    p.add_argument("--set", dest="overrides", action="append", default=[], help="an egrpo-train override")
+    args = p.parse_args(argv)
+    if args.command == "aggregate":
+        aggregate(args)
+        return
+    for pair in args.runs:
+        algo, _, seed = pair.partition(":")
+        if not seed.isdigit():
+            raise SystemExit(f"runs are ALGO:SEED pairs, got {pair!r}")
+        run_one(args, algo, int(seed))
+
+
+if __name__ == "__main__":
+    main()
