@@ -17,5 +17,7 @@ def algorithm_record(name: str, key: str, module: str | None = None):
 OmegaConf.register_new_resolver("egrpo_run_benchmark", run_benchmark_name, replace=True)
 # a custom map's offline settings scale with its size (conf/benchmark/pointmaze_*.yaml, antmaze_*.yaml)
 OmegaConf.register_new_resolver("egrpo_for_map", map_setting, replace=True)
+# a dataset name's suffix for a generator option that is on, e.g. pick-and-place-hold (conf/benchmark/fetch_*.yaml)
+OmegaConf.register_new_resolver("egrpo_if", lambda flag, text: text if bool(flag) else "", replace=True)
 # an algorithm's spec, recorded in the run's config (conf/train.yaml)
 OmegaConf.register_new_resolver("egrpo_algo", algorithm_record, replace=True)

@@ -106,6 +106,9 @@ def check_config(cfg: DictConfig) -> None:
         raise ValueError(
             f"egrpo-train has no online env for benchmark {cfg.benchmark.name!r}; it knows {sorted(BENCHMARK_FAMILIES)}"
         )
+    tasks = cfg.benchmark.get("eval_tasks")
+    if tasks is not None and not (str(tasks).isdigit() and int(tasks) >= 1):
+        raise ValueError(f"benchmark.eval_tasks must be a number of evaluation tasks >= 1, got {tasks!r}")
     check_online(cfg.online)
     if algorithm_of(cfg.algo).prior == "actions":
         check_offline_rl(cfg)

@@ -69,6 +69,7 @@ def make_env(
         maze_map=maze_map(benchmark),
         max_episode_steps=max_episode_steps,
         evaluation=evaluation,
+        eval_tasks=benchmark.get("eval_tasks"),
     )
     return TransformedEnv(env, Compose(*transforms))
 

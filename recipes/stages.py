@@ -112,6 +112,11 @@ def check_dataset_benchmark(cfg: DictConfig) -> None:
                 f"dataset {cfg.dataset.id} was generated on {stored['benchmark']!r}, not on benchmark "
                 f"{cfg.benchmark.name!r}; pass its dataset (dataset.id={benchmark_dataset_id(cfg)})"
             )
+        if "benchmark" in stored and bool(stored.get("hold", False)) != bool(getattr(gen, "hold", False)):
+            raise DatasetError(
+                f"dataset {cfg.dataset.id} was generated with hold={bool(stored.get('hold', False))}, the config "
+                f"asks for benchmark.generator.hold={gen.hold}; pass its dataset (dataset.id={benchmark_dataset_id(cfg)})"
+            )
         return
     if "maze_map" not in stored:
         return

@@ -99,6 +99,23 @@ def test_generator_config_is_checked():
         ManipulationDataConfig(benchmark="fetch_push")
     with pytest.raises(ValueError, match="reach-v3"):
         ManipulationDataConfig(benchmark="sawyer_reach", env_id="FetchReach-v4")
+    with pytest.raises(ValueError, match="hold"):
+        ManipulationDataConfig(benchmark="fetch_reach", hold=True)
+
+
+def test_held_cubes_stay_in_the_air_where_released_ones_drop(pick_data):
+    """hold: the phased controller keeps the cube at its target, closed; the same episodes otherwise."""
+    held = generate_manipulation_episodes(ManipulationDataConfig(
+        benchmark="fetch_pick_and_place", num_steps=5000, seed=0, show_progress=False, hold=True))
+    summaries = [summarize_manipulation_dataset(_flat(eps), benchmark="fetch_pick_and_place")
+                 for eps, _, _ in (pick_data, held)]
+    released, kept = summaries
+    assert kept["lifted_share"] > 1.5 * released["lifted_share"], summaries
+    # success is reaching the goal at some step: holding keeps it there but reaches it no more often
+    assert kept["air_goal_success_rate"] == pytest.approx(released["air_goal_success_rate"])
+    assert 0 < released["air_goal_success_rate"] < 1, summaries
+    # the same cells up there (a dropped cube passes through the cells below its target on its way down)
+    assert 0 < released["lifted_cell_coverage"] <= 1 and 0 < kept["lifted_cell_coverage"] <= 1, summaries
 
 
 @pytest.mark.parametrize("benchmark", ["fetch_reach", "fetch_pick_and_place", "sawyer_reach"])
@@ -114,6 +131,12 @@ def test_goal_env_specs_eval_tasks_and_termination(benchmark):
     torch.testing.assert_close(goals[0], goals[1])
     assert len({tuple(g) for g in goals[0].tolist()}) == 3
     assert len(EVAL_TASK_SEEDS) == 10
+    # more tasks than the default 10: copies 10-11 play tasks of their own, not tasks 0-1 again
+    many = make_goal_env(benchmark, num_envs=12, seed=0, evaluation=True, eval_tasks=12).reset()["desired_goal"]
+    assert len({tuple(g) for g in many.mul(1e4).round().tolist()}) == 12
+    torch.testing.assert_close(many[:3], goals[0])  # the first tasks are the default ones
+    with pytest.raises(ValueError, match="maze"):
+        make_goal_env("pointmaze_umaze", evaluation=True, eval_tasks=12)
     train = make_goal_env(benchmark, num_envs=3, seed=0)
     assert not torch.allclose(train.reset()["desired_goal"], goals[0])
 

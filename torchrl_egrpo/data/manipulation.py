@@ -13,7 +13,9 @@ FetchReach and SawyerReach (``benchmark="fetch_reach"`` / ``"sawyer_reach"``):
 
 FetchPickAndPlace (``benchmark="fetch_pick_and_place"``), a phased controller: approach
 above the object with the gripper open, descend, close, carry to a target,
-release there:
+release there (or, with ``hold``, keep it closed there and hold the object at the
+target to the episode's end, so that a target in the air stays a state of the data
+rather than a moment before the object drops):
 
 * ``pick_place`` — to the episode's goal; with probability ``grasp_fail_prob``
   the gripper closes a few centimetres above the object and misses it (it
@@ -97,6 +99,7 @@ class ManipulationDataConfig:
         action_noise: std of the Gaussian noise on scripted actions.
         waypoint_steps: steps per random waypoint (``wander`` / ``gripper_only``).
         grasp_fail_prob: share of ``pick_place`` episodes whose grasp is aimed off the object.
+        hold: FetchPickAndPlace: hold the object at the target, gripper closed, instead of releasing it.
         seed: seeds the env and the generator's random stream.
         show_progress: a tqdm progress bar.
     """
@@ -109,6 +112,7 @@ class ManipulationDataConfig:
     action_noise: float = 0.2
     waypoint_steps: int = 12
     grasp_fail_prob: float = 0.3
+    hold: bool = False
     seed: int = 0
     show_progress: bool = True
     env_id: str = field(default="")
@@ -129,6 +133,8 @@ class ManipulationDataConfig:
             )
         if self.action_noise < 0 or self.gain <= 0 or self.waypoint_steps < 1 or not 0 <= self.grasp_fail_prob <= 1:
             raise ValueError("action_noise >= 0, gain > 0, waypoint_steps >= 1 and grasp_fail_prob in [0, 1] needed")
+        if self.hold and self.benchmark != "fetch_pick_and_place":
+            raise ValueError(f"hold applies to fetch_pick_and_place's object, not to {self.benchmark}")
         env_id = MANIPULATION_BENCHMARKS[self.benchmark][0]
         if self.env_id and self.env_id != env_id:
             raise ValueError(f"{self.benchmark} runs on {env_id}, not on env_id={self.env_id!r}")
@@ -204,6 +210,8 @@ class _Controller:
                 move, gripper_cmd = self._move(self.target, grip), -1.0
                 if np.abs(self.target - obs[3:6]).max() < 0.02:
                     self.phase = 4
+            elif cfg.hold:  # hold the object at the target, closed
+                move, gripper_cmd = self._move(self.target, obs[3:6]), -1.0
             else:  # release at the target
                 move = np.zeros(3)
         noise = self.rng.normal(0.0, cfg.action_noise, size=4)
@@ -284,7 +292,9 @@ def summarize_manipulation_dataset(
     Coverage: the share of the 5 cm cells of the benchmark's :data:`WORKSPACES`
     box (Fetch: x, y within 0.15 m of the table centre, z from the table to
     0.45 m above it) that an achieved goal visits. Where there is a table, the
-    share of achieved goals more than 3 cm above it (``lifted_share``).
+    share of achieved goals more than 3 cm above it (``lifted_share``), the share of the cells above the table's
+    own 5 cm layer that they visit (``lifted_cell_coverage``), and the success rate of the episodes whose goal is
+    in the air (``air_goal_success_rate``; NaN without such episodes).
     """
     import torch
 
@@ -301,6 +311,11 @@ def summarize_manipulation_dataset(
         )
         present = torch.unique(td["episode"])
         out["success_rate"] = float(per_episode[present].float().mean())
+        if WORKSPACES[benchmark].table_z is not None:  # the episodes whose goal is in the air
+            lifted_goal = td["next", "desired_goal"][:, 2] > WORKSPACES[benchmark].table_z + 0.03
+            air = torch.zeros_like(per_episode).index_put_((td["episode"],), lifted_goal, accumulate=True)[present]
+            rate = per_episode[present][air].float().mean() if air.any() else torch.tensor(float("nan"))
+            out["air_goal_success_rate"] = float(rate)
     space = WORKSPACES[benchmark]
     lo = np.asarray(space.low)
     cells = np.floor((ag.numpy() - lo) / _VOXEL).astype(np.int64)
@@ -312,6 +327,9 @@ def summarize_manipulation_dataset(
     out["goal_spread_m"] = [round(float(s), 4) for s in ag.std(0).tolist()]
     if space.table_z is not None:  # reach: the gripper above the table
         out["lifted_share"] = float((ag[:, 2] > space.table_z + 0.03).float().mean())
+        above = cells[inside][:, 2] >= 1  # the cells above the table's own 5 cm layer
+        lifted_cells = np.unique(flat[above]).size if above.any() else 0
+        out["lifted_cell_coverage"] = lifted_cells / int(shape[0] * shape[1] * (shape[2] - 1))
     return out
 
 
@@ -326,7 +344,10 @@ def format_manipulation_summary(summary: dict) -> str:
         f"spread {summary['goal_spread_m']} m)"
     )
     if "lifted_share" in summary:
-        lines.append(f"  above the table     {summary['lifted_share']:>10.1%}   of achieved goals (> 3 cm)")
+        lines.append(f"  above the table     {summary['lifted_share']:>10.1%}   of achieved goals (> 3 cm), "
+                     f"{summary['lifted_cell_coverage']:.1%} of the cells up there")
+    if "air_goal_success_rate" in summary:
+        lines.append(f"  air goals reached   {summary['air_goal_success_rate']:>10.1%}   of the episodes with a goal in the air")
     return "\n".join(lines)
 
 

@@ -42,6 +42,7 @@ from torchrl.envs.libs.gym import default_info_dict_reader
 from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, ANTMAZE_SCALING, make_antmaze_env
 from torchrl_egrpo.envs.manipulation import (
     EVAL_TASK_SEEDS,
+    eval_task_seeds,
     MANIPULATION_BENCHMARKS,
     GoalTaskWrapper,
     make_manipulation_env,
@@ -203,6 +204,7 @@ def make_goal_env(
     tasks: Sequence[MazeTask] | None = None,
     max_episode_steps: int | None = None,
     evaluation: bool = False,
+    eval_tasks: int | None = None,
     device: str = "cpu",
 ) -> EnvBase:
     """The goal-conditioned TorchRL env of ``benchmark`` (see the module docstring).
@@ -220,11 +222,15 @@ def make_goal_env(
         tasks: PointMaze: start/goal cell pairs (default: the layout's evaluation tasks).
         max_episode_steps: default: the benchmark's.
         evaluation: Fetch / Sawyer: fixed evaluation tasks instead of random goals (PointMaze: the same tasks either way).
+        eval_tasks: Fetch / Sawyer: how many fixed tasks (:func:`~torchrl_egrpo.envs.manipulation.eval_task_seeds`;
+            default 10); copy ``i`` of the evaluation env plays task ``i`` modulo their number.
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     steps = int(max_episode_steps or default_episode_steps(benchmark))
     family = benchmark_family(benchmark)
+    if eval_tasks is not None and is_maze(benchmark, family):
+        raise ValueError(f"{benchmark}'s evaluation tasks are its maze's (tasks=...), not eval_tasks={eval_tasks}")
     if family == "antmaze":
         layout = benchmark_layout(benchmark, maze_map)
         env_id = ANTMAZE_BENCHMARKS[benchmark][1]
@@ -247,9 +253,10 @@ def make_goal_env(
     else:
         if maze_map is not None or tasks is not None:
             raise ValueError(f"{benchmark} is not a maze: maze_map and tasks do not apply")
+        task_seeds = EVAL_TASK_SEEDS if eval_tasks is None else eval_task_seeds(eval_tasks)
 
         def make_gym(offset: int) -> gym.Env:
-            seeds = EVAL_TASK_SEEDS if evaluation else None
+            seeds = task_seeds if evaluation else None
             return GoalTaskWrapper(make_manipulation_env(benchmark, max_episode_steps=steps), seeds, offset)
 
     def factory(offset: int):

@@ -27,7 +27,8 @@ of the observation.
   every reset with seed ``i`` of a list (modulo its length), so each copy
   always plays the same task (goal and object start) and an evaluation over
   N copies covers the first N tasks (all of them for N = 10, each twice for
-  20), every time. Evaluation episodes run their 50 steps (no termination on
+  20), every time. A benchmark may have more tasks than 10 (:func:`eval_task_seeds`,
+  ``benchmark.eval_tasks``: FetchPickAndPlace's final evaluation covers 50). Evaluation episodes run their 50 steps (no termination on
   success). Success is reaching the goal at any step, as in the mazes
   (Fetch's usual metric is success at the last step). Training episodes draw
   fresh random goals, as in the HER literature.
@@ -46,9 +47,18 @@ MANIPULATION_BENCHMARKS = {
     "fetch_pick_and_place": ("FetchPickAndPlace-v4", 50, (3, 4, 5)),
     "sawyer_reach": ("reach-v3", 50, (0, 1, 2)),
 }
-# reset seeds of the evaluation tasks (goal and object start): 10 per benchmark, disjoint from the
-# seeds the dataset generators and the training envs use (those start at 0 and count up)
-EVAL_TASK_SEEDS = tuple(range(1_000_000, 1_000_010))
+
+
+def eval_task_seeds(n: int = 10) -> tuple[int, ...]:
+    """The reset seeds of ``n`` evaluation tasks (goal and object start), disjoint from the seeds the dataset
+    generators and the training envs use (those start at 0 and count up); the first 10 are every benchmark's
+    default tasks."""
+    if int(n) < 1 or int(n) > 1_000_000:
+        raise ValueError(f"the evaluation tasks number from 1 to 1,000,000, got {n}")
+    return tuple(range(1_000_000, 1_000_000 + int(n)))
+
+
+EVAL_TASK_SEEDS = eval_task_seeds(10)
 
 
 class GoalTaskWrapper(gym.Wrapper):
@@ -173,6 +183,7 @@ def make_manipulation_env(benchmark: str, *, max_episode_steps: int | None = Non
 
 __all__ = [
     "EVAL_TASK_SEEDS",
+    "eval_task_seeds",
     "MANIPULATION_BENCHMARKS",
     "SAWYER_SUCCESS_RADIUS",
     "GoalTaskWrapper",

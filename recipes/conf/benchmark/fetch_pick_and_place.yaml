@@ -3,9 +3,13 @@
 name: fetch_pick_and_place
 family: fetch
 env_id: FetchPickAndPlace-v4
-dataset_name: pick-and-place # dataset id egrpo/fetch/pick-and-place[-cpu|-tiny]-v0
+# dataset id egrpo/fetch/pick-and-place[-hold][-cpu|-tiny]-v0 (-hold: benchmark.generator.hold=true)
+dataset_name: pick-and-place${egrpo_if:${benchmark.generator.hold},-hold}
 episode_length: 50
 goal_threshold: 0.05
+# distinct evaluation tasks (reset seeds): each evaluation covers the first online.eval_episodes of them, the
+# final one (online.final_eval_episodes: 50) all 50, so its success resolves 0.02 (the default 10 tasks: 0.1)
+eval_tasks: 50
 subgoal_steps: 15
 offline_obs_dims: null       # the whole 25-d state (gripper, object pose and velocities, fingers)
 generator:
@@ -16,5 +20,6 @@ generator:
   action_noise: 0.2
   waypoint_steps: 12
   grasp_fail_prob: 0.3       # pick_place episodes that close above the cube and miss it
+  hold: false                # true: hold the cube at the target, closed, instead of opening there (air goals stay)
 cpu_pretrain_updates: 20000
 cpu_online_env_steps: 30000   # ~10 min per run on one core

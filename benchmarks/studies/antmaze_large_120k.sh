@@ -1,0 +1,69 @@
+#!/usr/bin/env bash
+# AntMaze large at the paper's exploration budget (Fig. 4-5: 120k env steps): EGR-PO, SAC+HER and ExPLORe,
+# seeds 0-2, one torch thread per run, at the cpu preset.
+#
+# - EGR-PO's offline stage: the preset's 40k updates, with V at gamma 0.999 and pi_h's subgoals as offsets
+#   (diff), the setting PointMaze large uses; the abs / 0.99 default flattens far from the goal (the pilot's
+#   stage: subgoals closer 0.74, 0.52 beyond 48 m). The stage is shared by the seeds and trained once.
+# - Evaluation every 20k env steps (the official cadence) with 5 episodes, and the final policy over 50. The
+#   large maze has one task (D4RL's goal), so the episodes differ by the reset noise only.
+# - A flipped ant ends its episode (benchmark.generator.end_on_flip, the env's terminate_when_flipped): the
+#   collector resets it, so no run spends its budget on its back.
+#
+#   ROOT=runs/studies/antmaze_large_120k bash benchmarks/studies/antmaze_large_120k.sh run egrpo:0 sac_her:0
+#   ROOT=runs/studies/antmaze_large_120k bash benchmarks/studies/antmaze_large_120k.sh aggregate
+#
+# `run` takes ALGO:SEED pairs and runs them one after another (one lane; start two lanes side by side). Each run
+# resumes within its own directory when run again, and is archived as soon as it ends: config, metrics, summary
+# and visits.npz (the achieved goal of every env step, float16), the input of the coverage and visitation
+# figures. `aggregate` draws them from the archive. PY (default python) runs the recipes; PYTHONPATH may
+# point at another copy of the code (e.g. a worktree at the table's commit).
+set -euo pipefail
+ROOT=${ROOT:-runs/studies/antmaze_large_120k}
+PY=${PY:-python}
+STEPS=${STEPS:-120000}
+HERE=$(cd "$(dirname "$0")" && pwd)
+OUT=${OUT:-$HERE/../results/antmaze_large_120k}
+export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
+B=antmaze_large
+STAGE="benchmark.cpu_value_gamma=0.999 benchmark.subgoal_mode=diff"
+
+data() {  # the dataset, once (egrpo-data skips a dataset that exists)
+  mkdir -p "$ROOT"
+  if [ ! -e "$ROOT/data.done" ]; then
+    $PY -m egrpo_recipes.data benchmark=$B preset=cpu progress=false hydra.run.dir=$ROOT/hydra/data
+    touch "$ROOT/data.done"
+  fi
+}
+
+archive() {  # archive/<run>: what the figures and tables read; never checkpoints or buffers
+  local run=$1 dest=$OUT/runs/$(basename "$1")
+  mkdir -p "$dest"
+  for name in config.yaml metrics.csv summary.json visits.npz; do cp "$run/$name" "$dest/$name"; done
+  local stage=$ROOT/pretrain/$B
+  if [ -e "$stage/diagnostics.json" ] && [ ! -e "$OUT/stage/diagnostics.json" ]; then
+    mkdir -p "$OUT/stage" && cp "$stage/config.yaml" "$stage/diagnostics.json" "$OUT/stage/"
+  fi
+}
+
+case ${1:-} in
+  run)
+    shift
+    data
+    for pair in "$@"; do
+      algo=${pair%%:*} seed=${pair##*:}
+      run=$ROOT/train/${B}__${algo}__s$seed
+      # shellcheck disable=SC2086  # STAGE is a list of overrides
+      $PY -m egrpo_recipes.train benchmark=$B algo=$algo preset=cpu seed=$seed progress=false $STAGE \
+        online.env_steps=$STEPS online.eval_every=20000 online.eval_episodes=5 \
+        run_dir=$ROOT/pretrain/$B train_dir=$run hydra.run.dir=$ROOT/hydra/${B}__${algo}__s$seed
+      archive "$run"
+    done ;;
+  aggregate)
+    runs=$(ls -d "$OUT"/runs/*/)
+    # shellcheck disable=SC2086  # one argument per run
+    $PY -m egrpo_recipes.analyze coverage $runs --out "$OUT"
+    # shellcheck disable=SC2086
+    $PY -m egrpo_recipes.analyze visitation $runs --out "$OUT" ;;
+  *) echo "usage: antmaze_large_120k.sh run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
+esac
