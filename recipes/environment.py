@@ -70,6 +70,7 @@ def make_env(
         max_episode_steps=max_episode_steps,
         evaluation=evaluation,
         eval_tasks=benchmark.get("eval_tasks"),
+        goal_space=benchmark.get("goal_space"),
     )
     return TransformedEnv(env, Compose(*transforms))
 

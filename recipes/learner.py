@@ -16,7 +16,8 @@ from torchrl_egrpo.modules.low_level import LowLevelConfig, make_low_level_netwo
 from torchrl_egrpo.modules.normalization import Normalizer
 
 
-def geometry_normalizers(benchmark: str, layout, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
+def geometry_normalizers(benchmark: str, layout, obs_dim: int, goal_dim: int,
+                         goal_space: str | None = None) -> tuple[Normalizer, Normalizer]:
     """Normalisers from the benchmark alone, for methods that get no prior data.
 
     PointMaze: observation = (x, y, vx, vy), goal = (x, y); positions are
@@ -26,7 +27,7 @@ def geometry_normalizers(benchmark: str, layout, obs_dim: int, goal_dim: int) ->
     (what the env shows without any data; the goals are the episodes' desired goals).
     """
     if layout is None:
-        return random_rollout_normalizers(benchmark, obs_dim, goal_dim)
+        return random_rollout_normalizers(benchmark, obs_dim, goal_dim, goal_space)
     loc = torch.as_tensor(layout.centers.mean(0), dtype=torch.float32)
     scale = torch.as_tensor(layout.centers.std(0), dtype=torch.float32).clamp_min(0.5)
     obs, goal = Normalizer(obs_dim), Normalizer(goal_dim)
@@ -35,8 +36,9 @@ def geometry_normalizers(benchmark: str, layout, obs_dim: int, goal_dim: int) ->
     return obs, goal
 
 
-def random_rollout_normalizers(benchmark: str, obs_dim: int, goal_dim: int) -> tuple[Normalizer, Normalizer]:
-    env = make_manipulation_env(benchmark)
+def random_rollout_normalizers(benchmark: str, obs_dim: int, goal_dim: int,
+                               goal_space: str | None = None) -> tuple[Normalizer, Normalizer]:
+    env = make_manipulation_env(benchmark, goal_space=goal_space)
     rng = np.random.default_rng(0)
     obs, goals = [], []
     for episode in range(20):
@@ -79,7 +81,7 @@ def make_learner(
     if data is not None:
         obs_norm, goal_norm = Normalizer(obs_dim).fit(data[0]), Normalizer(goal_dim).fit(data[1])
     else:
-        obs_norm, goal_norm = geometry_normalizers(benchmark.name, layout, obs_dim, goal_dim)
+        obs_norm, goal_norm = geometry_normalizers(benchmark.name, layout, obs_dim, goal_dim, benchmark.get("goal_space"))
     device = torch.device(device)
     action_spec = env.action_spec_unbatched.to(device)  # the actor's action bounds on its own device
     actor, qnet, guide = make_low_level_networks(
@@ -88,7 +90,7 @@ def make_learner(
     inputs = LearnerInputs(
         algo=algo, low_level=config, obs_dim=obs_dim, goal_dim=goal_dim, action_spec=action_spec,
         obs_normalizer=obs_norm, goal_normalizer=goal_norm, actor=actor, qvalue=qnet, guide=guide, device=device,
-        goal_dims=tuple(achieved_goal_dims(benchmark.name)),
+        goal_dims=tuple(achieved_goal_dims(benchmark.name, benchmark.get("goal_space"))),
     )
     return algorithm_of(algo).build(inputs)
 

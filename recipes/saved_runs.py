@@ -39,7 +39,8 @@ def load_run(train_dir: str | Path, device: str = "cpu") -> SimpleNamespace:
     cfg.algo = migrate_algo(OmegaConf.to_container(cfg, resolve=True))
     cfg.device = str(resolve_device(device))
     stage, layout = stage_if_used(cfg)
-    spec_env = make_goal_env(cfg.benchmark.name, maze_map=maze_map(cfg.benchmark))  # for the specs
+    spec_env = make_goal_env(cfg.benchmark.name, maze_map=maze_map(cfg.benchmark),  # for the specs
+                             goal_space=cfg.benchmark.get("goal_space"))
     learner = make_learner(  # its normalisers are then the checkpoint's
         cfg.algo, cfg.low_level, cfg.benchmark, stage, spec_env, layout, device=torch.device(cfg.device)
     )

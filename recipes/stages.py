@@ -37,7 +37,7 @@ from torchrl_egrpo.data.manipulation import ManipulationDataConfig, generate_man
 from torchrl_egrpo.data.pointmaze import PointMazeDataConfig, generate_pointmaze_episodes, make_pointmaze_env
 from torchrl_egrpo.envs.antmaze import make_antmaze_env
 from torchrl_egrpo.envs.goal_env import FAMILIES, achieved_goal_dims, benchmark_layout, is_maze
-from torchrl_egrpo.envs.manipulation import make_manipulation_env
+from torchrl_egrpo.envs.manipulation import make_manipulation_env, relabel_goal_space
 from torchrl_egrpo.evaluation.diagnostics import (
     data_reach,
     format_by_distance,
@@ -205,6 +205,8 @@ def load_dataset(cfg: DictConfig, with_actions: bool = False):
     env = dataset_env(gen)
     td = load_transitions(cfg.dataset.id, with_actions=with_actions, expected_dims=env.observation_space)
     env.close()
+    if not is_maze(cfg.benchmark.name, cfg.benchmark.family):  # the goals in the benchmark's goal space
+        td = relabel_goal_space(td, cfg.benchmark.name, cfg.benchmark.get("goal_space"))
     layout = (
         gen.layout() if is_maze(cfg.benchmark.name, cfg.benchmark.family) else None
     )  # the generator's (AntMaze: its own scaling)
@@ -226,7 +228,8 @@ def build_offline_stage(cfg: DictConfig, td) -> OfflineStage:
         num_samples=int(cfg.subgoal.num_samples),
         support=cfg.subgoal.get("support"),  # a stored config without it: no clamp, as those runs did
         select=cfg.subgoal.get("select", "mean"),
-        goal_dims=achieved_goal_dims(cfg.benchmark.name) if cfg.subgoal.get("select") == "path" else None,
+        goal_dims=achieved_goal_dims(cfg.benchmark.name, cfg.benchmark.get("goal_space"))
+        if cfg.subgoal.get("select") == "path" else None,
         device=resolve_device(cfg.get("device", "cpu")),
     )
 

@@ -55,8 +55,10 @@ def _flat(episodes):
             TensorDict(
                 {
                     "episode": torch.full((n,), e),
+                    "observation": obs["observation"][:-1],
                     "achieved_goal": obs["achieved_goal"][:-1],
-                    "next": {"achieved_goal": obs["achieved_goal"][1:], "desired_goal": obs["desired_goal"][1:]},
+                    "next": {"observation": obs["observation"][1:], "achieved_goal": obs["achieved_goal"][1:],
+                             "desired_goal": obs["desired_goal"][1:]},
                 },
                 [n],
             )
@@ -90,6 +92,26 @@ def test_generators_shapes_mix_and_success(benchmark, obs_dim, action_dim, reque
         assert 0.02 < summary["lifted_share"] < 0.5, summary
     else:  # the gripper covers much of the workspace
         assert summary["goal_cell_coverage"] > 0.3, summary
+
+
+def test_the_gripper_object_goal_space_carries_the_gripper_and_lifts_the_task_goal(pick_data):
+    from torchrl_egrpo.envs.manipulation import relabel_goal_space
+
+    env = make_goal_env("fetch_pick_and_place", num_envs=2, seed=0, goal_space="gripper_object")
+    check_env_specs(env)
+    td = env.reset()
+    torch.testing.assert_close(td["achieved_goal"], td["observation"][:, :6])  # gripper, then cube
+    torch.testing.assert_close(td["desired_goal"][:, :3], td["desired_goal"][:, 3:])  # both at the target
+    assert achieved_goal_dims("fetch_pick_and_place", "gripper_object") == (0, 1, 2, 3, 4, 5)
+    data = _flat(pick_data[0])
+    moved = relabel_goal_space(data, "fetch_pick_and_place", "gripper_object")
+    torch.testing.assert_close(moved["next", "achieved_goal"], data["next", "observation"][:, :6])
+    torch.testing.assert_close(moved["next", "desired_goal"], data["next", "desired_goal"][:, [0, 1, 2, 0, 1, 2]])
+    assert relabel_goal_space(data, "fetch_pick_and_place", "achieved") is data
+    with pytest.raises(ValueError, match="goal spaces"):
+        make_goal_env("fetch_pick_and_place", goal_space="joints")
+    with pytest.raises(ValueError, match="maze"):
+        achieved_goal_dims("pointmaze_umaze", "gripper_object")
 
 
 def test_generator_config_is_checked():
@@ -179,23 +201,30 @@ def test_an_evaluation_covers_the_same_tasks_every_time(copies):
     assert len(distinct) == min(copies, len(EVAL_TASK_SEEDS))
 
 
-def _run(tmp_path, minari_root, benchmark, algo):
+def _run(tmp_path, minari_root, benchmark, algo, *extra):
     assert os.environ["MINARI_DATASETS_PATH"] == minari_root  # conftest's throw-away store
     return run_app(
         "egrpo_recipes.train", f"benchmark={benchmark}", f"algo={algo}", "preset=tiny",
         f"run_dir={tmp_path / 'pretrain'}", f"train_dir={tmp_path / algo}", "progress=false",
-        "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=null",
+        "online.env_steps=120", "online.eval_every=120", "online.max_episode_steps=null", *extra,
     )
 
 
 # Fetch's runs are in `make test-slow` (about 50 s each); the default suite runs Sawyer's
-@pytest.mark.parametrize("benchmark", [_slow("fetch_reach"), _slow("fetch_pick_and_place"), "sawyer_reach"])
-def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark):
+@pytest.mark.parametrize("benchmark, goal_space", [
+    *(pytest.param(b, g, marks=pytest.mark.slow) for b, g in (
+        ("fetch_reach", "achieved"), ("fetch_pick_and_place", "achieved"), ("fetch_pick_and_place", "gripper_object"))),
+    ("sawyer_reach", "achieved")])
+def test_tiny_end_to_end_run(tmp_path, minari_root, benchmark, goal_space):
     """Dataset generated, offline stage trained, EGR-PO online: metrics and summary written."""
-    out = _run(tmp_path, minari_root, benchmark, "egrpo")
+    extra = [f"benchmark.goal_space={goal_space}"] if goal_space != "achieved" else []
+    out = _run(tmp_path, minari_root, benchmark, "egrpo", *extra)
     assert out.returncode == 0, out.stderr[-3000:]
     summary = json.loads((tmp_path / "egrpo" / "summary.json").read_text())
     assert summary["benchmark"] == benchmark and summary["env_steps"] == 120 and summary["updates"] > 0
+    # the achieved goal of every online step (visits.npz): the cube's 3-d position, or the gripper's and the cube's
+    with np.load(tmp_path / "egrpo" / "visits.npz") as visits:
+        assert visits["achieved_goal"].shape == (120, 6 if goal_space == "gripper_object" else 3)
     assert 0.0 <= summary["final_success_rate"] <= 1.0
     family = benchmark.split("_")[0]
     assert summary["config"]["dataset"]["id"].startswith(

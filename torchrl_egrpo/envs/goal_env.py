@@ -42,9 +42,10 @@ from torchrl.envs.libs.gym import default_info_dict_reader
 from torchrl_egrpo.envs.antmaze import ANTMAZE_BENCHMARKS, ANTMAZE_SCALING, make_antmaze_env
 from torchrl_egrpo.envs.manipulation import (
     EVAL_TASK_SEEDS,
-    eval_task_seeds,
     MANIPULATION_BENCHMARKS,
     GoalTaskWrapper,
+    eval_task_seeds,
+    goal_space_dims,
     make_manipulation_env,
 )
 from torchrl_egrpo.envs.mazes import MAZE_MAPS, MazeLayout, MazeTask, scaled_offline_defaults
@@ -134,16 +135,20 @@ def is_maze(benchmark: str, family: str | None = None) -> bool:
     return (family if family is not None else benchmark_family(benchmark)) in MAZE_FAMILIES
 
 
-def achieved_goal_dims(benchmark: str) -> tuple[int, ...]:
+def achieved_goal_dims(benchmark: str, goal_space: str | None = None) -> tuple[int, ...]:
     """The observation dims that are the achieved goal (PointMaze: x, y = observation[:2]).
 
     What turns a state into a goal, for methods whose subgoals are states (RIS).
     FetchReach: the gripper position (0:3); FetchPickAndPlace: the object's (3:6);
-    SawyerReach: the whole 3-d state (the end-effector position).
+    SawyerReach: the whole 3-d state (the end-effector position). ``goal_space``: another goal space's
+    (:data:`~torchrl_egrpo.envs.manipulation.GOAL_SPACES`; FetchPickAndPlace's ``gripper_object``: 0:6).
     """
     if is_maze(benchmark):
+        if goal_space not in (None, "achieved"):
+            raise ValueError(f"{benchmark}'s goals are positions in its maze, not goal_space={goal_space!r}")
         return (0, 1)
-    return MANIPULATION_BENCHMARKS[benchmark][2]
+    space = goal_space_dims(benchmark, goal_space)
+    return MANIPULATION_BENCHMARKS[benchmark][2] if space is None else tuple(space[0])
 
 
 def default_episode_steps(benchmark: str) -> int:
@@ -205,6 +210,7 @@ def make_goal_env(
     max_episode_steps: int | None = None,
     evaluation: bool = False,
     eval_tasks: int | None = None,
+    goal_space: str | None = None,
     device: str = "cpu",
 ) -> EnvBase:
     """The goal-conditioned TorchRL env of ``benchmark`` (see the module docstring).
@@ -224,6 +230,8 @@ def make_goal_env(
         evaluation: Fetch / Sawyer: fixed evaluation tasks instead of random goals (PointMaze: the same tasks either way).
         eval_tasks: Fetch / Sawyer: how many fixed tasks (:func:`~torchrl_egrpo.envs.manipulation.eval_task_seeds`;
             default 10); copy ``i`` of the evaluation env plays task ``i`` modulo their number.
+        goal_space: Fetch: the goals' space (:data:`~torchrl_egrpo.envs.manipulation.GOAL_SPACES`; default the
+            env's own achieved goal).
     """
     if num_envs < 1:
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
@@ -231,6 +239,7 @@ def make_goal_env(
     family = benchmark_family(benchmark)
     if eval_tasks is not None and is_maze(benchmark, family):
         raise ValueError(f"{benchmark}'s evaluation tasks are its maze's (tasks=...), not eval_tasks={eval_tasks}")
+    achieved_goal_dims(benchmark, goal_space)  # a goal space the benchmark has
     if family == "antmaze":
         layout = benchmark_layout(benchmark, maze_map)
         env_id = ANTMAZE_BENCHMARKS[benchmark][1]
@@ -257,7 +266,8 @@ def make_goal_env(
 
         def make_gym(offset: int) -> gym.Env:
             seeds = task_seeds if evaluation else None
-            return GoalTaskWrapper(make_manipulation_env(benchmark, max_episode_steps=steps), seeds, offset)
+            env = make_manipulation_env(benchmark, max_episode_steps=steps, goal_space=goal_space)
+            return GoalTaskWrapper(env, seeds, offset)
 
     def factory(offset: int):
         def make() -> EnvBase:

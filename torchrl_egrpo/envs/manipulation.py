@@ -7,6 +7,14 @@ the env's own ``distance_threshold``). FetchReach's achieved goal is the
 gripper position (``observation[0:3]``), FetchPickAndPlace's the object
 position (``observation[3:6]``).
 
+**Goal spaces**: the goals may live in another space than the env's achieved goal
+(:data:`GOAL_SPACES`, :class:`GoalSpaceWrapper`). FetchPickAndPlace's ``gripper_object``
+space is the gripper and the object positions (``observation[0:6]``), its task goal the
+env's target for both: the official EGR-PO code's subgoals and goals are whole states,
+its final goal the gripper and the object at the target, so that a subgoal says where
+the gripper must go while it approaches and grasps (an object-only subgoal is met
+before the grasp begins). Success stays the env's own (the object within 5 cm).
+
 **SawyerReach**: the paper's SawyerReach comes from multiworld, which is
 unmaintained and not on PyPI. Its closest maintained equivalent is
 metaworld's Sawyer ``reach-v3`` (the same arm, mocap position control, 1 cm
@@ -59,6 +67,41 @@ def eval_task_seeds(n: int = 10) -> tuple[int, ...]:
 
 
 EVAL_TASK_SEEDS = eval_task_seeds(10)
+
+# goal spaces besides the env's own achieved goal ("achieved"), per benchmark: name -> (the observation dims
+# that are the achieved goal, the entries of the env's desired goal that make the task's goal in that space)
+GOAL_SPACES = {
+    "fetch_pick_and_place": {"gripper_object": ((0, 1, 2, 3, 4, 5), (0, 1, 2, 0, 1, 2))},
+}
+
+
+def goal_space_dims(benchmark: str, goal_space: str | None) -> tuple[tuple[int, ...], tuple[int, ...]] | None:
+    """(achieved-goal observation dims, task-goal entries) of ``goal_space``; None for the env's own
+    (``None`` or ``"achieved"``)."""
+    if goal_space in (None, "achieved"):
+        return None
+    spaces = GOAL_SPACES.get(benchmark, {})
+    if goal_space not in spaces:
+        raise ValueError(f"{benchmark} has goal spaces {['achieved', *spaces]}, not {goal_space!r}")
+    return spaces[goal_space]
+
+
+class GoalSpaceWrapper(gym.ObservationWrapper):
+    """A goal env whose ``achieved_goal`` is ``observation[dims]`` and ``desired_goal`` the env's desired goal
+    at ``lift`` (e.g. the gripper and the object both at the object's target); ``info`` (success) is the env's."""
+
+    def __init__(self, env: gym.Env, dims: Sequence[int], lift: Sequence[int]):
+        super().__init__(env)
+        if len(dims) != len(lift):
+            raise ValueError(f"the goal space's dims {tuple(dims)} and its task-goal entries {tuple(lift)} differ in size")
+        self.dims, self.lift = np.asarray(dims), np.asarray(lift)
+        box = gym.spaces.Box(-np.inf, np.inf, (len(self.dims),), dtype=np.float64)
+        self.observation_space = gym.spaces.Dict({**env.observation_space.spaces, "achieved_goal": box,
+                                                  "desired_goal": box})
+
+    def observation(self, obs: dict) -> dict:
+        return {**obs, "achieved_goal": obs["observation"][self.dims].copy(),
+                "desired_goal": obs["desired_goal"][self.lift].copy()}
 
 
 class GoalTaskWrapper(gym.Wrapper):
@@ -161,11 +204,17 @@ class SawyerReachGoalEnv(gym.Env):
 SAWYER_SUCCESS_RADIUS = 0.05
 
 
-def make_manipulation_env(benchmark: str, *, max_episode_steps: int | None = None, **kwargs) -> gym.Env:
-    """The benchmark's raw goal env, time-limited (what the dataset generators record).
+def make_manipulation_env(
+    benchmark: str, *, max_episode_steps: int | None = None, goal_space: str | None = None, **kwargs
+) -> gym.Env:
+    """The benchmark's raw goal env, time-limited (what the dataset generators record), its goals in
+    ``goal_space`` (:data:`GOAL_SPACES`; ``None`` or ``"achieved"``: the env's own).
 
     Fetch: ``gym.make`` of its gymnasium-robotics id; SawyerReach: :class:`SawyerReachGoalEnv`.
     """
+    space = goal_space_dims(benchmark, goal_space) if benchmark in MANIPULATION_BENCHMARKS else None
+    if space is not None:
+        return GoalSpaceWrapper(make_manipulation_env(benchmark, max_episode_steps=max_episode_steps, **kwargs), *space)
     try:
         env_id, steps, _ = MANIPULATION_BENCHMARKS[benchmark]
     except KeyError:
@@ -181,12 +230,33 @@ def make_manipulation_env(benchmark: str, *, max_episode_steps: int | None = Non
     return gym.make(env_id, max_episode_steps=steps, **kwargs)
 
 
+def relabel_goal_space(td, benchmark: str, goal_space: str | None):
+    """Dataset transitions (:func:`~torchrl_egrpo.data.datasets.load_transitions`' layout) with their goals in
+    ``goal_space``: ``achieved_goal`` from the observation, ``desired_goal`` lifted (unchanged for the env's own)."""
+    space = goal_space_dims(benchmark, goal_space)
+    if space is None:
+        return td
+    dims, lift = (list(x) for x in space)
+    td = td.copy()
+    for prefix in ((), ("next",)):
+        obs = td.get((*prefix, "observation"), None)
+        if obs is not None and (*prefix, "achieved_goal") in td.keys(True):
+            td.set((*prefix, "achieved_goal"), obs[..., dims].clone())
+        if (*prefix, "desired_goal") in td.keys(True):
+            td.set((*prefix, "desired_goal"), td.get((*prefix, "desired_goal"))[..., lift].clone())
+    return td
+
+
 __all__ = [
     "EVAL_TASK_SEEDS",
+    "GOAL_SPACES",
+    "GoalSpaceWrapper",
     "eval_task_seeds",
+    "goal_space_dims",
     "MANIPULATION_BENCHMARKS",
     "SAWYER_SUCCESS_RADIUS",
     "GoalTaskWrapper",
     "SawyerReachGoalEnv",
     "make_manipulation_env",
+    "relabel_goal_space",
 ]

@@ -11,8 +11,8 @@
 # -1/0 reward (-5 per step, +5 at the goal); the scale matters to CQL, whose gap holds terms that do not scale.
 # Not as CORL: the critics are the preset's low-level networks that every method gets (cpu: 2 x 256), not
 # CORL's 5 x 256 critic and 3 x 256 actor. Measured (benchmarks/offline_rl_rates.py, one thread): CORL's
-# networks make 1.35 updates/s against 4.27 for ours (30.6 against 8.4 GFLOP per update), so the 20k offline
-# updates alone would take 4.1 h, past a run's 2.5 h on this machine.
+# networks make 1.26 updates/s against 4.05 for ours (30.6 against 8.4 GFLOP per update), so the 20k offline
+# updates alone would take 4.4 h, past a run's 2.5 h on this machine.
 # Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets
 # the updates of EGR-PO's offline stage on the maze (offline_rl.updates = pretrain.updates) and Q the discount of
 # its V (value.gamma: 0.999 on large, where a 0.99 value was measured flat beyond about 10 m; 0.99 elsewhere).

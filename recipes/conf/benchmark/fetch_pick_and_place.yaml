@@ -10,6 +10,10 @@ goal_threshold: 0.05
 # distinct evaluation tasks (reset seeds): each evaluation covers the first online.eval_episodes of them, the
 # final one (online.final_eval_episodes: 50) all 50, so its success resolves 0.02 (the default 10 tasks: 0.1)
 eval_tasks: 50
+# the goals' space (torchrl_egrpo.envs.manipulation.GOAL_SPACES): achieved (the cube, 3-d, the env's own) |
+# gripper_object (the gripper and the cube, 6-d, the task goal both at the target, as the official code's
+# whole-state goals): pi_h's subgoals, V's goals, the hindsight goals and pi_l's goal; success stays the cube's
+goal_space: achieved
 subgoal_steps: 15
 offline_obs_dims: null       # the whole 25-d state (gripper, object pose and velocities, fingers)
 generator:
