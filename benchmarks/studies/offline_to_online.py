@@ -144,7 +144,7 @@ def main(argv=None) -> None:
     p.add_argument("--archive", type=Path, default=ARCHIVE)
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
     p.add_argument("--set", dest="overrides", action="append", default=[], help="an egrpo-train override")
-    args = p.parse_args(argv)
+    args = p.parse_intermixed_args(argv)  # the ALGO:SEED pairs may follow the options
     if args.command == "aggregate":
         aggregate(args)
         return

@@ -200,6 +200,43 @@ def map_setting(key: str, own, benchmark: str, maze_map=None):
     return defaults[key]
 
 
+def _gym_maker(benchmark, family, steps, maze_map, tasks, evaluation, eval_tasks, goal_space):
+    """``make_gym(offset)``: copy ``offset``'s gym env of :func:`make_goal_env` (its arguments)."""
+    if eval_tasks is not None and is_maze(benchmark, family):
+        raise ValueError(f"{benchmark}'s evaluation tasks are its maze's (tasks=...), not eval_tasks={eval_tasks}")
+    achieved_goal_dims(benchmark, goal_space)  # a goal space the benchmark has
+    if family == "antmaze":
+        layout = benchmark_layout(benchmark, maze_map)
+        env_id = ANTMAZE_BENCHMARKS[benchmark][1]
+        task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
+
+        def make_gym(offset: int) -> gym.Env:
+            return MazeTaskWrapper(make_antmaze_env(layout.maze_map, env_id, steps), task_list, offset)
+    elif family == "pointmaze":
+        layout = benchmark_layout(benchmark, maze_map)
+        env_id = POINTMAZE_BENCHMARKS[benchmark][1]
+        task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
+
+        def make_gym(offset: int) -> gym.Env:
+            import gymnasium_robotics  # noqa: F401  (registers the maze ids)
+
+            env = gym.make(
+                env_id, maze_map=layout.maze_map, continuing_task=False, reset_target=False, max_episode_steps=steps
+            )
+            return MazeTaskWrapper(env, task_list, offset)
+    else:
+        if maze_map is not None or tasks is not None:
+            raise ValueError(f"{benchmark} is not a maze: maze_map and tasks do not apply")
+        task_seeds = EVAL_TASK_SEEDS if eval_tasks is None else eval_task_seeds(eval_tasks)
+
+        def make_gym(offset: int) -> gym.Env:
+            seeds = task_seeds if evaluation else None
+            env = make_manipulation_env(benchmark, max_episode_steps=steps, goal_space=goal_space)
+            return GoalTaskWrapper(env, seeds, offset)
+
+    return make_gym
+
+
 def make_goal_env(
     benchmark: str,
     *,
@@ -237,37 +274,7 @@ def make_goal_env(
         raise ValueError(f"num_envs must be >= 1, got {num_envs}")
     steps = int(max_episode_steps or default_episode_steps(benchmark))
     family = benchmark_family(benchmark)
-    if eval_tasks is not None and is_maze(benchmark, family):
-        raise ValueError(f"{benchmark}'s evaluation tasks are its maze's (tasks=...), not eval_tasks={eval_tasks}")
-    achieved_goal_dims(benchmark, goal_space)  # a goal space the benchmark has
-    if family == "antmaze":
-        layout = benchmark_layout(benchmark, maze_map)
-        env_id = ANTMAZE_BENCHMARKS[benchmark][1]
-        task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
-
-        def make_gym(offset: int) -> gym.Env:
-            return MazeTaskWrapper(make_antmaze_env(layout.maze_map, env_id, steps), task_list, offset)
-    elif family == "pointmaze":
-        layout = benchmark_layout(benchmark, maze_map)
-        env_id = POINTMAZE_BENCHMARKS[benchmark][1]
-        task_list = list(tasks) if tasks is not None else list(layout.eval_tasks)
-
-        def make_gym(offset: int) -> gym.Env:
-            import gymnasium_robotics  # noqa: F401  (registers the maze ids)
-
-            env = gym.make(
-                env_id, maze_map=layout.maze_map, continuing_task=False, reset_target=False, max_episode_steps=steps
-            )
-            return MazeTaskWrapper(env, task_list, offset)
-    else:
-        if maze_map is not None or tasks is not None:
-            raise ValueError(f"{benchmark} is not a maze: maze_map and tasks do not apply")
-        task_seeds = EVAL_TASK_SEEDS if eval_tasks is None else eval_task_seeds(eval_tasks)
-
-        def make_gym(offset: int) -> gym.Env:
-            seeds = task_seeds if evaluation else None
-            env = make_manipulation_env(benchmark, max_episode_steps=steps, goal_space=goal_space)
-            return GoalTaskWrapper(env, seeds, offset)
+    make_gym = _gym_maker(benchmark, family, steps, maze_map, tasks, evaluation, eval_tasks, goal_space)
 
     def factory(offset: int):
         def make() -> EnvBase:
