@@ -17,9 +17,10 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 ## The main job on the embedded default: PointMaze UMaze, cpu preset. Generates the dataset,
-## pretrains V and pi_h, trains online, prints the final success rate, writes learning_curve.png.
+## pretrains V and pi_h, trains online until two evaluations in a row (every 2500 env steps) solve every
+## task or 20k env steps, then prints the final policy's success over 50 episodes and writes learning_curve.png.
 demo: $(STAMP)
-	$(BIN)/egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
+	$(BIN)/egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0 online.eval_every=2500 online.stop_success=1.0
 
 ## The default test suite (the slow mark excluded): the minutes a change needs; .ci/run runs both.
 test: $(STAMP)
@@ -39,12 +40,12 @@ lint: $(STAMP)
 
 ## Speed benchmarks (about 10 minutes); results and their commands are in BENCHMARKS.md.
 bench: $(STAMP)
-	$(BIN)/python benchmarks/data_throughput.py
-	$(BIN)/python benchmarks/pretrain_throughput.py --size cpu
-	$(BIN)/python benchmarks/online_throughput.py --part loss --size cpu
-	$(BIN)/python benchmarks/online_throughput.py --part collect
-	$(BIN)/python benchmarks/throughput.py
-	$(BIN)/python benchmarks/constant_actions.py
+	$(BIN)/python benchmarks/speed/data_throughput.py
+	$(BIN)/python benchmarks/speed/pretrain_throughput.py --size cpu
+	$(BIN)/python benchmarks/speed/online_throughput.py --part loss --size cpu
+	$(BIN)/python benchmarks/speed/online_throughput.py --part collect
+	$(BIN)/python benchmarks/speed/throughput.py
+	$(BIN)/python benchmarks/studies/constant_actions.py
 
 clean:
 	rm -rf $(VENV) runs outputs

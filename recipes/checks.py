@@ -56,6 +56,11 @@ def check_online(o: DictConfig) -> None:
         )
     if not float(o.utd) > 0:
         raise ValueError(f"online.utd must be > 0, got {o.utd}")
+    stop = o.get("stop_success")
+    if stop is not None and not 0 < float(stop) <= 1:
+        raise ValueError(f"online.stop_success must be in (0, 1] or null (train to online.env_steps), got {stop}")
+    if int(o.get("stop_patience", 1)) < 1:
+        raise ValueError(f"online.stop_patience must be >= 1, got {o.stop_patience}")
     if o.get("collector", "sync") not in COLLECTORS:
         raise ValueError(f"online.collector must be one of {', '.join(COLLECTORS)}, got {o.collector!r}")
     workers = int(o.get("collector_workers", 1))

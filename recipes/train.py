@@ -90,6 +90,7 @@ class TrainLoop(OnlineLoop):
             batch_size=int(o.batch_size), eval_every=int(o.eval_every), checkpoint_every=int(o.checkpoint_every),
             metrics_path=train_dir / METRICS, progress=bool(cfg.progress), desc="train", collector=str(o.collector),
             workers=int(o.collector_workers), backend=str(o.collector_backend), device=learner.device,
+            stop_success=o.get("stop_success"), stop_patience=int(o.get("stop_patience", 1)),
         )
         self.buffer, self.writer, self._sample = buffer, make_writer(buffer), sample
         self.evaluation, self.subgoal_transform = evaluation, subgoal_transform
@@ -302,8 +303,8 @@ def offline_evaluation(cfg: DictConfig, learner, distance) -> Evaluation:
 
 
 def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: Path, final_eval: dict) -> dict:
-    """summary.json and learning_curve.png of a run that reached its budget; ``final_eval``: its final policy on
-    ``online.final_eval_episodes`` episodes."""
+    """summary.json and learning_curve.png of a run that reached its budget (or ``online.stop_success``);
+    ``final_eval``: its final policy on ``online.final_eval_episodes`` episodes."""
     rows, final = loop.rows, loop.rows[-1]
     wall = loop.wall_time()
     summary = {
@@ -314,7 +315,7 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
         "best_success_rate": max(float(r["success_rate"]) for r in rows),
         "final_progress": float(final.get("progress", float("nan"))),
         "final_eval": final_eval,
-        "env_steps": loop.env_steps,
+        "env_steps": loop.env_steps, "converged_at": loop.converged_at,  # converged_at: stopped by online.stop_success
         "steps_to_0.9": next((int(float(r["env_steps"])) for r in rows if float(r["success_rate"]) >= 0.9), None),
         "updates": loop.learner.updates,
         "wall_time_s": wall,
@@ -326,10 +327,11 @@ def write_summary(cfg: DictConfig, loop: TrainLoop, has_stage: bool, train_dir: 
     title = f"{cfg.benchmark.name} {cfg.algo.name} seed {cfg.seed}"
     plot_curves(rows, train_dir / "learning_curve.png", [("success_rate", "success rate")], title=title,
                 ylim=(-0.03, 1.03))
+    stop = "" if loop.converged_at is None else f" (stopped: online.stop_success={cfg.online.stop_success} reached)"
     print(
         f"{cfg.benchmark.name} {cfg.algo.name}: final success rate {final_eval['success_rate']:.2f} over "
-        f"{final_eval['episodes']} episodes after {loop.env_steps} env steps ({wall / 60:.1f} min; the last of the "
-        f"curve's evaluations: {summary['final_success_rate']:.2f}); curve: {train_dir / 'learning_curve.png'}"
+        f"{final_eval['episodes']} episodes after {loop.env_steps} env steps{stop} ({wall / 60:.1f} min; the last "
+        f"of the curve's evaluations: {summary['final_success_rate']:.2f}); curve: {train_dir / 'learning_curve.png'}"
     )
     return summary
 

@@ -21,7 +21,7 @@ from torchrl_egrpo.evaluation.statistics import (
     summarize,
 )
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "studies"))
 import sample_efficiency  # noqa: E402
 
 
@@ -202,7 +202,7 @@ def test_runs_without_prior_data_hold_for_every_dataset_version(tmp_path, capsys
 
 def test_the_archive_is_committed_not_ignored():
     """The archive only helps if git keeps it (a ``runs/`` ignore rule once swallowed it)."""
-    repo = Path(sample_efficiency.__file__).resolve().parents[1]
+    repo = Path(sample_efficiency.__file__).resolve().parents[2]
     if not (repo / ".git").exists():
         pytest.skip("not a git checkout")
     probe = (

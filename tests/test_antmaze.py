@@ -162,8 +162,8 @@ def test_tiny_end_to_end_run(tmp_path, minari_root, untrained_controller, algo):
 
 @pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller")
 def test_the_data_behaviour_on_the_evaluation_task():
-    """benchmarks/antmaze_ceiling.py: the planner + controller from D4RL's umaze start gets part of the way."""
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    """benchmarks/studies/antmaze_ceiling.py: the planner + controller from D4RL's umaze start gets part of the way."""
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks", "studies"))
     import antmaze_ceiling
 
     row = antmaze_ceiling.run_episodes("antmaze_umaze", 1, 0.0, AntController.load())

@@ -139,3 +139,93 @@ def test_readme_layout_names_every_module_of_the_listed_folders():
         text = entry(folder)
         missing = sorted(m for m in modules if not re.search(rf"\b{m}\b", text))
         assert not missing, f"README's layout does not name {folder}/ {missing}"
+
+
+DOCS = ["README.md", "BENCHMARKS.md", *sorted(str(p.relative_to(ROOT)) for p in (ROOT / "docs").rglob("*.md"))]
+TOP = ("benchmarks/", "docs/", "recipes/", "torchrl_egrpo/", "tests/", "notebooks/", ".ci/")
+FILES = ("Makefile", "pyproject.toml", "README.md", "BENCHMARKS.md")
+
+
+def _cited_paths(doc: str) -> list[tuple[str, Path]]:
+    """(the text, the path it names) for every repository path a doc cites: in backticks or as a link target."""
+    text = (ROOT / doc).read_text()
+    found = []
+    for token in re.findall(r"`([^`\n]+)`", text):
+        for word in token.split():
+            word = word.strip("'\",;:()")
+            if word.startswith(TOP) or word in FILES:
+                found.append((word, ROOT / word))
+    for target in re.findall(r"\]\(([^)\s]+)\)", text):
+        if re.match(r"[a-z]+://|#|mailto:", target):
+            continue
+        target = target.split("#", 1)[0]
+        found.append((target, ((ROOT / doc).parent / target)))
+    # placeholders and the folders a command creates are not repository paths
+    return [(w, p) for w, p in found if not re.search(r"[<>{}*$]|\.\.\.", w) and not w.startswith("runs/")]
+
+
+def _exists(path: Path) -> bool:
+    """A file or folder; ``file.py::test_name`` (a pytest node): the file defines that test."""
+    name, _, test = str(path).partition("::")
+    if test:
+        return Path(name).exists() and f"def {test.split('[')[0]}(" in Path(name).read_text()
+    return path.exists()
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_every_path_a_doc_cites_exists(doc):
+    missing = sorted({w for w, path in _cited_paths(doc) if not _exists(path)})
+    assert not missing, f"{doc} cites paths that do not exist: {missing}"
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_every_command_a_doc_cites_exists(doc):
+    """``python <script>``, ``make <target>`` and the ``egrpo-*`` apps: the script, target or entry point exists."""
+    text = (ROOT / doc).read_text()
+    makefile = (ROOT / "Makefile").read_text()
+    apps = set(re.findall(r"^(egrpo-[a-z-]+) =", (ROOT / "pyproject.toml").read_text(), re.M))
+    bad = []
+    for script in re.findall(r"python (?:-m )?((?:benchmarks|recipes|tests)/[\w/.-]+\.(?:py|sh))", text):
+        if not (ROOT / script).exists():
+            bad.append(script)
+    for target in re.findall(r"`make ([\w-]+)", text):
+        if not re.search(rf"^{target}:", makefile, re.M):
+            bad.append(f"make {target}")
+    for app in re.findall(r"\b(egrpo-[a-z][a-z-]*[a-z])\b", text):
+        if app not in apps and not app.startswith("egrpo-train-"):
+            bad.append(app)
+    assert not bad, f"{doc} cites commands that do not exist: {sorted(set(bad))}"
+
+
+@pytest.mark.parametrize("doc", DOCS)
+def test_docs_point_inside_the_repository(doc):
+    text = (ROOT / doc).read_text()
+    assert not re.findall(r"~/exp|\$HOME|/root/", text), f"{doc} cites a path outside the repository"
+
+
+def test_benchmarks_hold_no_home_paths_or_process_kills():
+    import subprocess as sp
+
+    files = sp.run(["git", "ls-files", "benchmarks"], cwd=ROOT, capture_output=True, text=True).stdout.split()
+    bad = []
+    for name in files:
+        if name.endswith((".png", ".npz")):
+            continue
+        text = (ROOT / name).read_text(errors="replace")
+        if re.search(r"~/exp|\$HOME|/root/|\bkill\b|\bpkill\b", text):
+            bad.append(name)
+    assert not bad, bad
+
+
+def test_readme_and_benchmarks_stay_short():
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 250
+    assert len((ROOT / "BENCHMARKS.md").read_text().splitlines()) <= 500
+
+
+def test_readme_results_table_is_recomputed_from_the_archive():
+    sys.path.insert(0, str(ROOT / "benchmarks" / "tools"))
+    import results_table
+
+    readme = results_table.readme_table((ROOT / "README.md").read_text())
+    assert readme == results_table.table(), "README's results table differs: python benchmarks/tools/results_table.py --write"
+    assert len(results_table.ROWS) >= 5

@@ -339,6 +339,12 @@ def test_quality_shortfalls_name_the_knob_and_are_empty_when_targets_are_met():
     line = quality_shortfalls({**good, "subgoal_closer_by_distance": near_too})[0]
     assert "value.gamma" not in line and "pretrain.updates" in line
     assert quality_shortfalls({"value_spearman": 0.85}, targets={"value_spearman": 0.8}) == []
+    # within its sampling noise of the target: a bin of 100 pairs at 89% (the demo's 0-2 m) is not a miss;
+    # 400 pairs at 85% are
+    noisy = [dict(bins[0], closer=0.89), dict(bins[1], n=400), dict(bins[2], closer=0.95, reachable=0.95)]
+    assert quality_shortfalls({**good, "subgoal_closer_by_distance": noisy}) == []
+    clear = [dict(noisy[0], n=400, closer=0.85), *noisy[1:]]
+    assert "0-2: 85%" in quality_shortfalls({**good, "subgoal_closer_by_distance": clear})[0]
     few = [dict(b, n=10) for b in bins]  # too few pairs in every bin to judge one: the overall shares only
     assert quality_shortfalls({**good, "subgoal_closer_by_distance": few}) == []
     # a knob the run has turned already is not named again; gamma is named with its value

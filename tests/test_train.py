@@ -164,6 +164,8 @@ def test_train_resumes_after_a_kill(tmp_path, minari_root):
         (["online.collector=multisync", "online.collector_workers=3"], "multiple of collector_workers x num_envs"),
         (["online.evaluation=thread"], "online.evaluation must be inline or worker"),
         (["online.buffer_size=20"], "must hold at least one batch"),
+        (["online.stop_success=1.5"], "online.stop_success must be in (0, 1] or null"),
+        (["online.stop_patience=0"], "online.stop_patience must be >= 1"),
         (["device=tpu"], "device must be one of auto, cpu, cuda"),
     ],
 )
@@ -387,7 +389,7 @@ def test_giant_and_ultra_cpu_defaults():
 def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     """``sample_efficiency.py run --jobs 2``: both jobs need the same (missing) dataset and offline stage;
     the file locks let one make each while the other waits, and both runs finish on them."""
-    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "sample_efficiency.py")
+    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "studies", "sample_efficiency.py")
     env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari")}
     cmd = [
         sys.executable, script, "run", "--benchmark", "pointmaze_umaze", "--preset", "tiny", "--seeds", "0",
@@ -407,8 +409,63 @@ def test_parallel_sweep_jobs_share_one_dataset_and_offline_stage(tmp_path):
     assert log.count("training it first") == 1, log[-3000:]
 
 
+def test_the_loop_stops_once_the_last_evaluations_reach_stop_success(tmp_path):
+    """online.stop_success: the run ends after the batch whose evaluation makes ``stop_patience`` in a row at
+    the threshold (the evaluation before any online step does not count), checkpointed, ``converged_at`` set."""
+    from tensordict import TensorDict
+
+    from torchrl_egrpo.learners.loop import OnlineLoop
+
+    successes = iter([1.0, 0.5, 1.0, 0.9, 1.0, 1.0, 1.0])  # at 0, 16, 32, ... env steps
+
+    class Learner:
+        updates = 0
+
+        def update(self, batch):
+            self.updates += 1
+            return {"loss": 0.0}
+
+    class Loop(OnlineLoop):
+        checkpoints = 0
+
+        def store(self, data):
+            self.stored = getattr(self, "stored", 0) + data.numel()
+
+        def buffer_rows(self):
+            return self.stored
+
+        def sample(self):
+            return TensorDict({}, [])
+
+        def evaluate(self):
+            return {"env_steps": self.env_steps, "success_rate": next(successes)}
+
+        def checkpoint(self):
+            self.checkpoints += 1
+
+        def make_collector(self, env, policy, *, total_frames, random_frames):
+            class Collector(list):
+                def shutdown(self):
+                    pass
+
+            return Collector(TensorDict({"x": torch.zeros(2, 8)}, [2, 8]) for _ in range(total_frames // 16))
+
+    def make(**stop):
+        return Loop(Learner(), total=160, frames_per_batch=16, utd=1, batch_size=1, eval_every=16,
+                    checkpoint_every=1000, metrics_path=tmp_path / "m.csv", progress=False, **stop)
+
+    loop = make(stop_success=0.95, stop_patience=2)
+    loop.run(None, None, random_frames=0, updates_from=0)
+    assert loop.converged_at == 80 and loop.env_steps == 80 and loop.checkpoints == 1
+    assert [r["env_steps"] for r in loop.rows] == [0, 16, 32, 48, 64, 80]
+    successes = iter([1.0] * 11)
+    loop = make()  # no stop_success: the whole budget
+    loop.run(None, None, random_frames=0, updates_from=0)
+    assert loop.converged_at is None and loop.env_steps == 160
+
+
 def test_eval_modes_groups_episodes_by_the_task_they_ran():
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks", "studies"))
     import eval_modes
     from tensordict import TensorDict
 
@@ -435,7 +492,7 @@ def test_eval_modes_groups_episodes_by_the_task_they_ran():
 def test_eval_modes_reevaluates_a_finished_run_both_ways(tmp_path, minari_root):
     out = _run(tmp_path, minari_root, "online.env_steps=320")
     assert out.returncode == 0, out.stderr[-3000:]
-    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks", "studies"))
     import eval_modes
 
     rows = eval_modes.main(

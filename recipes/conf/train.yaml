@@ -49,6 +49,10 @@ online:
   evaluation: inline          # inline: in this process, training waits | worker: a worker process evaluates a copy of the weights while training goes on
   eval_episodes: ${preset.online.eval_episodes}
   final_eval_episodes: ${oc.select:preset.online.final_eval_episodes,50}   # the final policy's evaluation (paper: 50 rollouts)
+  # stop before env_steps once the last stop_patience evaluations all reach this success rate (null: never; the
+  # final evaluation still decides the printed success). For a demo: a comparison's budget is fixed.
+  stop_success: null
+  stop_patience: 2
   checkpoint_every: ${preset.online.checkpoint_every}
 subgoal:
   interval: 1                 # query pi_h every step (official); k steps is the paper's alternative

@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from pathlib import Path
 
@@ -233,7 +234,8 @@ def quality_shortfalls(
     starts (``chain_valid``, :func:`task_chains`) answer to the support first, then to the budget: on PointMaze
     ultra at 20k updates ``reachable`` made them 98% valid (from 74%); on large, 120k updates made them 100%
     valid where 20k gave 46-66% with any support, and the task whose chain crossed a wall at 20k was never solved
-    online. Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise). ``settings``
+    online. Bins with fewer than ``min_pairs`` pairs are not judged (one miss there is noise), and a share misses
+    its target only when it is below it beyond its sampling noise (:func:`_clearly_below`). ``settings``
     (``{"policy.mode": ..., "policy.advantage": ..., "value.gamma": ..., "policy.lr": ..., "subgoal.support":
     ...}``, any subset) are the run's own: a knob already turned (``diff``, ``steps``, a learning rate of 1e-3 or
     more, ``reachable``; ``points`` for the closer and free shares) is not named again, and gamma and the
@@ -269,8 +271,9 @@ def quality_shortfalls(
     for share, key in (("closer", "subgoal_closer"), ("reachable", "subgoal_reachable")):
         if key not in result:
             continue
-        low = [b for b in bins if b.get(share, 1.0) < targets[key] and b["n"] >= min_pairs]
-        if result[key] < targets[key] or low:
+        low = [b for b in bins if b["n"] >= min_pairs and _clearly_below(b.get(share, 1.0), b["n"], targets[key])]
+        overall_n = sum(b["n"] for b in bins) or None
+        if _clearly_below(result[key], overall_n, targets[key]) or low:
             where = format_by_distance(low, share) if low else "overall"
             only_far = bool(low) and low[0]["from"] > 0  # the near bins are met: V's horizon, not the budget
             knob = ", or ".join(far_knobs if only_far else ["pretrain.updates", *lr_knobs])
@@ -291,6 +294,17 @@ def quality_shortfalls(
     if free is not None and free < targets["subgoal_free"]:
         out.append(f"subgoals in free space {free:.1%} < {targets['subgoal_free']:.0%}: {free_knob}")
     return out
+
+
+def _clearly_below(share: float, n: int | None, target: float, z: float = 1.645) -> bool:
+    """``share`` of ``n`` pairs is below ``target`` beyond its sampling noise: the upper end of its one-sided
+    95% Wilson interval is under the target (a bin of 100 pairs at 89% against 90% is noise, not a miss).
+    Without a count, the share itself is compared."""
+    if n is None:
+        return share < target
+    centre = share + z * z / (2 * n)
+    spread = z * math.sqrt(share * (1 - share) / n + z * z / (4 * n * n))
+    return (centre + spread) / (1 + z * z / n) < target
 
 
 @torch.no_grad()

@@ -150,7 +150,8 @@ def read_run(path: str | Path) -> Run:
                 run.progress.append(float(row.get("progress") or "nan"))
     if (path / "summary.json").exists():
         summary = json.loads((path / "summary.json").read_text())
-        run.complete = int(summary["env_steps"]) >= run.target_steps
+        # a run stopped by online.stop_success is finished too
+        run.complete = int(summary["env_steps"]) >= run.target_steps or summary.get("converged_at") is not None
     return run
 
 

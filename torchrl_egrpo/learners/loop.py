@@ -93,6 +93,8 @@ class OnlineLoop:
         utd: updates per env step (``max(1, round(frames_per_batch * utd))`` per batch).
         batch_size: no update before the buffer holds this many rows.
         eval_every, checkpoint_every: the cadence, in env steps (the last batch does both).
+        stop_success, stop_patience: stop before ``total`` once the last ``stop_patience`` evaluations after the
+            first online step all reach ``stop_success`` (None: never); ``converged_at`` then holds the env steps.
         metrics_path: where the rows go (``metrics.csv``), rewritten after every evaluation.
         progress: show a progress bar; ``desc`` is its label.
         collector: ``"sync"``, ``"multisync"`` or ``"async"`` (above).
@@ -120,6 +122,8 @@ class OnlineLoop:
         workers: int = 1,
         backend: str = "process",
         device: str | torch.device = "cpu",
+        stop_success: float | None = None,
+        stop_patience: int = 1,
     ):
         if collector not in COLLECTORS:
             raise ValueError(f"collector must be one of {COLLECTORS}, got {collector!r}")
@@ -131,6 +135,9 @@ class OnlineLoop:
         self.total, self.frames_per_batch, self.batch_size = int(total), int(frames_per_batch), int(batch_size)
         self.updates_per_batch = max(1, round(self.frames_per_batch * float(utd)))
         self.eval_every, self.checkpoint_every = int(eval_every), int(checkpoint_every)
+        self.stop_success = None if stop_success is None else float(stop_success)
+        self.stop_patience = int(stop_patience)
+        self.converged_at: int | None = None
         self.metrics_path, self.progress, self.desc = Path(metrics_path), progress, desc
         self.env_steps, self.rows, self.wall_before = 0, [], 0.0
         self.means = RunningMeans()
@@ -241,6 +248,11 @@ class OnlineLoop:
                     self._step(data.exclude("collector"), updates_from, bar)
                     if self.env_steps >= self.total:
                         break
+                    if self.converged():
+                        self.converged_at = self.env_steps
+                        self._add_rows(self.finished_rows(wait=True))
+                        self.checkpoint()
+                        break
                     if self.collector != "sync":  # the workers' policy: the learner's weights after this batch
                         self.update_count.updates.fill_(self.learner.updates)
                         collector.update_policy_weights_()
@@ -268,6 +280,13 @@ class OnlineLoop:
         self._add_rows(rows + self.finished_rows(wait=last))
         if crossed(self.checkpoint_every, before, self.env_steps) or last:
             self.checkpoint()
+
+    def converged(self) -> bool:
+        """The last ``stop_patience`` evaluations after the first online step all reached ``stop_success``."""
+        if self.stop_success is None:
+            return False
+        last = [row for row in self.rows if float(row["env_steps"]) > 0][-self.stop_patience:]
+        return len(last) == self.stop_patience and all(float(r["success_rate"]) >= self.stop_success for r in last)
 
     def _add_rows(self, rows: list) -> None:
         rows = [row for row in rows if row is not None]  # None: an evaluation running beside training

@@ -183,7 +183,8 @@ def check_same_online_run(train_dir: Path, stored: dict, config: dict) -> None:
 
 
 def complete_summary(train_dir: Path, config: dict) -> dict | None:
-    """summary.json of a finished run of this same config with at least ``online.env_steps``, else None.
+    """summary.json of a finished run of this same config with at least ``online.env_steps`` (or stopped by
+    ``online.stop_success``: ``converged_at``), else None.
 
     What lets a sweep accumulate over several invocations: finished runs are not redone.
     """
@@ -192,7 +193,8 @@ def complete_summary(train_dir: Path, config: dict) -> dict | None:
         return None
     summary = json.loads(path.read_text())
     same = not changed_settings(summary.get("config", {}), config)
-    return summary if same and int(summary["env_steps"]) >= int(config["online"]["env_steps"]) else None
+    done = int(summary["env_steps"]) >= int(config["online"]["env_steps"]) or summary.get("converged_at") is not None
+    return summary if same and done else None
 
 
 __all__ = [

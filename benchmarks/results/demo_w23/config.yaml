@@ -58,7 +58,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_umaze
-run_dir: /root/exp/demo23/runs/pretrain/pointmaze_umaze__diverse__cpu__seed0
+run_dir: runs/demo23/runs/pretrain/pointmaze_umaze__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -110,7 +110,7 @@ subgoal:
   num_samples: 32
   interval: 1
   eta: 0.5
-train_dir: /root/exp/demo23/runs/train/pointmaze_umaze__egrpo__cpu__seed0
+train_dir: runs/demo23/runs/train/pointmaze_umaze__egrpo__cpu__seed0
 tag: ''
 pretrain_seed: null
 online:

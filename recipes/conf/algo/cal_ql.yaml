@@ -11,7 +11,7 @@
 # the official code computes them on its rescaled reward. The calibration stays on online, as the official
 # Cal-QL (CORL switches it off); offline and online rows are mixed 50/50 online (the official mixing ratio).
 # Not as the official Cal-QL: the critics are the preset's (cpu: 2 x 256), not its 4 x 256 (measured,
-# benchmarks/offline_rl_rates.py, one thread: 1.70 updates/s against 3.71, so 20k offline updates would take 3.3 h).
+# benchmarks/speed/offline_rl_rates.py, one thread: 1.70 updates/s against 3.71, so 20k offline updates would take 3.3 h).
 defaults:
   - cql
   - _self_

@@ -10,7 +10,7 @@
 # (proportional). The reward as CORL's AntMaze configs rescale it: 10 r - 5 on a 0/1 reward, so 10 r + 5 on our
 # -1/0 reward (-5 per step, +5 at the goal); the scale matters to CQL, whose gap holds terms that do not scale.
 # Not as CORL: the critics are the preset's low-level networks that every method gets (cpu: 2 x 256), not
-# CORL's 5 x 256 critic and 3 x 256 actor. Measured (benchmarks/offline_rl_rates.py, one thread): CORL's
+# CORL's 5 x 256 critic and 3 x 256 actor. Measured (benchmarks/speed/offline_rl_rates.py, one thread): CORL's
 # networks make 1.26 updates/s against 4.05 for ours (30.6 against 8.4 GFLOP per update), so the 20k offline
 # updates alone would take 4.4 h, past a run's 2.5 h on this machine.
 # Budget and discount: one rule for every method (not CORL's 1M updates at gamma 0.99): the offline phase gets

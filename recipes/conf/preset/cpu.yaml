@@ -31,6 +31,6 @@ online:                     # egrpo-train: minutes on 2 cores (a benchmark may s
   checkpoint_every: 5000
 offline_rl:                 # the offline phase of the offline-to-online baselines (algorithms with prior actions)
   eval_every: 2500    # updates between its evaluations on the tasks (before, every N, after)
-  # SPOT's VAE updates before the RL ones: SPOT's and CORL's 1e5. Measured (benchmarks/offline_rl_rates.py, one
+  # SPOT's VAE updates before the RL ones: SPOT's and CORL's 1e5. Measured (benchmarks/speed/offline_rl_rates.py, one
   # thread): 20 VAE updates/s, so 83 min, shared by the seeds; a medium run fits 2.5 h, a large one does not
   density_updates: 100000

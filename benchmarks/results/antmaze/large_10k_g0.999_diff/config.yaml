@@ -67,7 +67,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: antmaze_large
-run_dir: /root/exp/g24/runs/antlarge_g0.999_u10000_diff
+run_dir: runs/g24/runs/antlarge_g0.999_u10000_diff
 resume: true
 logger: csv
 device: auto

@@ -73,7 +73,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: antmaze_large
-run_dir: /root/exp/g24/runs/antmaze_large_g0.999_diff_u10k
+run_dir: runs/g24/runs/antmaze_large_g0.999_diff_u10k
 resume: true
 logger: csv
 device: auto

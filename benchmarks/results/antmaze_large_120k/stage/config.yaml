@@ -71,7 +71,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: antmaze_large
-run_dir: /work/main/runs/studies/antmaze_large_120k/pretrain/antmaze_large
+run_dir: runs/studies/antmaze_large_120k/pretrain/antmaze_large
 resume: true
 logger: csv
 device: auto
@@ -137,7 +137,7 @@ algo:
   rnd_coef: 0.0
   rnd_input: next_state
   prior_ratio: 0.0
-train_dir: /work/main/runs/studies/antmaze_large_120k/train/antmaze_large__egrpo__s0
+train_dir: runs/studies/antmaze_large_120k/train/antmaze_large__egrpo__s0
 tag: ''
 pretrain_seed: null
 offline_rl_dir: runs/pretrain_rl/antmaze_large__egrpo__cpu__seed0

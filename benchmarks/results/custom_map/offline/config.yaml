@@ -141,7 +141,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium-switchback
-run_dir: /root/exp/g24/custom/offline
+run_dir: runs/g24/custom/offline
 resume: true
 logger: csv
 device: auto

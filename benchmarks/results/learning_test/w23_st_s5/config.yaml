@@ -60,7 +60,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_umaze
-run_dir: /root/exp/learn23/pretrain
+run_dir: runs/learn23/pretrain
 resume: true
 logger: csv
 pretrain:
@@ -112,7 +112,7 @@ subgoal:
   num_samples: 8
   interval: 1
   eta: 0.5
-train_dir: /root/exp/learn23/st_s5
+train_dir: runs/learn23/st_s5
 tag: ''
 pretrain_seed: 0
 online:

@@ -57,7 +57,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium
-run_dir: /root/exp/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
+run_dir: runs/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 device: auto
@@ -110,7 +110,7 @@ subgoal:
   num_samples: 32
   interval: 1
   eta: 0.5
-train_dir: /root/exp/med24/sync_s2
+train_dir: runs/med24/sync_s2
 tag: ''
 pretrain_seed: 0
 online:

@@ -59,7 +59,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_giant
-run_dir: /root/exp/g24/runs/giant_g0.999_u20000_diff
+run_dir: runs/g24/runs/giant_g0.999_u20000_diff
 resume: true
 logger: csv
 device: auto

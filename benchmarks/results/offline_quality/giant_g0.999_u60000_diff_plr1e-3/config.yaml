@@ -68,7 +68,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_giant
-run_dir: /root/exp/g24/runs/giant_g0.999_u60000_diff_plr1e-3
+run_dir: runs/g24/runs/giant_g0.999_u60000_diff_plr1e-3
 resume: true
 logger: csv
 device: auto

@@ -58,7 +58,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_giant
-run_dir: /root/exp/g24/runs/giant_g0.99_u20000
+run_dir: runs/g24/runs/giant_g0.99_u20000
 resume: true
 logger: csv
 device: auto

@@ -59,7 +59,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /root/exp/g24/runs/large_g0.999_u60000
+run_dir: runs/g24/runs/large_g0.999_u60000
 resume: true
 logger: csv
 device: auto

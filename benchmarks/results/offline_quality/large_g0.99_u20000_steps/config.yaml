@@ -60,7 +60,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /root/exp/g24/runs/large_g0.99_u20000_steps
+run_dir: runs/g24/runs/large_g0.99_u20000_steps
 resume: true
 logger: csv
 device: auto

@@ -66,7 +66,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_ultra
-run_dir: /root/exp/g24/runs/ultra_g0.999_u20000_diff
+run_dir: runs/g24/runs/ultra_g0.999_u20000_diff
 resume: true
 logger: csv
 device: auto

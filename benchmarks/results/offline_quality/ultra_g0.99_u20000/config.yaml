@@ -59,7 +59,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_ultra
-run_dir: /root/exp/g24/runs/ultra_g0.99_u20000
+run_dir: runs/g24/runs/ultra_g0.99_u20000
 resume: true
 logger: csv
 device: auto

@@ -73,7 +73,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: antmaze_large
-run_dir: /root/exp/g24/runs/antmaze_large_g0.999_diff_u10k
+run_dir: runs/g24/runs/antmaze_large_g0.999_diff_u10k
 resume: true
 logger: csv
 device: auto
@@ -129,7 +129,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g26/antcov/antmaze_large__egrpo_g0999_diff__cpu__seed0
+train_dir: runs/g26/antcov/antmaze_large__egrpo_g0999_diff__cpu__seed0
 tag: _g0999_diff
 pretrain_seed: 0
 offline_rl_dir: runs/pretrain_rl/antmaze_large__egrpo__cpu__seed0

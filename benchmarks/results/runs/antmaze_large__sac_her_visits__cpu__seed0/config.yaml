@@ -73,7 +73,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: antmaze_large
-run_dir: /root/exp/wt/runs/pretrain/antmaze_large__diverse__cpu__seed0
+run_dir: runs/wt/runs/pretrain/antmaze_large__diverse__cpu__seed0
 resume: true
 logger: csv
 device: auto
@@ -129,7 +129,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g26/antcov/antmaze_large__sac_her_visits__cpu__seed0
+train_dir: runs/g26/antcov/antmaze_large__sac_her_visits__cpu__seed0
 tag: _visits
 pretrain_seed: null
 offline_rl_dir: runs/pretrain_rl/antmaze_large__sac_her__cpu__seed0

@@ -63,7 +63,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/antmaze_medium__diverse__cpu__seed0
+run_dir: runs/pretrain/antmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -112,7 +112,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /work/main/runs/train_v1/antmaze_medium__egrpo__cpu__seed2
+train_dir: runs/train_v1/antmaze_medium__egrpo__cpu__seed2
 tag: ''
 pretrain_seed: 0
 online:

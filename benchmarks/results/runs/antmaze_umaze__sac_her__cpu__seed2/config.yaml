@@ -61,7 +61,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/antmaze_umaze__diverse__cpu__seed0
+run_dir: runs/pretrain/antmaze_umaze__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -110,7 +110,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /work/main/runs/train/antmaze_umaze__sac_her__cpu__seed2
+train_dir: runs/train/antmaze_umaze__sac_her__cpu__seed2
 tag: ''
 pretrain_seed: 0
 online:

@@ -64,7 +64,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/fetch_pick_and_place__diverse__cpu__seed0
+run_dir: runs/pretrain/fetch_pick_and_place__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -109,7 +109,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 15
-train_dir: /work/main/runs/train/fetch_pick_and_place__egrpo__cpu__seed2
+train_dir: runs/train/fetch_pick_and_place__egrpo__cpu__seed2
 tag: ''
 pretrain_seed: 0
 online:

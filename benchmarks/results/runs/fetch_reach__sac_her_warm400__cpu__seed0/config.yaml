@@ -63,7 +63,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/fetch_reach__diverse__cpu__seed0
+run_dir: runs/pretrain/fetch_reach__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -108,7 +108,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 15
-train_dir: /work/main/runs/train/fetch_reach__sac_her_warm400__cpu__seed0
+train_dir: runs/train/fetch_reach__sac_her_warm400__cpu__seed0
 tag: _warm400
 pretrain_seed: 0
 online:

@@ -66,7 +66,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_giant
-run_dir: /root/exp/g24/runs/giant_g0.999_u160000_diff
+run_dir: runs/g24/runs/giant_g0.999_u160000_diff
 resume: true
 logger: csv
 device: auto
@@ -122,7 +122,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/sweep5/pointmaze_giant__egrpo__cpu__seed2
+train_dir: runs/g24/sweep5/pointmaze_giant__egrpo__cpu__seed2
 tag: ''
 pretrain_seed: 0
 offline_rl_dir: runs/pretrain_rl/pointmaze_giant__egrpo__cpu__seed2

@@ -68,7 +68,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_giant
-run_dir: /root/exp/wt/runs/pretrain/pointmaze_giant__diverse__cpu__seed0
+run_dir: runs/wt/runs/pretrain/pointmaze_giant__diverse__cpu__seed0
 resume: true
 logger: csv
 device: auto
@@ -124,7 +124,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g26/giantcov/pointmaze_giant__sac_her_visits__cpu__seed0
+train_dir: runs/g26/giantcov/pointmaze_giant__sac_her_visits__cpu__seed0
 tag: _visits
 pretrain_seed: null
 offline_rl_dir: runs/pretrain_rl/pointmaze_giant__sac_her__cpu__seed0

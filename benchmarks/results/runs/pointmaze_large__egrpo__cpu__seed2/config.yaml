@@ -58,7 +58,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /root/exp/runs/pretrain/pointmaze_large__diverse__cpu__seed0
+run_dir: runs/runs/pretrain/pointmaze_large__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -107,7 +107,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /root/exp/runs/train/pointmaze_large__egrpo__cpu__seed2
+train_dir: runs/runs/train/pointmaze_large__egrpo__cpu__seed2
 tag: ''
 pretrain_seed: 0
 online:

@@ -60,7 +60,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /root/exp/g24/runs/large_g0.999_u60000
+run_dir: runs/g24/runs/large_g0.999_u60000
 resume: true
 logger: csv
 device: auto
@@ -115,7 +115,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/sweep/pointmaze_large__egrpo_g0999__cpu__seed0
+train_dir: runs/g24/sweep/pointmaze_large__egrpo_g0999__cpu__seed0
 tag: _g0999
 pretrain_seed: 0
 online:

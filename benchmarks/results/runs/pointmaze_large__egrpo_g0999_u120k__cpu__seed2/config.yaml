@@ -61,7 +61,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /root/exp/g24/runs/large_g0.999_u120000
+run_dir: runs/g24/runs/large_g0.999_u120000
 resume: true
 logger: csv
 device: auto
@@ -117,7 +117,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/sweep/pointmaze_large__egrpo_g0999_u120k__cpu__seed2
+train_dir: runs/g24/sweep/pointmaze_large__egrpo_g0999_u120k__cpu__seed2
 tag: _g0999_u120k
 pretrain_seed: 0
 online:

@@ -67,7 +67,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /root/exp/g24/runs/large_g0.999_u20000_diff
+run_dir: runs/g24/runs/large_g0.999_u20000_diff
 resume: true
 logger: csv
 device: auto
@@ -123,7 +123,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/sweep5_stage20k/pointmaze_large__egrpo_points_stage20k__cpu__seed1
+train_dir: runs/g24/sweep5_stage20k/pointmaze_large__egrpo_points_stage20k__cpu__seed1
 tag: _points_stage20k
 pretrain_seed: 0
 offline_rl_dir: runs/pretrain_rl/pointmaze_large__egrpo__cpu__seed1

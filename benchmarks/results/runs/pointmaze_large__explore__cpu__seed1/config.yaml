@@ -60,7 +60,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /work/main/runs/pretrain/pointmaze_large__diverse__cpu__seed1
+run_dir: runs/pretrain/pointmaze_large__diverse__cpu__seed1
 resume: true
 logger: csv
 device: auto
@@ -116,7 +116,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/sweep/pointmaze_large__explore__cpu__seed1
+train_dir: runs/g24/sweep/pointmaze_large__explore__cpu__seed1
 tag: ''
 pretrain_seed: null
 online:

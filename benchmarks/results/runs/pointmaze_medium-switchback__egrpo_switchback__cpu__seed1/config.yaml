@@ -141,7 +141,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium-switchback
-run_dir: /root/exp/g24/custom/offline
+run_dir: runs/g24/custom/offline
 resume: true
 logger: csv
 device: auto
@@ -197,7 +197,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/custom/train/pointmaze_medium-switchback__egrpo_switchback__cpu__seed1
+train_dir: runs/g24/custom/train/pointmaze_medium-switchback__egrpo_switchback__cpu__seed1
 tag: _switchback
 pretrain_seed: 0
 online:

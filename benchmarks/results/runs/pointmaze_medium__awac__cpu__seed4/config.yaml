@@ -67,7 +67,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium
-run_dir: /root/exp/wt/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
+run_dir: runs/wt/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 device: auto
@@ -123,10 +123,10 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g25/online/pointmaze_medium__awac__cpu__seed4
+train_dir: runs/g25/online/pointmaze_medium__awac__cpu__seed4
 tag: ''
 pretrain_seed: 0
-offline_rl_dir: /root/exp/g25/phase/pointmaze_medium__awac__cpu__seed4
+offline_rl_dir: runs/g25/phase/pointmaze_medium__awac__cpu__seed4
 offline_rl:
   updates: 20000
   batch_size: 256

@@ -56,7 +56,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /root/exp/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
+run_dir: runs/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -105,7 +105,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /root/exp/runs/train/pointmaze_medium__egrpo__cpu__seed0
+train_dir: runs/runs/train/pointmaze_medium__egrpo__cpu__seed0
 tag: ''
 pretrain_seed: 0
 online:

@@ -55,7 +55,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
+run_dir: runs/pretrain/pointmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -104,7 +104,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 25
-train_dir: /work/main/runs/train/pointmaze_medium__gcsl__cpu__seed3
+train_dir: runs/train/pointmaze_medium__gcsl__cpu__seed3
 tag: ''
 pretrain_seed: 0
 online:

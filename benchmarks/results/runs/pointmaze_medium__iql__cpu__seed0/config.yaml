@@ -66,7 +66,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium
-run_dir: /root/exp/wt25/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
+run_dir: runs/wt25/runs/pretrain/pointmaze_medium__diverse__cpu__seed0
 resume: true
 logger: csv
 device: auto
@@ -122,10 +122,10 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g25/sweep/pointmaze_medium__iql__cpu__seed0
+train_dir: runs/g25/sweep/pointmaze_medium__iql__cpu__seed0
 tag: ''
 pretrain_seed: 0
-offline_rl_dir: /root/exp/g25/phase/pointmaze_medium__iql__cpu__seed0
+offline_rl_dir: runs/g25/phase/pointmaze_medium__iql__cpu__seed0
 offline_rl:
   updates: 20000
   batch_size: 256

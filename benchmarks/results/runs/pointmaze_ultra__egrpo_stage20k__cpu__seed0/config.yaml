@@ -66,7 +66,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_ultra
-run_dir: /root/exp/g24/runs/ultra_g0.99_u20000
+run_dir: runs/g24/runs/ultra_g0.99_u20000
 resume: true
 logger: csv
 device: auto
@@ -122,7 +122,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/sweep5_stage20k/pointmaze_ultra__egrpo_stage20k__cpu__seed0
+train_dir: runs/g24/sweep5_stage20k/pointmaze_ultra__egrpo_stage20k__cpu__seed0
 tag: _stage20k
 pretrain_seed: 0
 offline_rl_dir: runs/pretrain_rl/pointmaze_ultra__egrpo__cpu__seed0

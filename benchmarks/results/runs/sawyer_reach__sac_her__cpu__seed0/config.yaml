@@ -62,7 +62,7 @@ generator:
   waypoint_jitter: 0.2
 plot: true
 progress: false
-run_dir: /work/main/runs/pretrain/sawyer_reach__diverse__cpu__seed0
+run_dir: runs/pretrain/sawyer_reach__diverse__cpu__seed0
 resume: true
 logger: csv
 pretrain:
@@ -107,7 +107,7 @@ policy:
   - 0.7
   - 0.3
   subgoal_steps: 15
-train_dir: /work/main/runs/train/sawyer_reach__sac_her__cpu__seed0
+train_dir: runs/train/sawyer_reach__sac_her__cpu__seed0
 tag: ''
 pretrain_seed: 0
 online:

@@ -60,7 +60,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: /root/exp/g24/runs/large_g0.99_u20000
+run_dir: runs/g24/runs/large_g0.99_u20000
 resume: true
 logger: csv
 device: auto
@@ -115,7 +115,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g24/train/large_g0.99_u20000_s1
+train_dir: runs/g24/train/large_g0.99_u20000_s1
 tag: ''
 pretrain_seed: 0
 online:

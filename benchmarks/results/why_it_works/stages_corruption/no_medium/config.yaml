@@ -67,7 +67,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium
-run_dir: /root/exp/g26/stages/no_medium
+run_dir: runs/g26/stages/no_medium
 resume: true
 logger: csv
 device: auto
@@ -123,7 +123,7 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: /root/exp/g26/sweep/pointmaze_medium__egrpo_no_medium__cpu__seed0
+train_dir: runs/g26/sweep/pointmaze_medium__egrpo_no_medium__cpu__seed0
 tag: _no_medium
 pretrain_seed: 0
 offline_rl_dir: runs/pretrain_rl/pointmaze_medium__egrpo__cpu__seed0

@@ -67,7 +67,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_medium
-run_dir: /root/exp/g26/stages/play_retrain
+run_dir: runs/g26/stages/play_retrain
 resume: true
 logger: csv
 device: auto
