@@ -1,4 +1,6 @@
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -108,6 +110,21 @@ def test_nan_dataset_on_disk_is_rejected():
     with pytest.raises(FileExistsError):
         save_minari_dataset(dataset_id, episodes, env, generator_metadata={}, description="nan", algorithm_name="t")
     shutil.rmtree(dataset_path(dataset_id))
+
+
+def test_making_a_dataset_asks_nothing_of_the_user(recwarn):
+    """Minari's reminders (an author e-mail, an evaluation env) and gymnasium-robotics' Adroit notice name
+    nothing a user of ours should change: none of them reaches the output."""
+    cfg = PointMazeDataConfig(maze="umaze", num_steps=600, episode_length=300, show_progress=False)
+    episodes, _, env = generate_pointmaze_episodes(cfg)
+    dataset_id = "egrpo/pointmaze/umaze-quiet-cpu-v0"
+    save_minari_dataset(dataset_id, episodes, env, generator_metadata={}, description="q", algorithm_name="t",
+                        overwrite=True)
+    shutil.rmtree(dataset_path(dataset_id))
+    assert not [w for w in recwarn if "minari" in w.filename], [str(w.message) for w in recwarn]
+    out = subprocess.run([sys.executable, "-c", "import torchrl_egrpo, gymnasium_robotics"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and "AdroitHand" not in out.stderr, out.stderr
 
 
 def test_flat_observation_schema_needs_goal_dims():

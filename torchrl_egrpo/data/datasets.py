@@ -22,6 +22,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+import warnings
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -140,17 +141,22 @@ def save_minari_dataset(
         shutil.rmtree(dataset_path(dataset_id))
     meta = dict(generator_metadata)
     meta.setdefault("code_version", __version__)
-    dataset = minari.create_dataset_from_buffers(
-        dataset_id=dataset_id,
-        buffer=list(episodes),
-        env=env,
-        algorithm_name=algorithm_name,
-        author={"torchrl_egrpo"},
-        code_permalink="torchrl_egrpo (egrpo-data)",
-        description=description,
-        data_format="hdf5",
-        requirements=["gymnasium-robotics==1.4.2", "mujoco>=3.3,<3.12"],
-    )
+    with warnings.catch_warnings():
+        # a dataset made on this machine by egrpo-data has no author to e-mail: Minari's reminder asks nothing
+        # of the user who ran it
+        warnings.filterwarnings("ignore", message="`author_email` is set to None", category=UserWarning)
+        dataset = minari.create_dataset_from_buffers(
+            dataset_id=dataset_id,
+            buffer=list(episodes),
+            env=env,
+            eval_env=env,  # the benchmark evaluates on the env that made the data
+            algorithm_name=algorithm_name,
+            author={"torchrl_egrpo"},
+            code_permalink="torchrl_egrpo (egrpo-data)",
+            description=description,
+            data_format="hdf5",
+            requirements=["gymnasium-robotics==1.4.2", "mujoco>=3.3,<3.12"],
+        )
     dataset.storage.update_metadata({GENERATOR_METADATA_KEY: json.dumps(meta, default=str)})
     return dataset
 
