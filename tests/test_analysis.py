@@ -1,5 +1,6 @@
 """Aggregation across seeds: IQM, stratified bootstrap CIs, steps to a threshold, the harness."""
 
+import json
 import math
 import subprocess
 import sys
@@ -299,3 +300,50 @@ def test_offline_phases_table_figure_and_archive(tmp_path, capsys):
     assert again["pointmaze_medium"][1]["best"] == 0.6
     with pytest.raises(SystemExit, match="no evaluated offline phase"):
         offline_rl_phases.main(["--root", str(tmp_path / "out")])
+
+
+def _table_run(root: Path, algo: str, seed: int, final: float, commit: str = "a" * 40, tag: str = "") -> None:
+    """An archived run of the offline-to-online table: config, metrics and summary as egrpo-train writes them."""
+    d = root / "pointmaze_medium" / "runs" / f"pointmaze_medium__{algo}{tag}__s{seed}"
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text(f"seed: {seed}\ntag: '{tag}'\nbenchmark:\n  name: pointmaze_medium\nalgo:\n"
+                                   f"  name: {algo}\n  prior: actions\nonline:\n  env_steps: 5000\ndataset:\n  id: x\n")
+    (d / "metrics.csv").write_text(f"env_steps,updates,success_rate\n0,0,0.5\n5000,5000,{final}\n")
+    summary = {"algo": algo, "seed": seed, "env_steps": 5000, "config": {"tag": tag},
+               "final_eval": {"success_rate": final, "episodes": 50},
+               "provenance": {"commit": commit, "dirty": False}}
+    (d / "summary.json").write_text(json.dumps(summary))
+
+
+def test_offline_to_online_table_is_one_commit_with_its_variants_as_rows(tmp_path):
+    import offline_to_online
+
+    archive = tmp_path / "archive"
+    for seed, (a, b) in enumerate([(0.3, 0.8), (0.4, 0.7), (0.3, 0.9)]):
+        _table_run(archive, "iql", seed, a)
+        _table_run(archive, "iql", seed, b, tag="_beta1")
+    phase = archive / "pointmaze_medium" / "phases" / "pointmaze_medium__iql_beta1"
+    phase.mkdir(parents=True)
+    (phase / "offline_rl.json").write_text(json.dumps({"evaluations": [{"success_rate": 0.2}, {"success_rate": 0.9}]}))
+    args = ["aggregate", "--archive", str(archive), "--root", str(tmp_path / "runs"), "--reps", "200"]
+    namespace = offline_to_online.main.__globals__["argparse"].Namespace
+    table = offline_to_online.aggregate(namespace(archive=archive, benchmark="pointmaze_medium", reps=200,
+                                                  root=tmp_path / "runs"))
+    rows = {r["algo"]: r for r in table}
+    assert list(rows) == ["iql", "iql_beta1"]
+    assert rows["iql"]["final_success"] == pytest.approx(1 / 3) and rows["iql"]["seeds"] == 3
+    assert rows["iql_beta1"]["final_success"] == pytest.approx(0.8) and rows["iql_beta1"]["offline_success"] == 0.9
+    assert np.isnan(rows["iql"]["offline_success"]) and rows["iql"]["commit"] == "a" * 12
+    assert (archive / "pointmaze_medium" / "table.csv").exists() and (tmp_path / "runs").exists()
+    _table_run(archive, "awac", 0, 0.5, commit="b" * 40)  # a run from another commit: no table
+    with pytest.raises(SystemExit, match="more than one commit"):
+        offline_to_online.main(args)
+
+
+def test_offline_to_online_archive_names_no_machine_path(tmp_path):
+    import offline_to_online
+
+    src = tmp_path / "config.yaml"
+    src.write_text(f"train_dir: {offline_to_online.REPO}/runs/train/x\nrun_dir: /elsewhere/stage\n")
+    offline_to_online.copy_relative(src, tmp_path / "copy.yaml")
+    assert (tmp_path / "copy.yaml").read_text() == "train_dir: runs/train/x\nrun_dir: /elsewhere/stage\n"

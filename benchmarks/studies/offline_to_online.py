@@ -45,25 +45,31 @@ from torchrl_egrpo.evaluation.statistics import (
     write_csv,
 )
 
-ARCHIVE = Path(__file__).resolve().parents[1] / "results" / "offline_to_online_table"
+REPO = Path(__file__).resolve().parents[2]
+ARCHIVE = REPO / "benchmarks" / "results" / "offline_to_online_table"
 ORDER = ("egrpo", "bc", "iql", "awac", "cql", "cal_ql", "spot", "pex")
 RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")
 PHASE_FILES = ("offline_rl.json", "offline_eval.csv")
 STAGE_FILES = ("config.yaml", "diagnostics.json")
 
 
-def phase_name(benchmark: str, algo: str) -> str:
-    return f"{benchmark}__{'iql' if algo == 'pex' else algo}"  # PEX's phase is IQL's (algo/pex.yaml)
+def phase_name(benchmark: str, algo: str, tag: str = "") -> str:
+    return f"{benchmark}__{'iql' if algo == 'pex' else algo}{tag}"  # PEX's phase is IQL's (algo/pex.yaml)
+
+
+def label_of(summary: dict) -> tuple[str, str]:
+    """(algo, tag) of an archived run: a tagged variant (``--tag``, e.g. IQL at another temperature) is its own row."""
+    return summary["algo"], str(summary.get("config", {}).get("tag") or "")
 
 
 def run_one(args, algo: str, seed: int) -> Path:
-    root, b = args.root.resolve(), args.benchmark
-    train = root / "train" / f"{b}__{algo}__s{seed}"
+    root, b, tag = args.root.resolve(), args.benchmark, args.tag
+    train = root / "train" / f"{b}__{algo}{tag}__s{seed}"
     cmd = [
         os.environ.get("PY", sys.executable), "-m", "egrpo_recipes.train", f"benchmark={b}", f"algo={algo}",
         "preset=cpu", f"seed={seed}", "pretrain_seed=0", "progress=false", f"train_dir={train}",
-        f"run_dir={root / 'stage' / b}", f"offline_rl_dir={root / 'phase' / phase_name(b, algo)}",
-        f"hydra.run.dir={root / 'hydra' / train.name}", *args.overrides,
+        f"run_dir={root / 'stage' / b}", f"offline_rl_dir={root / 'phase' / phase_name(b, algo, tag)}",
+        f"hydra.run.dir={root / 'hydra' / train.name}", *([f"tag={tag}"] if tag else []), *args.overrides,
     ]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     print("+", " ".join(cmd), flush=True)
@@ -76,24 +82,32 @@ def archive_run(args, train: Path, algo: str) -> Path:
     dest = out / "runs" / train.name
     dest.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
-        shutil.copy2(train / name, dest / name)
+        copy_relative(train / name, dest / name)
     root = args.root.resolve()
     if algo == "egrpo":  # EGR-PO's offline stage: its config and diagnostics
         src, target, names = root / "stage" / args.benchmark, out / "stage", STAGE_FILES
     else:  # the baseline's offline phase: its evaluations and final losses
-        name = phase_name(args.benchmark, algo)
+        name = phase_name(args.benchmark, algo, args.tag)
         src, target, names = root / "phase" / name, out / "phases" / name, PHASE_FILES
     target.mkdir(parents=True, exist_ok=True)
     for name in names:
         if (src / name).exists():
-            shutil.copy2(src / name, target / name)
+            copy_relative(src / name, target / name)
     print(f"archived {train.name} to {dest}", flush=True)
     return dest
 
 
-def offline_success(out: Path, benchmark: str, algo: str) -> float:
+def copy_relative(src: Path, dest: Path) -> None:
+    """Copy an archived file with this checkout's absolute path written relative to it (a run's directories are
+    recorded absolute; the archive should not name the machine it ran on)."""
+    text = src.read_text().replace(f"{REPO}/", "")
+    dest.write_text(text)
+    shutil.copystat(src, dest)
+
+
+def offline_success(out: Path, benchmark: str, algo: str, tag: str = "") -> float:
     """The offline phase's last evaluation (success over the evaluation tasks), NaN without one."""
-    path = out / "phases" / phase_name(benchmark, algo) / "offline_rl.json"
+    path = out / "phases" / phase_name(benchmark, algo, tag) / "offline_rl.json"
     if algo == "egrpo" or not path.exists():
         return float("nan")
     evaluations = json.loads(path.read_text()).get("evaluations") or []
@@ -112,17 +126,22 @@ def aggregate(args) -> list[dict]:
     commit = next(iter(commits))[0]
     runs = [read_run(p) for p in paths]
     rows = []
-    for algo in sorted({s["algo"] for s in summaries.values()}, key=lambda a: (ORDER + (a,)).index(a)):
-        finals = np.array([s["final_eval"]["success_rate"] for s in summaries.values() if s["algo"] == algo])
-        episodes = {s["final_eval"]["episodes"] for s in summaries.values() if s["algo"] == algo}
+    labels = sorted({label_of(s) for s in summaries.values()}, key=lambda at: ((ORDER + (at[0],)).index(at[0]), at[1]))
+    for algo, tag in labels:
+        group = [s for s in summaries.values() if label_of(s) == (algo, tag)]
+        finals = np.array([s["final_eval"]["success_rate"] for s in group])
+        episodes = {s["final_eval"]["episodes"] for s in group}
         low, high = stratified_bootstrap_ci(finals, mean, reps=args.reps)
-        rows.append({"algo": algo, "seeds": len(finals), "offline_success": offline_success(out, args.benchmark, algo),
+        rows.append({"algo": algo + tag, "seeds": len(finals),
+                     "offline_success": offline_success(out, args.benchmark, algo, tag),
                      "final_success": float(finals.mean()), "final_ci_low": low, "final_ci_high": high,
                      "final_episodes": "/".join(str(e) for e in sorted(episodes)),
                      "per_seed": " ".join(f"{x:.2f}" for x in finals), "commit": commit[:12]})
     write_csv(rows, out / "table.csv")
     curves = aggregate_curves(runs, reps=args.reps)
-    plot_comparison(curves, summarize(runs, reps=args.reps), out / "success.png",
+    figure = args.root / f"{args.benchmark}__success.png"  # figures are redrawn, not archived
+    figure.parent.mkdir(parents=True, exist_ok=True)
+    plot_comparison(curves, summarize(runs, reps=args.reps), figure,
                     f"{args.benchmark}, offline to online, commit {commit[:7]}")
     print(f"{args.benchmark}, commit {commit[:12]}\n")
     print("| method | seeds | offline phase | final success [95% CI] | per seed |")
@@ -131,7 +150,7 @@ def aggregate(args) -> list[dict]:
         off = "" if np.isnan(r["offline_success"]) else f"{r['offline_success']:.2f}"
         print(f"| {r['algo']} | {r['seeds']} | {off} | {r['final_success']:.2f} "
               f"[{r['final_ci_low']:.2f}, {r['final_ci_high']:.2f}] | {r['per_seed']} |")
-    print(f"\nwrote {out / 'table.csv'} and {out / 'success.png'}")
+    print(f"\nwrote {out / 'table.csv'} and {figure}")
     return rows
 
 
@@ -144,6 +163,8 @@ def main(argv=None) -> None:
     p.add_argument("--archive", type=Path, default=ARCHIVE)
     p.add_argument("--reps", type=int, default=2000, help="bootstrap replicates")
     p.add_argument("--set", dest="overrides", action="append", default=[], help="an egrpo-train override")
+    p.add_argument("--tag", default="", help="run: a variant's label suffix (e.g. _beta1 with --set "
+                   "algo.settings.temperature=1): its own runs, phase and row")
     args = p.parse_intermixed_args(argv)  # the ALGO:SEED pairs may follow the options
     if args.command == "aggregate":
         aggregate(args)
