@@ -3,9 +3,8 @@
     egrpo-train benchmark=pointmaze_umaze algo=egrpo preset=cpu seed=0
     egrpo-train benchmark=pointmaze_medium algo=sac_her preset=cpu seed=1
 
-``algo`` picks the method (``conf/algo/*.yaml``; the registered ones are
-``torchrl_egrpo.algorithms.algorithm_names()``): ``egrpo``, its ablations and the
-baselines. All share the env, collector, hindsight buffer, low-level networks,
+``algo`` picks the method (``conf/algo/*.yaml``; the registered ones are ``torchrl_egrpo.algorithms.algorithm_names()``):
+``egrpo``, its ablations and the baselines. All share the env, collector, hindsight buffer, low-level networks,
 budget and evaluation below; the algorithm's registered spec
 (:mod:`torchrl_egrpo.algorithms`) says which prior data it uses (none, the
 offline stage on observations, the dataset's transitions with actions, or an
@@ -184,8 +183,7 @@ class TrainLoop(OnlineLoop):
         self.visits.save(self.ckpt_path.with_name(VISITS))
         write_metrics(self.metrics_path, self.rows)
 
-    def close(self) -> None:
-        """Close the evaluation env or stop the evaluation worker."""
+    def close(self) -> None:  # the evaluation env, or the evaluation worker
         self.evaluation.close()
 
     def resume(self, state: dict) -> None:
@@ -201,8 +199,10 @@ class TrainLoop(OnlineLoop):
         self.env_steps, self.wall_before = int(state["env_steps"]), float(state["wall_time"])
         self.rows = read_metrics(self.metrics_path, self.env_steps)
         self.visits = VisitLog.load(self.ckpt_path.with_name(VISITS), self.env_steps)
+        done = {float(row["env_steps"]) for row in self.rows}  # a pending one may have finished after the checkpoint
         for item in state.get("pending_evaluations", []):  # unfinished at the checkpoint: evaluated again
-            self.rows += [row for row in [self.start_evaluation(item["row"], item["weights"])] if row is not None]
+            if float(item["row"]["env_steps"]) not in done:
+                self.rows += [row for row in [self.start_evaluation(item["row"], item["weights"])] if row is not None]
 
 
 def run(cfg: DictConfig) -> dict:
