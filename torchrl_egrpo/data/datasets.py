@@ -142,14 +142,15 @@ def save_minari_dataset(
     meta = dict(generator_metadata)
     meta.setdefault("code_version", __version__)
     with warnings.catch_warnings():
-        # a dataset made on this machine by egrpo-data has no author to e-mail: Minari's reminder asks nothing
-        # of the user who ran it
+        # Minari's reminders ask nothing of the user who ran egrpo-data: a dataset made on this machine has no
+        # author to e-mail, and its evaluation env is the env that made it (Minari's default; passing it
+        # explicitly fails for envs without a registered spec, e.g. SawyerReach's)
         warnings.filterwarnings("ignore", message="`author_email` is set to None", category=UserWarning)
+        warnings.filterwarnings("ignore", message="`eval_env` is set to None", category=UserWarning)
         dataset = minari.create_dataset_from_buffers(
             dataset_id=dataset_id,
             buffer=list(episodes),
             env=env,
-            eval_env=env,  # the benchmark evaluates on the env that made the data
             algorithm_name=algorithm_name,
             author={"torchrl_egrpo"},
             code_permalink="torchrl_egrpo (egrpo-data)",

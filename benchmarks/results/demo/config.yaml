@@ -13,6 +13,8 @@ benchmark:
   - 1
   cpu_pretrain_updates: 5000
   cpu_online_env_steps: 20000
+  subgoal_mode: abs
+  cpu_value_gamma: 0.99
 preset:
   name: cpu
   dataset_steps: 200000
@@ -26,8 +28,10 @@ preset:
     value_depth: 3
     policy_hidden: 256
     policy_depth: 2
+    policy_lr: 0.0003
     value_polyak: 0.05
     value_lr: 0.001
+    value_gamma: 0.99
   online:
     env_steps: 20000
     num_envs: 8
@@ -40,6 +44,9 @@ preset:
     eval_episodes: 10
     num_samples: 32
     checkpoint_every: 5000
+  offline_rl:
+    eval_every: 2500
+    density_updates: 100000
 seed: 0
 dataset:
   variant: diverse
@@ -56,11 +63,12 @@ generator:
   action_noise: 0.5
   waypoint_jitter: 0.2
 plot: true
-progress: false
+progress: true
 run_benchmark: pointmaze_umaze
-run_dir: runs/demo23/runs/pretrain/pointmaze_umaze__diverse__cpu__seed0
+run_dir: runs/pretrain/pointmaze_umaze__diverse__cpu__seed0
 resume: true
 logger: csv
+device: auto
 pretrain:
   updates: 5000
   batch_size: 256
@@ -97,6 +105,7 @@ policy:
   beta: 1.0
   awr: x0
   max_weight: 100.0
+  advantage: value
   mode: abs
   clip_denoised: 5.0
   obs_dims:
@@ -108,24 +117,56 @@ policy:
   subgoal_steps: 25
 subgoal:
   num_samples: 32
+  support: data
+  select: mean
   interval: 1
   eta: 0.5
-train_dir: runs/demo23/runs/train/pointmaze_umaze__egrpo__cpu__seed0
+algo:
+  prior: observations
+  goal: subgoal
+  guidance: true
+  learner: sac
+  name: egrpo
+  guide_goal: behavior
+  rnd_coef: 0.0
+  rnd_input: next_state
+  prior_ratio: 0.0
+train_dir: runs/train/pointmaze_umaze__egrpo__cpu__seed0
 tag: ''
 pretrain_seed: null
+offline_rl_dir: runs/pretrain_rl/pointmaze_umaze__egrpo__cpu__seed0
+offline_rl:
+  updates: 5000
+  batch_size: 256
+  mixture:
+  - 0.2
+  - 0.5
+  - 0.3
+  action_eps: 0.0001
+  log_every: 250
+  checkpoint_every: 5000
+  eval_every: 2500
 online:
   env_steps: 20000
   num_envs: 8
   frames_per_batch: 160
   warmup_frames: 2400
+  update_after: 0
   utd: 1.0
   batch_size: 256
   buffer_size: 1000000
+  collector: sync
+  collector_workers: 1
+  collector_backend: process
   write: steps
   max_episode_steps: null
   eval_max_episode_steps: null
-  eval_every: 5000
+  eval_every: 2500
+  evaluation: inline
   eval_episodes: 10
+  final_eval_episodes: 50
+  stop_success: 1.0
+  stop_patience: 2
   checkpoint_every: 5000
 hindsight:
   her_ratio: 0.8
@@ -145,13 +186,20 @@ low_level:
   guide_coef_min: 0.3
   guide_decay: 100000
   guide_coef: null
-algo:
-  name: egrpo
-  prior: observations
-  goal: subgoal
-  guidance: true
-  guide_goal: behavior
-  learner: sac
-  rnd_coef: 0.0
-  rnd_input: next_state
-  prior_ratio: 0.0
+provenance:
+  commit: c0aced7e248bbb16e625b2708ceeea872304f848
+  dirty: false
+  python: 3.11.7
+  packages:
+    torchrl_egrpo: 0.1.0
+    torch: 2.13.0+cpu
+    torchrl: 0.14.1
+    tensordict: 0.14.3
+    gymnasium: 1.4.0
+    gymnasium_robotics: 1.4.2
+    mujoco: 3.3.0
+    metaworld: 3.1.1
+    minari: 0.5.4
+    hydra-core: 1.3.8
+    numpy: 2.4.6
+    scipy: 1.17.1
