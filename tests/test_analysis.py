@@ -347,3 +347,27 @@ def test_offline_to_online_archive_names_no_machine_path(tmp_path):
     src.write_text(f"train_dir: {offline_to_online.REPO}/runs/train/x\nrun_dir: /elsewhere/stage\n")
     offline_to_online.copy_relative(src, tmp_path / "copy.yaml")
     assert (tmp_path / "copy.yaml").read_text() == "train_dir: runs/train/x\nrun_dir: /elsewhere/stage\n"
+
+
+def test_offline_to_online_table_runs_every_row_seed_by_seed(tmp_path, monkeypatch):
+    import offline_to_online
+
+    jobs = offline_to_online.table_jobs("pointmaze_medium")
+    rows = offline_to_online.TABLES["pointmaze_medium"]
+    assert [j[:3] for j in jobs[: len(rows)]] == [(a, 0, t) for a, _, t, _ in rows]  # seed 0 of every row first
+    for algo, seeds, tag, overrides in rows:
+        assert [j[1] for j in jobs if j[0] == algo and j[2] == tag] == list(range(seeds))
+        assert algo in offline_to_online.ORDER
+        assert (offline_to_online.REPO / "recipes" / "conf" / "algo" / f"{algo}.yaml").exists()
+    with pytest.raises(SystemExit, match="no table is defined for 'pointmaze_giant'"):
+        offline_to_online.table_jobs("pointmaze_giant")
+
+    calls, runs = [], []
+    monkeypatch.setattr(offline_to_online.subprocess, "run", lambda cmd, **kw: calls.append(cmd))
+    monkeypatch.setattr(offline_to_online, "run_one", lambda args, *job: runs.append(job))
+    monkeypatch.setattr(offline_to_online, "aggregate", lambda args: calls.append("aggregate") or [])
+    offline_to_online.main(["table", "--root", str(tmp_path), "--lanes", "1"])
+    assert "egrpo_recipes.data" in calls[0] and "benchmark=pointmaze_medium" in calls[0]
+    assert calls[-1] == "aggregate" and runs == jobs
+    with pytest.raises(SystemExit, match="--lanes must be at least 1"):
+        offline_to_online.main(["table", "--lanes", "0"])

@@ -5,6 +5,8 @@ alongside, on one PointMaze benchmark at the cpu preset, every run from one reco
     python benchmarks/studies/offline_to_online.py run --benchmark pointmaze_medium iql:0 iql:1 pex:0
     # the table (markdown), its CSV and the success curves, from the archive
     python benchmarks/studies/offline_to_online.py aggregate --benchmark pointmaze_medium
+    # the whole table from nothing: the dataset, every row's seeds on two lanes, then aggregate
+    python benchmarks/studies/offline_to_online.py table --benchmark pointmaze_medium --lanes 2
 
 The budget rule is the recipes' own (``offline_rl.updates = pretrain.updates``, Q's discount = V's), so
 nothing here sets a budget: each baseline's offline phase gets the updates and the discount of EGR-PO's
@@ -31,6 +33,7 @@ import os
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -47,10 +50,26 @@ from torchrl_egrpo.evaluation.statistics import (
 
 REPO = Path(__file__).resolve().parents[2]
 ARCHIVE = REPO / "benchmarks" / "results" / "offline_to_online_table"
-ORDER = ("egrpo", "bc", "iql", "awac", "cql", "cal_ql", "spot", "pex")
+ORDER = ("egrpo", "bc", "iql", "awac", "cql", "cal_ql", "spot", "pex",
+         "egrpo_no_guidance", "egrpo_no_subgoal", "explore", "ris", "sac_her", "sac", "sac_rnd", "gcsl")
 RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")
 PHASE_FILES = ("offline_rl.json", "offline_eval.csv")
 STAGE_FILES = ("config.yaml", "diagnostics.json")
+STAGED = ("egrpo", "egrpo_no_guidance", "egrpo_no_subgoal")  # the runs that start from EGR-PO's offline stage
+
+# Each table's rows: (algo, seeds, tag, overrides). 5 seeds for EGR-PO, its two ablations, BC and the
+# baselines that can be the best; 3 for the others and for the CQL family (about 9 updates/s on one core).
+# The online methods (no offline phase) run from the same commit, so the table holds both comparisons.
+TABLES = {
+    "pointmaze_medium": (
+        ("egrpo", 5, "", ()), ("bc", 5, "", ()), ("iql", 5, "", ()),
+        ("iql", 5, "_beta1", ("algo.settings.temperature=1",)), ("iql", 3, "_mix50", ("algo.offline_ratio=0.5",)),
+        ("awac", 5, "", ()), ("pex", 5, "", ()), ("spot", 5, "", ()), ("cql", 3, "", ()), ("cal_ql", 3, "", ()),
+        ("egrpo_no_guidance", 5, "", ()), ("egrpo_no_subgoal", 5, "", ()), ("explore", 5, "", ()),
+        ("ris", 5, "", ()), ("sac_her", 3, "", ()), ("sac", 3, "", ()), ("sac_rnd", 3, "", ()),
+        ("gcsl", 3, "", ()),
+    ),
+}
 
 
 def phase_name(benchmark: str, algo: str, tag: str = "") -> str:
@@ -62,32 +81,36 @@ def label_of(summary: dict) -> tuple[str, str]:
     return summary["algo"], str(summary.get("config", {}).get("tag") or "")
 
 
-def run_one(args, algo: str, seed: int) -> Path:
-    root, b, tag = args.root.resolve(), args.benchmark, args.tag
+def run_one(args, algo: str, seed: int, tag: str | None = None, overrides: tuple | list | None = None) -> Path:
+    """One run (its phase or stage first, when missing), archived as soon as it ends. ``tag`` and ``overrides``
+    default to the command line's."""
+    tag = args.tag if tag is None else tag
+    overrides = args.overrides if overrides is None else overrides
+    root, b = args.root.resolve(), args.benchmark
     train = root / "train" / f"{b}__{algo}{tag}__s{seed}"
     cmd = [
         os.environ.get("PY", sys.executable), "-m", "egrpo_recipes.train", f"benchmark={b}", f"algo={algo}",
         "preset=cpu", f"seed={seed}", "pretrain_seed=0", "progress=false", f"train_dir={train}",
         f"run_dir={root / 'stage' / b}", f"offline_rl_dir={root / 'phase' / phase_name(b, algo, tag)}",
-        f"hydra.run.dir={root / 'hydra' / train.name}", *([f"tag={tag}"] if tag else []), *args.overrides,
+        f"hydra.run.dir={root / 'hydra' / train.name}", *([f"tag={tag}"] if tag else []), *overrides,
     ]
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     print("+", " ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, env=env)
-    return archive_run(args, train, algo)
+    return archive_run(args, train, algo, tag)
 
 
-def archive_run(args, train: Path, algo: str) -> Path:
+def archive_run(args, train: Path, algo: str, tag: str | None = None) -> Path:
     out = args.archive / args.benchmark
     dest = out / "runs" / train.name
     dest.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
         copy_relative(train / name, dest / name)
     root = args.root.resolve()
-    if algo == "egrpo":  # EGR-PO's offline stage: its config and diagnostics
+    if algo in STAGED:  # EGR-PO's offline stage: its config and diagnostics
         src, target, names = root / "stage" / args.benchmark, out / "stage", STAGE_FILES
-    else:  # the baseline's offline phase: its evaluations and final losses
-        name = phase_name(args.benchmark, algo, args.tag)
+    else:  # the baseline's offline phase (none for an online method): its evaluations and final losses
+        name = phase_name(args.benchmark, algo, args.tag if tag is None else tag)
         src, target, names = root / "phase" / name, out / "phases" / name, PHASE_FILES
     target.mkdir(parents=True, exist_ok=True)
     for name in names:
@@ -154,9 +177,35 @@ def aggregate(args) -> list[dict]:
     return rows
 
 
+def table_jobs(benchmark: str) -> list[tuple[str, int, str, tuple]]:
+    """The table's runs, seed by seed across the rows (seed 0 of every row first), so that a table stopped part
+    way has every row."""
+    if benchmark not in TABLES:
+        raise SystemExit(f"no table is defined for {benchmark!r}; defined: {', '.join(TABLES)}")
+    rows = TABLES[benchmark]
+    return [(algo, seed, tag, overrides) for seed in range(max(r[1] for r in rows))
+            for algo, seeds, tag, overrides in rows if seed < seeds]
+
+
+def table(args) -> list[dict]:
+    """The whole table from nothing: the dataset, every run on ``--lanes`` one-thread lanes, then ``aggregate``.
+    Runs already complete under ``--root`` are skipped by egrpo-train, and a stopped one resumes."""
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    data = [os.environ.get("PY", sys.executable), "-m", "egrpo_recipes.data", f"benchmark={args.benchmark}",
+            "preset=cpu", f"hydra.run.dir={args.root.resolve() / 'hydra' / 'data'}"]
+    print("+", " ".join(data), flush=True)
+    subprocess.run(data, check=True, env=env)
+    jobs = table_jobs(args.benchmark)
+    # A thread per lane only waits on its subprocess; two lanes sharing a phase wait on its lock (egrpo-train).
+    with ThreadPoolExecutor(max_workers=args.lanes) as pool:
+        for future in [pool.submit(run_one, args, algo, seed, tag, overrides) for algo, seed, tag, overrides in jobs]:
+            future.result()
+    return aggregate(args)
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("command", choices=["run", "aggregate"])
+    p.add_argument("command", choices=["run", "aggregate", "table"])
     p.add_argument("runs", nargs="*", help="run: ALGO:SEED pairs, in order")
     p.add_argument("--benchmark", default="pointmaze_medium")
     p.add_argument("--root", type=Path, default=Path("runs/studies/offline_to_online"))
@@ -165,9 +214,15 @@ def main(argv=None) -> None:
     p.add_argument("--set", dest="overrides", action="append", default=[], help="an egrpo-train override")
     p.add_argument("--tag", default="", help="run: a variant's label suffix (e.g. _beta1 with --set "
                    "algo.settings.temperature=1): its own runs, phase and row")
+    p.add_argument("--lanes", type=int, default=2, help="table: runs at a time, one torch thread each")
     args = p.parse_intermixed_args(argv)  # the ALGO:SEED pairs may follow the options
+    if args.lanes < 1:
+        raise SystemExit(f"--lanes must be at least 1, got {args.lanes}")
     if args.command == "aggregate":
         aggregate(args)
+        return
+    if args.command == "table":
+        table(args)
         return
     for pair in args.runs:
         algo, _, seed = pair.partition(":")
