@@ -355,10 +355,13 @@ def test_offline_to_online_table_runs_every_row_seed_by_seed(tmp_path, monkeypat
     jobs = offline_to_online.table_jobs("pointmaze_medium")
     rows = offline_to_online.TABLES["pointmaze_medium"]
     assert [j[:3] for j in jobs[: len(rows)]] == [(a, 0, t) for a, _, t, _ in rows]  # seed 0 of every row first
-    for algo, seeds, tag, overrides in rows:
+    for algo, seeds, tag, _ in rows:
         assert [j[1] for j in jobs if j[0] == algo and j[2] == tag] == list(range(seeds))
         assert algo in offline_to_online.ORDER
         assert (offline_to_online.REPO / "recipes" / "conf" / "algo" / f"{algo}.yaml").exists()
+    large = offline_to_online.table_jobs("pointmaze_large")  # CQL's and Cal-QL's phases alone, first
+    assert [j[0] for j in large[:2]] == ["cql", "cal_ql"] and all(j[4] for j in large[:2])
+    assert not any(j[4] for j in large[2:]) and "offline_rl.updates=60000" in large[0][3]
     with pytest.raises(SystemExit, match="no table is defined for 'pointmaze_giant'"):
         offline_to_online.table_jobs("pointmaze_giant")
 
@@ -371,3 +374,29 @@ def test_offline_to_online_table_runs_every_row_seed_by_seed(tmp_path, monkeypat
     assert calls[-1] == "aggregate" and runs == jobs
     with pytest.raises(SystemExit, match="--lanes must be at least 1"):
         offline_to_online.main(["table", "--lanes", "0"])
+    monkeypatch.undo()
+    with pytest.raises(SystemExit, match="sac_her has no offline phase"):
+        offline_to_online.main(["run", "--phase-only", "--root", str(tmp_path), "sac_her:0"])
+
+
+def test_offline_to_online_archives_a_run_with_its_phase_and_an_online_run_alone(tmp_path):
+    import offline_to_online
+
+    root, archive = tmp_path / "root", tmp_path / "archive"
+    args = offline_to_online.main.__globals__["argparse"].Namespace(root=root, archive=archive,
+                                                                    benchmark="pointmaze_large", tag="")
+    for algo in ("cql", "sac_her"):
+        train = root / "train" / f"pointmaze_large__{algo}_u60k__s1"
+        train.mkdir(parents=True)
+        for name in offline_to_online.RUN_FILES:
+            (train / name).write_text(f"{algo} {name}\n")
+    phase = root / "phase" / "pointmaze_large__cql_u60k"
+    phase.mkdir(parents=True)
+    (phase / "offline_rl.json").write_text("{}")
+    (phase / "checkpoint.pt").write_text("never archived")
+    offline_to_online.archive_run(args, root / "train" / "pointmaze_large__cql_u60k__s1", "cql", "_u60k")
+    offline_to_online.archive_run(args, root / "train" / "pointmaze_large__sac_her_u60k__s1", "sac_her", "_u60k")
+    out = archive / "pointmaze_large"
+    assert (out / "runs" / "pointmaze_large__cql_u60k__s1" / "metrics.csv").read_text() == "cql metrics.csv\n"
+    assert sorted(p.name for p in (out / "phases").iterdir()) == ["pointmaze_large__cql_u60k"]
+    assert [p.name for p in (out / "phases" / "pointmaze_large__cql_u60k").iterdir()] == ["offline_rl.json"]

@@ -56,6 +56,7 @@ RUN_FILES = ("config.yaml", "metrics.csv", "summary.json")
 PHASE_FILES = ("offline_rl.json", "offline_eval.csv")
 STAGE_FILES = ("config.yaml", "diagnostics.json")
 STAGED = ("egrpo", "egrpo_no_guidance", "egrpo_no_subgoal")  # the runs that start from EGR-PO's offline stage
+PHASED = ("bc", "iql", "awac", "cql", "cal_ql", "spot")  # the baselines with an offline phase (PEX's is IQL's)
 
 # Each table's rows: (algo, seeds, tag, overrides). 5 seeds for EGR-PO, its two ablations, BC and the
 # baselines that can be the best; 3 for the others and for the CQL family (about 9 updates/s on one core).
@@ -69,7 +70,17 @@ TABLES = {
         ("ris", 5, "", ()), ("sac_her", 3, "", ()), ("sac", 3, "", ()), ("sac_rnd", 3, "", ()),
         ("gcsl", 3, "", ()),
     ),
+    # CQL and Cal-QL at half the rule's 120k offline updates: at about 9 updates/s on one core (8.4 GFLOP per
+    # update, algo/cql.yaml) 120k take 3.7 h, past a run's 2.5 h; 60k take 1.9 h, run alone (PHASE_FIRST).
+    "pointmaze_large": (
+        ("egrpo", 5, "", ()), ("bc", 3, "", ()), ("iql", 3, "", ()),
+        ("iql", 3, "_beta1", ("algo.settings.temperature=1",)), ("awac", 3, "", ()), ("pex", 3, "", ()),
+        ("spot", 3, "", ()), ("cql", 3, "_u60k", ("offline_rl.updates=60000",)),
+        ("cal_ql", 3, "_u60k", ("offline_rl.updates=60000",)), ("sac_her", 3, "", ()), ("explore", 3, "", ()),
+        ("ris", 3, "", ()),
+    ),
 }
+PHASE_FIRST = {"pointmaze_large": (("cql", "_u60k"), ("cal_ql", "_u60k"))}  # (algo, tag): its phase, a job alone
 
 
 def phase_name(benchmark: str, algo: str, tag: str = "") -> str:
@@ -81,13 +92,21 @@ def label_of(summary: dict) -> tuple[str, str]:
     return summary["algo"], str(summary.get("config", {}).get("tag") or "")
 
 
-def run_one(args, algo: str, seed: int, tag: str | None = None, overrides: tuple | list | None = None) -> Path:
+def run_one(args, algo: str, seed: int, tag: str | None = None, overrides: tuple | list | None = None,
+            phase_only: bool = False) -> Path:
     """One run (its phase or stage first, when missing), archived as soon as it ends. ``tag`` and ``overrides``
-    default to the command line's."""
+    default to the command line's. ``phase_only``: the baseline's offline phase alone (``online.env_steps=0``,
+    its final evaluation included), for a phase too long to share a 2.5 h run with a seed's online budget;
+    only the phase's files are archived."""
     tag = args.tag if tag is None else tag
-    overrides = args.overrides if overrides is None else overrides
+    overrides = list(args.overrides if overrides is None else overrides)
     root, b = args.root.resolve(), args.benchmark
-    train = root / "train" / f"{b}__{algo}{tag}__s{seed}"
+    if phase_only:
+        if algo in STAGED or algo not in PHASED:
+            raise SystemExit(f"{algo} has no offline phase of its own to run alone (phases: {', '.join(PHASED)})")
+        train, overrides = root / "phase_runs" / f"{b}__{algo}{tag}", [*overrides, "online.env_steps=0"]
+    else:
+        train = root / "train" / f"{b}__{algo}{tag}__s{seed}"
     cmd = [
         os.environ.get("PY", sys.executable), "-m", "egrpo_recipes.train", f"benchmark={b}", f"algo={algo}",
         "preset=cpu", f"seed={seed}", "pretrain_seed=0", "progress=false", f"train_dir={train}",
@@ -97,6 +116,8 @@ def run_one(args, algo: str, seed: int, tag: str | None = None, overrides: tuple
     env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
     print("+", " ".join(cmd), flush=True)
     subprocess.run(cmd, check=True, env=env)
+    if phase_only:
+        return archive_phase(args, algo, tag)
     return archive_run(args, train, algo, tag)
 
 
@@ -106,18 +127,27 @@ def archive_run(args, train: Path, algo: str, tag: str | None = None) -> Path:
     dest.mkdir(parents=True, exist_ok=True)
     for name in RUN_FILES:
         copy_relative(train / name, dest / name)
-    root = args.root.resolve()
     if algo in STAGED:  # EGR-PO's offline stage: its config and diagnostics
-        src, target, names = root / "stage" / args.benchmark, out / "stage", STAGE_FILES
-    else:  # the baseline's offline phase (none for an online method): its evaluations and final losses
-        name = phase_name(args.benchmark, algo, args.tag if tag is None else tag)
-        src, target, names = root / "phase" / name, out / "phases" / name, PHASE_FILES
-    target.mkdir(parents=True, exist_ok=True)
-    for name in names:
-        if (src / name).exists():
-            copy_relative(src / name, target / name)
+        target = out / "stage"
+        target.mkdir(parents=True, exist_ok=True)
+        for name in STAGE_FILES:
+            if (args.root.resolve() / "stage" / args.benchmark / name).exists():
+                copy_relative(args.root.resolve() / "stage" / args.benchmark / name, target / name)
+    else:
+        archive_phase(args, algo, args.tag if tag is None else tag)
     print(f"archived {train.name} to {dest}", flush=True)
     return dest
+
+
+def archive_phase(args, algo: str, tag: str) -> Path:
+    """The baseline's offline phase (none for an online method): its evaluations and final losses."""
+    name = phase_name(args.benchmark, algo, tag)
+    src, target = args.root.resolve() / "phase" / name, args.archive / args.benchmark / "phases" / name
+    for file in PHASE_FILES:
+        if (src / file).exists():
+            target.mkdir(parents=True, exist_ok=True)
+            copy_relative(src / file, target / file)
+    return target
 
 
 def copy_relative(src: Path, dest: Path) -> None:
@@ -177,14 +207,16 @@ def aggregate(args) -> list[dict]:
     return rows
 
 
-def table_jobs(benchmark: str) -> list[tuple[str, int, str, tuple]]:
-    """The table's runs, seed by seed across the rows (seed 0 of every row first), so that a table stopped part
-    way has every row."""
+def table_jobs(benchmark: str) -> list[tuple[str, int, str, tuple, bool]]:
+    """The table's jobs (algo, seed, tag, overrides, phase_only): the phases that run alone first, then the runs
+    seed by seed across the rows (seed 0 of every row first), so that a table stopped part way has every row."""
     if benchmark not in TABLES:
         raise SystemExit(f"no table is defined for {benchmark!r}; defined: {', '.join(TABLES)}")
     rows = TABLES[benchmark]
-    return [(algo, seed, tag, overrides) for seed in range(max(r[1] for r in rows))
-            for algo, seeds, tag, overrides in rows if seed < seeds]
+    first = PHASE_FIRST.get(benchmark, ())
+    phases = [(algo, 0, tag, overrides, True) for algo, _, tag, overrides in rows if (algo, tag) in first]
+    return phases + [(algo, seed, tag, overrides, False) for seed in range(max(r[1] for r in rows))
+                     for algo, seeds, tag, overrides in rows if seed < seeds]
 
 
 def table(args) -> list[dict]:
@@ -198,7 +230,7 @@ def table(args) -> list[dict]:
     jobs = table_jobs(args.benchmark)
     # A thread per lane only waits on its subprocess; two lanes sharing a phase wait on its lock (egrpo-train).
     with ThreadPoolExecutor(max_workers=args.lanes) as pool:
-        for future in [pool.submit(run_one, args, algo, seed, tag, overrides) for algo, seed, tag, overrides in jobs]:
+        for future in [pool.submit(run_one, args, *job) for job in jobs]:
             future.result()
     return aggregate(args)
 
@@ -215,6 +247,8 @@ def main(argv=None) -> None:
     p.add_argument("--tag", default="", help="run: a variant's label suffix (e.g. _beta1 with --set "
                    "algo.settings.temperature=1): its own runs, phase and row")
     p.add_argument("--lanes", type=int, default=2, help="table: runs at a time, one torch thread each")
+    p.add_argument("--phase-only", action="store_true", help="run: each ALGO's offline phase alone "
+                   "(online.env_steps=0; its seed is ignored), for a phase too long to share a run")
     args = p.parse_intermixed_args(argv)  # the ALGO:SEED pairs may follow the options
     if args.lanes < 1:
         raise SystemExit(f"--lanes must be at least 1, got {args.lanes}")
@@ -228,7 +262,7 @@ def main(argv=None) -> None:
         algo, _, seed = pair.partition(":")
         if not seed.isdigit():
             raise SystemExit(f"runs are ALGO:SEED pairs, got {pair!r}")
-        run_one(args, algo, int(seed))
+        run_one(args, algo, int(seed), phase_only=args.phase_only)
 
 
 if __name__ == "__main__":
