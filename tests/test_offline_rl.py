@@ -459,6 +459,11 @@ def test_the_offline_phase_s_identity_is_the_phase_s_loss_and_settings():
     assert pex == iql  # the mix of the online batches and PEX's choice act online only
     assert offline_rl_identity(config("pex", settings={"inv_temperature": 3.0})) == iql  # without offline_phase
     assert offline_rl_identity(config("iql", settings={"expectile": 0.8})) != iql
+    spot = offline_rl_identity(config("spot", settings={"lam": 0.05, "lambda_floor": 0.2, "online_gamma": 0.995}))
+    # SPOT's cooling floor, its acting noise and its online discount act online only; lambda acts offline too
+    assert offline_rl_identity(config("spot", settings={"lam": 0.05, "lambda_floor": 1.0, "exploration_noise": 0.3,
+                                                        "online_gamma": None})) == spot
+    assert offline_rl_identity(config("spot", settings={"lam": 0.1, "lambda_floor": 0.2})) != spot
     assert offline_rl_identity(config("awac")) != iql and offline_rl_identity(config("cal_ql")) != offline_rl_identity(
         config("cql")
     )

@@ -27,8 +27,8 @@ OFFLINE_IDENTITY = ("seed", "benchmark", "dataset", "value", "policy")
 # or shared across online seeds (offline_rl.updates may grow; its logging and checkpoint cadence may change).
 OFFLINE_RL_FREE = ("updates", "log_every", "checkpoint_every", "eval_every")
 # algo.settings that act only online, not in the offline phase: PEX's choice between its two policies and its
-# evaluation's epsilon, SPOT's online discount
-ONLINE_ONLY_SETTINGS = ("inv_temperature", "eval_epsilon", "online_gamma")
+# evaluation's epsilon; SPOT's online discount, the floor its lambda cools to online and its acting noise
+ONLINE_ONLY_SETTINGS = ("inv_temperature", "eval_epsilon", "online_gamma", "lambda_floor", "exploration_noise")
 # Benchmark keys that only feed other sections (subgoal_mode -> policy.mode, dataset_name and
 # dataset_version -> dataset.id; spot_lambda -> algo.settings.lam in stored configs), which count there.
 _BENCHMARK_DEFAULTS_ONLY = ("subgoal_mode", "dataset_name", "dataset_version", "spot_lambda")
