@@ -40,8 +40,11 @@ online:
 hindsight:
   her_ratio: 0.8
   offsets: future
-# SPOT's density weight by the maze's size (SPOT's code, CORL: 0.25 / 0.05 / 0.025 on small / medium / large
-# mazes); giant and ultra are larger than large
+# SPOT's density weight by the maze's size (CORL's configs/finetune/spot/antmaze: 0.25 on umaze, 0.05 on
+# medium-play, 0.025 on medium-diverse and large); medium keeps medium-play's 0.05, the stronger constraint (not
+# measured against 0.025); giant and ultra are larger than large. Online lambda cools to lambda_floor x lambda over
+# the online updates (CORL's AntMaze configs: lambd_cool, lambd_end 0.2); measured on PointMaze medium
+# (BENCHMARKS.md), the cooling is what takes SPOT from 1.0 at 5k env steps to 0.2-0.4 at 20k.
 spot_lambda_by_maze:
   umaze: 0.25
   medium: 0.05
