@@ -334,6 +334,8 @@ def test_offline_to_online_table_is_one_commit_with_its_variants_as_rows(tmp_pat
     assert rows["iql"]["final_success"] == pytest.approx(1 / 3) and rows["iql"]["seeds"] == 3
     assert rows["iql_beta1"]["final_success"] == pytest.approx(0.8) and rows["iql_beta1"]["offline_success"] == 0.9
     assert np.isnan(rows["iql"]["offline_success"]) and rows["iql"]["commit"] == "a" * 12
+    assert rows["iql"]["auc"] == pytest.approx((0.5 + 1 / 3) / 2)  # trapezoid over 0 and 5000 env steps
+    assert rows["iql_beta1"]["reached_0.5"] == 3 and rows["iql"]["reached_0.5"] == 3  # 0.5 at env step 0
     assert (archive / "pointmaze_medium" / "table.csv").exists() and (tmp_path / "runs").exists()
     _table_run(archive, "awac", 0, 0.5, commit="b" * 40)  # a run from another commit: no table
     with pytest.raises(SystemExit, match="more than one commit"):

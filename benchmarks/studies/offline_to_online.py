@@ -178,6 +178,7 @@ def aggregate(args) -> list[dict]:
         raise SystemExit(f"the runs come from more than one commit or a dirty checkout: {sorted(commits)}")
     commit = next(iter(commits))[0]
     runs = [read_run(p) for p in paths]
+    curve_rows = {r["algo"]: r for r in summarize(runs, reps=args.reps)}  # over the 10-episode evaluations
     rows = []
     labels = sorted({label_of(s) for s in summaries.values()}, key=lambda at: ((ORDER + (at[0],)).index(at[0]), at[1]))
     for algo, tag in labels:
@@ -190,19 +191,26 @@ def aggregate(args) -> list[dict]:
                      "final_success": float(finals.mean()), "final_ci_low": low, "final_ci_high": high,
                      "final_episodes": "/".join(str(e) for e in sorted(episodes)),
                      "per_seed": " ".join(f"{x:.2f}" for x in finals), "commit": commit[:12]})
+        curve = curve_rows[algo + tag]  # the area under the success curve and the env steps to 0.5
+        rows[-1].update({"auc": curve["auc_mean"], "auc_ci_low": curve["auc_ci_low"], "auc_ci_high": curve["auc_ci_high"],
+                         "reached_0.5": curve["reached_0.5"], "median_steps_to_0.5": curve["median_steps_to_0.5"]})
     write_csv(rows, out / "table.csv")
     curves = aggregate_curves(runs, reps=args.reps)
     figure = args.root / f"{args.benchmark}__success.png"  # figures are redrawn, not archived
     figure.parent.mkdir(parents=True, exist_ok=True)
-    plot_comparison(curves, summarize(runs, reps=args.reps), figure,
+    plot_comparison(curves, list(curve_rows.values()), figure,
                     f"{args.benchmark}, offline to online, commit {commit[:7]}")
     print(f"{args.benchmark}, commit {commit[:12]}\n")
-    print("| method | seeds | offline phase | final success [95% CI] | per seed |")
-    print("| --- | --- | --- | --- | --- |")
+    print("| method | seeds | offline phase | final success [95% CI] | AUC [95% CI] | seeds at 0.5 (median env steps) "
+          "| per seed |")
+    print("| --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
         off = "" if np.isnan(r["offline_success"]) else f"{r['offline_success']:.2f}"
+        steps = r["median_steps_to_0.5"]
+        reach = f"{r['reached_0.5']}/{r['seeds']} ({'never' if not np.isfinite(steps) else f'{steps:,.0f}'})"
         print(f"| {r['algo']} | {r['seeds']} | {off} | {r['final_success']:.2f} "
-              f"[{r['final_ci_low']:.2f}, {r['final_ci_high']:.2f}] | {r['per_seed']} |")
+              f"[{r['final_ci_low']:.2f}, {r['final_ci_high']:.2f}] | {r['auc']:.2f} [{r['auc_ci_low']:.2f}, "
+              f"{r['auc_ci_high']:.2f}] | {reach} | {r['per_seed']} |")
     print(f"\nwrote {out / 'table.csv'} and {figure}")
     return rows
 
