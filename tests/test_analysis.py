@@ -402,3 +402,40 @@ def test_offline_to_online_archives_a_run_with_its_phase_and_an_online_run_alone
     assert (out / "runs" / "pointmaze_large__cql_u60k__s1" / "metrics.csv").read_text() == "cql metrics.csv\n"
     assert sorted(p.name for p in (out / "phases").iterdir()) == ["pointmaze_large__cql_u60k"]
     assert [p.name for p in (out / "phases" / "pointmaze_large__cql_u60k").iterdir()] == ["offline_rl.json"]
+
+
+def _final_run(root, algo, seed, curve, final, progress, tag=""):
+    d = root / f"{algo}{tag}__s{seed}"
+    d.mkdir(parents=True)
+    (d / "config.yaml").write_text(f"seed: {seed}\ntag: '{tag}'\nbenchmark:\n  name: fetch_pick_and_place\nalgo:\n"
+                                   f"  name: {algo}\n  prior: none\nonline:\n  env_steps: 20000\n")
+    rows = "".join(f"{s},{s},{v},{v / 2}\n" for s, v in zip((0, 10000, 20000), curve))
+    (d / "metrics.csv").write_text("env_steps,updates,success_rate,progress\n" + rows)
+    (d / "summary.json").write_text(json.dumps({"env_steps": 20000, "final_eval": {
+        "success_rate": final, "progress": progress, "episodes": 50}}))
+    return d
+
+
+def test_final_table_gives_each_method_s_final_success_and_progress_with_intervals(tmp_path, capsys):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "tools"))
+    import final_table
+
+    runs = tmp_path / "archive" / "runs"
+    for seed, (a, b) in enumerate([(0.10, 0.40), (0.20, 0.50), (0.00, 0.60)]):
+        _final_run(runs, "egrpo", seed, (0.0, 0.2, 0.4), b, 0.8, tag="_gripper_object")
+        _final_run(runs, "sac_her", seed, (0.0, 0.0, 0.2), a, 0.3)
+    (runs / "sac_her__s9").mkdir()  # an unfinished run: left out, named
+    (runs / "sac_her__s9" / "config.yaml").write_text((runs / "sac_her__s0" / "config.yaml").read_text())
+    rows = {r["method"]: r for r in final_table.main([str(runs), "--reps", "200"])}
+    assert list(rows) == ["egrpo_gripper_object", "sac_her"]
+    egrpo, sac = rows["egrpo_gripper_object"], rows["sac_her"]
+    assert egrpo["final_success"] == pytest.approx(0.5) and sac["final_success"] == pytest.approx(0.1)
+    assert egrpo["final_success_ci_low"] >= 0.4 and egrpo["final_success_ci_high"] <= 0.6
+    assert sac["final_progress"] == pytest.approx(0.3) and egrpo["seeds"] == 3 and egrpo["episodes"] == "50"
+    assert egrpo["auc"] == pytest.approx(0.2)  # (0 + 2 * 0.2 + 0.4) / 4
+    out = capsys.readouterr().out
+    assert "left out, not finished: sac_her__s9" in out and "| egrpo_gripper_object | 3 | 20,000 | 0.50" in out
+    for name in ("final.csv", "success.png", "progress.png"):
+        assert (tmp_path / "archive" / name).exists()
+    with pytest.raises(SystemExit, match="no runs"):
+        final_table.main([str(tmp_path)])

@@ -64,6 +64,8 @@ case ${1:-} in
     # shellcheck disable=SC2086  # one argument per run
     $PY -m egrpo_recipes.analyze coverage $runs --out "$OUT"
     # shellcheck disable=SC2086
-    $PY -m egrpo_recipes.analyze visitation $runs --out "$OUT" ;;
+    $PY -m egrpo_recipes.analyze visitation $runs --out "$OUT"
+    # the final policy's success and progress over 50 episodes, 95% CIs over seeds, and the curves
+    $PY "$HERE/../tools/final_table.py" "$OUT/runs" --title "AntMaze large, cpu preset" ;;
   *) echo "usage: antmaze_large_120k.sh run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
 esac

@@ -57,29 +57,8 @@ case ${1:-} in
       for f in config.yaml metrics.csv summary.json; do cp "$run/$f" "$OUT/runs/$name/$f"; done
       [ "$algo" = egrpo ] && archive_stage "$space"
     done ;;
-  aggregate)  # success curves (IQM, 95% CIs over seeds) and each method's final success over the 50 tasks
-    $PY - "$OUT" <<'PYEOF'
-import json, sys
-from pathlib import Path
-import numpy as np
-from torchrl_egrpo.evaluation.statistics import (aggregate_curves, mean, plot_comparison, read_run,
-                                                 stratified_bootstrap_ci, summarize, write_csv)
-out = Path(sys.argv[1])
-paths = sorted((out / "runs").glob("*__seed*"))
-runs = [read_run(p) for p in paths]
-finals = {}
-for p, r in zip(paths, runs):
-    finals.setdefault(r.algo, []).append(json.loads((p / "summary.json").read_text())["final_eval"]["success_rate"])
-rows = []
-for algo, values in finals.items():
-    low, high = stratified_bootstrap_ci(np.array(values), mean)
-    rows.append({"algo": algo, "seeds": len(values), "final_success": float(np.mean(values)),
-                 "ci_low": low, "ci_high": high, "per_seed": " ".join(f"{v:.2f}" for v in values)})
-    print(f"| {algo} | {len(values)} | {np.mean(values):.2f} [{low:.2f}, {high:.2f}] | {rows[-1]['per_seed']} |")
-write_csv(rows, out / "final.csv")
-plot_comparison(aggregate_curves(runs), summarize(runs), out / "success.png", "FetchPickAndPlace, cpu preset")
-print(f"wrote {out / 'final.csv'} and {out / 'success.png'}")
-PYEOF
+  aggregate)  # each method's final success and progress over the 50 tasks (95% CIs over seeds), the curves
+    $PY "$HERE/../tools/final_table.py" "$OUT/runs" --title "FetchPickAndPlace, cpu preset"
     ;;
   *) echo "usage: fetch_pick_and_place.sh stage GOAL_SPACE | run ALGO:SEED[:GOAL_SPACE] ... | aggregate" >&2; exit 2 ;;
 esac
