@@ -337,6 +337,11 @@ def test_offline_to_online_table_is_one_commit_with_its_variants_as_rows(tmp_pat
     assert rows["iql"]["auc"] == pytest.approx((0.5 + 1 / 3) / 2)  # trapezoid over 0 and 5000 env steps
     assert rows["iql_beta1"]["reached_0.5"] == 3 and rows["iql"]["reached_0.5"] == 3  # 0.5 at env step 0
     assert (archive / "pointmaze_medium" / "table.csv").exists() and (tmp_path / "runs").exists()
+    figure = tmp_path / "some.png"  # a figure of some of the rows
+    offline_to_online.main([*args, "--figure", str(figure), "--figure-methods", "iql_beta1"])
+    assert figure.stat().st_size > 10_000
+    with pytest.raises(SystemExit, match="names no row of the table: awac"):
+        offline_to_online.main([*args, "--figure-methods", "iql,awac"])
     _table_run(archive, "awac", 0, 0.5, commit="b" * 40)  # a run from another commit: no table
     with pytest.raises(SystemExit, match="more than one commit"):
         offline_to_online.main(args)

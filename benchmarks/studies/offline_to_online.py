@@ -196,10 +196,19 @@ def aggregate(args) -> list[dict]:
                          "reached_0.5": curve["reached_0.5"], "median_steps_to_0.5": curve["median_steps_to_0.5"]})
     write_csv(rows, out / "table.csv")
     curves = aggregate_curves(runs, reps=args.reps)
-    figure = args.root / f"{args.benchmark}__success.png"  # figures are redrawn, not archived
+    figure = getattr(args, "figure", None) or args.root / f"{args.benchmark}__success.png"
     figure.parent.mkdir(parents=True, exist_ok=True)
-    plot_comparison(curves, list(curve_rows.values()), figure,
-                    f"{args.benchmark}, offline to online, commit {commit[:7]}")
+    drawn = getattr(args, "figure_methods", None)  # a figure of some rows: every row's curve would crowd it
+    if drawn:
+        unknown = set(drawn) - set(curve_rows)
+        if unknown:
+            raise SystemExit(f"--figure-methods names no row of the table: {', '.join(sorted(unknown))}")
+        curves = [c for c in curves if c["algo"] in drawn]
+    # the bars: the final policy over its final evaluation's episodes, as the table (not the last 10-episode one)
+    finals = {r["algo"]: {**curve_rows[r["algo"]], "final_mean": r["final_success"], "final_mean_ci_low": r["final_ci_low"],
+                          "final_mean_ci_high": r["final_ci_high"]} for r in rows}
+    plot_comparison(curves, [finals[m] for m in (drawn or finals)], figure,
+                    f"{args.benchmark}, commit {commit[:7]}")
     print(f"{args.benchmark}, commit {commit[:12]}\n")
     print("| method | seeds | offline phase | final success [95% CI] | AUC [95% CI] | seeds at 0.5 (median env steps) "
           "| per seed |")
@@ -255,6 +264,9 @@ def main(argv=None) -> None:
     p.add_argument("--tag", default="", help="run: a variant's label suffix (e.g. _beta1 with --set "
                    "algo.settings.temperature=1): its own runs, phase and row")
     p.add_argument("--lanes", type=int, default=2, help="table: runs at a time, one torch thread each")
+    p.add_argument("--figure", type=Path, help="aggregate: where the success figure goes (default: under --root)")
+    p.add_argument("--figure-methods", type=lambda s: s.split(","), help="aggregate: the rows the figure draws, "
+                   "comma-separated (default: every row)")
     p.add_argument("--phase-only", action="store_true", help="run: each ALGO's offline phase alone "
                    "(online.env_steps=0; its seed is ignored), for a phase too long to share a run")
     args = p.parse_intermixed_args(argv)  # the ALGO:SEED pairs may follow the options
