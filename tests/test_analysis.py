@@ -75,6 +75,18 @@ def sweep(tmp_path):
     return tmp_path
 
 
+def test_runs_named_as_a_one_commit_table_s_are_read_with_their_preset_from_the_config(tmp_path):
+    for seed, preset in ((0, "cpu"), (1, "cpu"), (2, "paper")):
+        d = write_fake_run(tmp_path, "iql", seed, [0.2, 0.4, 0.6])
+        text = (d / "config.yaml").read_text() + f"preset:\n  name: {preset}\n"
+        (d / "config.yaml").write_text(text)
+        d.rename(tmp_path / f"pointmaze_medium__iql__s{seed}")  # offline_to_online.py's names
+    (tmp_path / "pointmaze_medium__iql__x1").mkdir()  # neither naming: not a run
+    runs = load_runs(tmp_path, benchmark="pointmaze_medium", preset="cpu")
+    assert [(r.algo, r.seed, r.preset) for r in runs] == [("iql", 0, "cpu"), ("iql", 1, "cpu")]
+    assert [r.seed for r in load_runs(tmp_path)] == [0, 1, 2]
+
+
 def test_summary_and_curves_of_a_sweep(sweep, tmp_path):
     assert [r.algo for r in load_runs(sweep, algos=["egrpo_k25"])] == ["egrpo_k25"]
     runs = load_runs(sweep, benchmark="pointmaze_medium", preset="cpu", algos=["egrpo", "sac"])

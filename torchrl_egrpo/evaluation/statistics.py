@@ -107,6 +107,8 @@ class Run:
     # the prior dataset's id (a new dataset version makes older runs stale); None for an algo
     # without prior data (algo.prior: none, e.g. SAC+HER), whose runs hold for every version
     dataset: str | None = None
+    # the preset's name (cpu, paper, ...), None in runs that do not record it
+    preset: str | None = None
 
     def value_at(self, step: float, metric: str = "success") -> float:
         """``metric`` (``success`` or ``progress``) of the last evaluation at or before ``step``
@@ -137,6 +139,7 @@ def read_run(path: str | Path) -> Run:
         str(cfg.benchmark.name), OmegaConf.select(cfg, "benchmark.maze"), OmegaConf.select(cfg, "benchmark.maze_map")
     )
     run = Run(path, benchmark, label, int(cfg.seed), target_steps=int(cfg.online.env_steps))
+    run.preset = OmegaConf.select(cfg, "preset.name")
     if (
         OmegaConf.select(cfg, "algo.prior") != "none"
     ):  # as runs.identity.online_run_identity: only a prior's runs depend on it
@@ -165,18 +168,24 @@ def load_runs(
     complete_only: bool = True,
     dataset: str | None = None,
 ) -> list[Run]:
-    """Runs under ``root`` (``<benchmark>__<algo>__<preset>__seed<s>`` directories), filtered
-    (``dataset``: only runs on that prior dataset id, and runs that use no prior data)."""
+    """Runs under ``root``, filtered (``dataset``: only runs on that prior dataset id, and runs that use no
+    prior data). A run is a directory named as a sweep's (``<benchmark>__<algo>__<preset>__seed<s>``,
+    sample_efficiency.py) or a one-commit table's (``<benchmark>__<algo>__s<s>``, offline_to_online.py, whose
+    preset is read from its config)."""
     runs = []
     algos = set(algos) if algos is not None else None
     seeds = set(int(s) for s in seeds) if seeds is not None else None
-    for path in sorted(Path(root).glob("*__*__*__seed*")):
-        if not (path / "config.yaml").exists():
-            continue
+    for path in sorted(Path(root).glob("*__*__*")):
         parts = path.name.split("__")
-        if len(parts) != 4 or (preset is not None and parts[2] != preset):
+        sweep = len(parts) == 4 and parts[3].startswith("seed")
+        table = len(parts) == 3 and parts[2][:1] == "s" and parts[2][1:].isdigit()
+        if not (sweep or table) or not (path / "config.yaml").exists():
             continue  # directories with a suffix (e.g. __d4rl_task) are one-off runs, not part of a sweep
+        if sweep and preset is not None and parts[2] != preset:
+            continue
         run = read_run(path)
+        if table and preset is not None and run.preset != preset:
+            continue
         if benchmark is not None and run.benchmark != benchmark:
             continue
         if (algos is not None and run.algo not in algos) or (seeds is not None and run.seed not in seeds):
