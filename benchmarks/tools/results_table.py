@@ -61,7 +61,6 @@ ROWS: tuple[Row, ...] = (
     Row("PointMaze medium", "20k steps", 20000, "benchmarks/results/offline_to_online_table/pointmaze_medium/runs",
         "pointmaze_medium", baselines=ONLINE + OFFLINE_TO_ONLINE + ("iql_beta1", "iql_mix50"), bc="bc",
         details="BENCHMARKS.md"),
-    Row("PointMaze medium, online methods", "20k steps", 20000, RUNS, "pointmaze_medium", baselines=ONLINE),
     Row("PointMaze large", "30k steps, 120k-update stage", 30080, RUNS, "pointmaze_large",
         egrpo="egrpo_g0999_u120k", details="docs/studies/long_horizons.md"),
     Row("PointMaze giant, 5 tasks", "30k steps", 30080, RUNS, "pointmaze_giant", egrpo="egrpo_plr1e-3",
