@@ -102,7 +102,7 @@ def run_one(args, algo: str, seed: int, tag: str | None = None, overrides: tuple
     overrides = list(args.overrides if overrides is None else overrides)
     root, b = args.root.resolve(), args.benchmark
     if phase_only:
-        if algo in STAGED or algo not in PHASED:
+        if algo not in PHASED:
             raise SystemExit(f"{algo} has no offline phase of its own to run alone (phases: {', '.join(PHASED)})")
         train, overrides = root / "phase_runs" / f"{b}__{algo}{tag}", [*overrides, "online.env_steps=0"]
     else:
@@ -128,11 +128,11 @@ def archive_run(args, train: Path, algo: str, tag: str | None = None) -> Path:
     for name in RUN_FILES:
         copy_relative(train / name, dest / name)
     if algo in STAGED:  # EGR-PO's offline stage: its config and diagnostics
-        target = out / "stage"
+        src, target = args.root.resolve() / "stage" / args.benchmark, out / "stage"
         target.mkdir(parents=True, exist_ok=True)
         for name in STAGE_FILES:
-            if (args.root.resolve() / "stage" / args.benchmark / name).exists():
-                copy_relative(args.root.resolve() / "stage" / args.benchmark / name, target / name)
+            if (src / name).exists():
+                copy_relative(src / name, target / name)
     else:
         archive_phase(args, algo, args.tag if tag is None else tag)
     print(f"archived {train.name} to {dest}", flush=True)

@@ -29,8 +29,9 @@ from torchrl_egrpo.evaluation.statistics import (
 )
 
 
-def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list]:
-    """(one row per method, the finished runs), methods in the order their first run sorts."""
+def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list, list[dict]]:
+    """(one row per method, the finished runs, their curve summary), methods in the order their first run
+    sorts."""
     paths = sorted(p for p in Path(runs_dir).iterdir() if (p / "config.yaml").exists())
     if not paths:
         raise SystemExit(f"no runs (folders with a config.yaml) under {runs_dir}")
@@ -41,7 +42,8 @@ def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list]:
     if not paths:
         raise SystemExit(f"no finished run under {runs_dir}")
     runs = [read_run(p) for p in paths]
-    curves = {r["algo"]: r for r in summarize(runs, reps=reps)}
+    summary = summarize(runs, reps=reps)
+    curves = {r["algo"]: r for r in summary}
     by_method: dict[str, list[dict]] = {}
     for p, run in zip(paths, runs):
         by_method.setdefault(run.algo, []).append(json.loads((p / "summary.json").read_text()))
@@ -58,7 +60,7 @@ def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list]:
         c = curves[method]
         row.update({"auc": c["auc_mean"], "auc_ci_low": c["auc_ci_low"], "auc_ci_high": c["auc_ci_high"]})
         rows.append(row)
-    return rows, runs
+    return rows, runs, summary
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -70,11 +72,10 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = p.parse_args(argv)
     if not args.runs.is_dir():
         raise SystemExit(f"{args.runs} is not a folder of runs")
-    rows, runs = final_rows(args.runs, args.reps)
+    rows, runs, summary = final_rows(args.runs, args.reps)
     out = args.out or args.runs.resolve().parent
     out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, out / "final.csv")
-    summary = summarize(runs, reps=args.reps)
     for metric in ("success", "progress"):
         curves = aggregate_curves(runs, reps=args.reps, metric=metric)
         plot_comparison(curves, summary, out / f"{metric}.png", args.title or args.runs.name, metric=metric)
