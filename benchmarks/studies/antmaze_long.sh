@@ -1,32 +1,43 @@
 #!/usr/bin/env bash
-# AntMaze large at the paper's exploration budget (Fig. 4-5: 120k env steps): EGR-PO, SAC+HER and ExPLORe,
-# seeds 0-2, one torch thread per run, at the cpu preset.
+# AntMaze at budgets where methods separate, one torch thread per run, at the cpu preset, seeds 0-2:
+# - large at the paper's exploration budget (Fig. 4-5: 120k env steps): EGR-PO, SAC+HER and ExPLORe;
+# - umaze at the longest UTD-1 budget that fits a 2.5 h run (150k env steps): EGR-PO and SAC+HER.
 #
-# - EGR-PO's offline stage: the preset's 40k updates, with V at gamma 0.999 and pi_h's subgoals as offsets
-#   (diff), the setting PointMaze large uses; the abs / 0.99 default flattens far from the goal (the pilot's
-#   stage: subgoals closer 0.74, 0.52 beyond 48 m). The stage is shared by the seeds and trained once.
-# - Evaluation every 20k env steps (the official cadence) with 5 episodes, and the final policy over 50. The
-#   large maze has one task (D4RL's goal), so the episodes differ by the reset noise only.
+# - EGR-PO's offline stage, shared by the seeds and trained once: on large the preset's 40k updates with V at
+#   gamma 0.999 and pi_h's subgoals as offsets (diff), the setting PointMaze large uses; the abs / 0.99 default
+#   flattens far from the goal (the pilot's stage: subgoals closer 0.74, 0.52 beyond 48 m). On umaze the maze's
+#   defaults (abs, 0.99: value Spearman 0.95 at its 5k updates, docs/studies/antmaze.md).
+# - Evaluation every 20k env steps (the official cadence) with 5 episodes, and the final policy over 50. Each
+#   maze has one task (D4RL's goal), so the episodes differ by the reset noise only.
 # - A flipped ant ends its episode (benchmark.generator.end_on_flip, the env's terminate_when_flipped): the
 #   collector resets it, so no run spends its budget on its back.
 #
-#   ROOT=runs/studies/antmaze_large_120k bash benchmarks/studies/antmaze_large_120k.sh run egrpo:0 sac_her:0
-#   ROOT=runs/studies/antmaze_large_120k bash benchmarks/studies/antmaze_large_120k.sh aggregate
+#   bash benchmarks/studies/antmaze_long.sh large run egrpo:0 sac_her:0
+#   bash benchmarks/studies/antmaze_long.sh umaze run egrpo:0
+#   bash benchmarks/studies/antmaze_long.sh large aggregate
 #
 # `run` takes ALGO:SEED pairs and runs them one after another (one lane; start two lanes side by side). Each run
 # resumes within its own directory when run again, and is archived as soon as it ends: config, metrics, summary
 # and visits.npz (the achieved goal of every env step, float16), the input of the coverage and visitation
-# figures. `aggregate` draws them from the archive. PY (default python) runs the recipes; PYTHONPATH may
-# point at another copy of the code (e.g. a worktree at the table's commit).
+# figures. `aggregate` draws them from the archive. ROOT (default runs/studies/antmaze_<maze>_<k>k) holds the
+# run directories, STEPS overrides the budget, PY (default python) runs the recipes; PYTHONPATH may point at
+# another copy of the code (e.g. a worktree at the table's commit).
 set -euo pipefail
-ROOT=${ROOT:-runs/studies/antmaze_large_120k}
+MAZE=${1:-}
+case $MAZE in
+  large) DEFAULT_STEPS=120000 STAGE="benchmark.cpu_value_gamma=0.999 benchmark.subgoal_mode=diff" ;;
+  umaze) DEFAULT_STEPS=150000 STAGE="" ;;
+  *) echo "usage: antmaze_long.sh large|umaze run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
+esac
+shift
+STEPS=${STEPS:-$DEFAULT_STEPS}
+STUDY=antmaze_${MAZE}_$((STEPS / 1000))k
+ROOT=${ROOT:-runs/studies/$STUDY}
 PY=${PY:-python}
-STEPS=${STEPS:-120000}
 HERE=$(cd "$(dirname "$0")" && pwd)
-OUT=${OUT:-$HERE/../results/antmaze_large_120k}
+OUT=${OUT:-$HERE/../results/$STUDY}
 export OMP_NUM_THREADS=1 MKL_NUM_THREADS=1
-B=antmaze_large
-STAGE="benchmark.cpu_value_gamma=0.999 benchmark.subgoal_mode=diff"
+B=antmaze_$MAZE
 
 data() {  # the dataset, once (egrpo-data skips a dataset that exists)
   mkdir -p "$ROOT"
@@ -66,6 +77,6 @@ case ${1:-} in
     # shellcheck disable=SC2086
     $PY -m egrpo_recipes.analyze visitation $runs --out "$OUT"
     # the final policy's success and progress over 50 episodes, 95% CIs over seeds, and the curves
-    $PY "$HERE/../tools/final_table.py" "$OUT/runs" --title "AntMaze large, cpu preset" ;;
-  *) echo "usage: antmaze_large_120k.sh run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
+    $PY "$HERE/../tools/final_table.py" "$OUT/runs" --title "AntMaze $MAZE, cpu preset" ;;
+  *) echo "usage: antmaze_long.sh large|umaze run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
 esac
