@@ -298,13 +298,20 @@ def test_offline_phases_table_figure_and_archive(tmp_path, capsys):
     phase("pointmaze_medium__iql__cpu__seed0", [(0, 0.2), (2500, 0.6), (5000, 0.4)])
     phase("pointmaze_medium__cql__cpu__seed0", [(0, 0.0), (2500, 0.1)], complete=False)
     phase("antmaze_umaze__iql__cpu__seed0", [(0, 0.0), (2500, 0.3)])
+    # a table's phase (offline_to_online.py): <benchmark>__<algo><tag>, its halves' means over 8 evaluations
+    phase("pointmaze_large__bc_u20k", [(0, 0.2)] + [(2500 * i, 0.1 * i) for i in range(1, 9)])
     (tmp_path / "phases" / "pointmaze_medium__awac__cpu__seed0").mkdir()  # never evaluated: left out
     tables = offline_rl_phases.main(["--root", str(tmp_path / "phases"), "--out", str(tmp_path / "out"),
                                      "--archive", str(tmp_path / "archive")])
     iql, cql = tables["pointmaze_medium"][1], tables["pointmaze_medium"][0]  # sorted by directory name
     assert (iql["start"], iql["best"], iql["best_at"], iql["final"], iql["updates"]) == (0.2, 0.6, 2500, 0.4, 5000)
+    assert (iql["first_half"], iql["second_half"]) == (0.6, 0.4)
+    bc = tables["pointmaze_large"][0]
+    assert (bc["algo"], bc["seed"], bc["updates"]) == ("bc_u20k", 0, 20000)
+    assert bc["first_half"] == pytest.approx(0.25) and bc["second_half"] == pytest.approx(0.65)  # 0.1-0.4, 0.5-0.8
+    assert (tmp_path / "out" / "pointmaze_large__offline_success.png").stat().st_size > 5_000  # smoothed: 8 > 5
     assert not cql["complete"] and "2,500 (running)" in capsys.readouterr().out
-    assert set(tables) == {"pointmaze_medium", "antmaze_umaze"}
+    assert set(tables) == {"pointmaze_medium", "antmaze_umaze", "pointmaze_large"}
     assert (tmp_path / "out" / "pointmaze_medium__offline_success.png").stat().st_size > 5_000
     assert (tmp_path / "archive" / "pointmaze_medium__iql__cpu__seed0" / "offline_rl.json").exists()
     # the archive is a root the script reads again (a fresh clone redraws the figures from it)
@@ -312,6 +319,9 @@ def test_offline_phases_table_figure_and_archive(tmp_path, capsys):
     assert again["pointmaze_medium"][1]["best"] == 0.6
     with pytest.raises(SystemExit, match="no evaluated offline phase"):
         offline_rl_phases.main(["--root", str(tmp_path / "out")])
+    phase("pointmaze_large__bc__cpu", [(0, 0.2)])  # neither layout: named, not guessed
+    with pytest.raises(SystemExit, match="not a phase's name"):
+        offline_rl_phases.main(["--root", str(tmp_path / "phases"), "--out", str(tmp_path / "out3")])
 
 
 def _table_run(root: Path, algo: str, seed: int, final: float, commit: str = "a" * 40, tag: str = "") -> None:
