@@ -443,9 +443,17 @@ def _final_run(root, algo, seed, curve, final, progress, tag=""):
     return d
 
 
-def test_final_table_gives_each_method_s_final_success_and_progress_with_intervals(tmp_path, capsys):
+def test_final_table_gives_each_method_s_final_success_and_progress_with_intervals(tmp_path, capsys, monkeypatch):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks" / "tools"))
     import final_table
+
+    drawn, plot = {}, final_table.plot_comparison
+
+    def recording_plot(curves, bars, path, *args, **kwargs):  # what each figure's bars show
+        drawn[path.name] = bars
+        return plot(curves, bars, path, *args, **kwargs)
+
+    monkeypatch.setattr(final_table, "plot_comparison", recording_plot)
 
     runs = tmp_path / "archive" / "runs"
     for seed, (a, b) in enumerate([(0.10, 0.40), (0.20, 0.50), (0.00, 0.60)]):
@@ -464,5 +472,9 @@ def test_final_table_gives_each_method_s_final_success_and_progress_with_interva
     assert "left out, not finished: sac_her__s9" in out and "| egrpo_gripper_object | 3 | 20,000 | 0.50" in out
     for name in ("final.csv", "success.png", "progress.png"):
         assert (tmp_path / "archive" / name).exists()
+    # the figures' bars are the 50-episode finals (egrpo 0.5), not the curves' last 10-episode point (0.4)
+    bars = {b["algo"]: b for b in drawn["success.png"]}
+    assert bars["egrpo_gripper_object"]["final_mean"] == pytest.approx(0.5)
+    assert drawn["progress.png"][0]["final_progress"] == pytest.approx(0.8)
     with pytest.raises(SystemExit, match="no runs"):
         final_table.main([str(tmp_path)])

@@ -5,9 +5,9 @@ episodes, mean [95% CI] over seeds, the area under the success curve, and the su
 
 A run is an egrpo-train run directory (config.yaml, metrics.csv, summary.json); its method is its algo and tag
 (``egrpo_gripper_object``). Unfinished runs (no summary.json) are left out, and named. Writes ``final.csv``
-(one row per method), ``success.png`` and ``progress.png`` (IQM curves over the evaluations, 95% CI bands) to
-``--out`` (default: the folder above the runs). The intervals are stratified-bootstrap CIs of the mean over
-seeds (``--reps`` replicates, seed 0).
+(one row per method), ``success.png`` and ``progress.png`` (IQM curves over the evaluations, 95% CI bands, and
+the final evaluation's mean as bars) to ``--out`` (default: the folder above the runs). The intervals are
+stratified-bootstrap CIs of the mean over seeds (``--reps`` replicates, seed 0).
 """
 
 from __future__ import annotations
@@ -72,13 +72,18 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = p.parse_args(argv)
     if not args.runs.is_dir():
         raise SystemExit(f"{args.runs} is not a folder of runs")
-    rows, runs, summary = final_rows(args.runs, args.reps)
+    rows, runs, _ = final_rows(args.runs, args.reps)
     out = args.out or args.runs.resolve().parent
     out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, out / "final.csv")
+    # The bars are the final evaluation's (its episodes, e.g. 50), not the curves' last 10-episode point.
+    bars = [{"algo": r["method"], "seeds": r["seeds"], "final_mean": r["final_success"],
+             "final_mean_ci_low": r["final_success_ci_low"], "final_mean_ci_high": r["final_success_ci_high"],
+             **{k: r[k] for k in ("final_progress", "final_progress_ci_low", "final_progress_ci_high")}}
+            for r in rows]
     for metric in ("success", "progress"):
         curves = aggregate_curves(runs, reps=args.reps, metric=metric)
-        plot_comparison(curves, summary, out / f"{metric}.png", args.title or args.runs.name, metric=metric)
+        plot_comparison(curves, bars, out / f"{metric}.png", args.title or args.runs.name, metric=metric)
     print("| method | seeds | env steps | final success [95% CI] | final progress [95% CI] | AUC [95% CI] | per seed |")
     print("| --- | --- | --- | --- | --- | --- | --- |")
     for r in rows:
