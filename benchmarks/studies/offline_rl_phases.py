@@ -62,6 +62,7 @@ def half_means(rows: list[dict]) -> tuple[float, float]:
 def summary_row(phase: dict) -> dict:
     rows = phase["rows"]
     best = max(rows, key=lambda r: r["success_rate"])
+    first_half, second_half = half_means(rows)
     return {
         "algo": phase["algo"],
         "seed": phase["seed"],
@@ -72,8 +73,8 @@ def summary_row(phase: dict) -> dict:
         "best_at": int(best["updates"]),
         "final": rows[-1]["success_rate"],
         "final_progress": rows[-1]["progress"],
-        "first_half": half_means(rows)[0],
-        "second_half": half_means(rows)[1],
+        "first_half": first_half,
+        "second_half": second_half,
     }
 
 

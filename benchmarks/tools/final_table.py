@@ -29,9 +29,8 @@ from torchrl_egrpo.evaluation.statistics import (
 )
 
 
-def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list, list[dict]]:
-    """(one row per method, the finished runs, their curve summary), methods in the order their first run
-    sorts."""
+def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list]:
+    """(one row per method, the finished runs), methods in the order their first run sorts."""
     paths = sorted(p for p in Path(runs_dir).iterdir() if (p / "config.yaml").exists())
     if not paths:
         raise SystemExit(f"no runs (folders with a config.yaml) under {runs_dir}")
@@ -60,7 +59,7 @@ def final_rows(runs_dir: Path, reps: int = 2000) -> tuple[list[dict], list, list
         c = curves[method]
         row.update({"auc": c["auc_mean"], "auc_ci_low": c["auc_ci_low"], "auc_ci_high": c["auc_ci_high"]})
         rows.append(row)
-    return rows, runs, summary
+    return rows, runs
 
 
 def main(argv: list[str] | None = None) -> list[dict]:
@@ -72,7 +71,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
     args = p.parse_args(argv)
     if not args.runs.is_dir():
         raise SystemExit(f"{args.runs} is not a folder of runs")
-    rows, runs, _ = final_rows(args.runs, args.reps)
+    rows, runs = final_rows(args.runs, args.reps)
     out = args.out or args.runs.resolve().parent
     out.mkdir(parents=True, exist_ok=True)
     write_csv(rows, out / "final.csv")
