@@ -3,6 +3,7 @@
 import hashlib
 import json
 import os
+import subprocess
 import sys
 
 import numpy as np
@@ -171,3 +172,39 @@ def test_the_data_behaviour_on_the_evaluation_task():
     assert 0.0 <= row["success_rate"] <= 1.0 and 0.0 <= row["progress"] <= 1.0 and 0.0 <= row["flipped"] <= 1.0
     # the committed controller got 0.74 of the way over 10 episodes (BENCHMARKS.md): it walks the corridor
     assert row["progress"] > 0.3 and row["median_speed"] > 0.3, row
+
+
+@pytest.mark.slow  # five recipe processes (make test-slow)
+@pytest.mark.skipif(not DEFAULT_CONTROLLER.exists(), reason="no committed ant controller")
+def test_the_long_study_script_shares_one_stage_across_seeds_and_archives_each_run(tmp_path):
+    """benchmarks/studies/antmaze_long.sh at the tiny preset: `stage` alone, then seeds 0 and 1 of EGR-PO on that
+    one stage and a SAC+HER run, each archived with its visits; `aggregate` draws coverage, visitation and the
+    final table from the archive alone."""
+    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "studies", "antmaze_long.sh")
+    out_dir = tmp_path / "archive"
+    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "PY": sys.executable,
+           "PRESET": "tiny", "STEPS": "320", "ROOT": str(tmp_path / "root"), "OUT": str(out_dir)}
+
+    def study(*args):
+        done = subprocess.run(["bash", script, "umaze", *args], capture_output=True, text=True, env=env, timeout=900)
+        assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+        return done.stdout + done.stderr
+
+    study("stage")
+    stage = json.loads((out_dir / "stage" / "diagnostics.json").read_text())
+    assert -1.0 <= stage["value_spearman"] <= 1.0
+    log = study("run", "egrpo:0", "egrpo:1", "sac_her:0")
+    assert "training it first" not in log  # the seeds start from the stage `stage` trained
+    names = ["antmaze_umaze__egrpo__s0", "antmaze_umaze__egrpo__s1", "antmaze_umaze__sac_her__s0"]
+    assert sorted(p.name for p in (out_dir / "runs").iterdir()) == names
+    summaries = [json.loads((out_dir / "runs" / n / "summary.json").read_text()) for n in names]
+    assert [s["env_steps"] for s in summaries] == [320] * 3
+    assert summaries[0]["pretrain_dir"] == summaries[1]["pretrain_dir"] == str(tmp_path / "root" / "pretrain" /
+                                                                                  "antmaze_umaze")
+    for n in names:
+        assert np.load(out_dir / "runs" / n / "visits.npz")["achieved_goal"].shape[-1] == 2
+    study("aggregate")
+    for name in ("coverage.csv", "coverage.png", "visitation.png", "final.csv", "success.png"):
+        assert (out_dir / name).exists(), name
+    final = (out_dir / "final.csv").read_text().splitlines()
+    assert [line.split(",")[:2] for line in final[1:]] == [["egrpo", "2"], ["sac_her", "1"]]

@@ -12,6 +12,7 @@
 # - A flipped ant ends its episode (benchmark.generator.end_on_flip, the env's terminate_when_flipped): the
 #   collector resets it, so no run spends its budget on its back.
 #
+#   bash benchmarks/studies/antmaze_long.sh large stage   # the dataset and EGR-PO's offline stage, a job alone
 #   bash benchmarks/studies/antmaze_long.sh large run egrpo:0 sac_her:0
 #   bash benchmarks/studies/antmaze_long.sh umaze run egrpo:0
 #   bash benchmarks/studies/antmaze_long.sh large aggregate
@@ -20,16 +21,19 @@
 # resumes within its own directory when run again, and is archived as soon as it ends: config, metrics, summary
 # and visits.npz (the achieved goal of every env step, float16), the input of the coverage and visitation
 # figures. `aggregate` draws them from the archive. ROOT (default runs/studies/antmaze_<maze>_<k>k) holds the
-# run directories, STEPS overrides the budget, PY (default python) runs the recipes; PYTHONPATH may point at
-# another copy of the code (e.g. a worktree at the table's commit).
+# run directories, STEPS overrides the budget, PRESET (default cpu; tiny for a smoke test) the preset, PY (default
+# python) runs the recipes; PYTHONPATH may point at another copy of the code (e.g. a worktree at the table's commit).
+# `run` trains the stage first when `stage` has not: about 45 min on large, so a lane with a 2.5 h limit per job
+# runs `stage` alone first.
 set -euo pipefail
 MAZE=${1:-}
 case $MAZE in
   large) DEFAULT_STEPS=120000 STAGE="benchmark.cpu_value_gamma=0.999 benchmark.subgoal_mode=diff" ;;
   umaze) DEFAULT_STEPS=150000 STAGE="" ;;
-  *) echo "usage: antmaze_long.sh large|umaze run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
+  *) echo "usage: antmaze_long.sh large|umaze stage | run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
 esac
 shift
+PRESET=${PRESET:-cpu}
 STEPS=${STEPS:-$DEFAULT_STEPS}
 STUDY=antmaze_${MAZE}_$((STEPS / 1000))k
 ROOT=${ROOT:-runs/studies/$STUDY}
@@ -42,8 +46,15 @@ B=antmaze_$MAZE
 data() {  # the dataset, once (egrpo-data skips a dataset that exists)
   mkdir -p "$ROOT"
   if [ ! -e "$ROOT/data.done" ]; then
-    $PY -m egrpo_recipes.data benchmark=$B preset=cpu progress=false hydra.run.dir=$ROOT/hydra/data
+    $PY -m egrpo_recipes.data benchmark=$B preset=$PRESET progress=false hydra.run.dir=$ROOT/hydra/data
     touch "$ROOT/data.done"
+  fi
+}
+
+archive_stage() {  # archive/stage: the offline stage's config and diagnostics
+  local stage=$ROOT/pretrain/$B
+  if [ -e "$stage/diagnostics.json" ]; then
+    mkdir -p "$OUT/stage" && cp "$stage/config.yaml" "$stage/diagnostics.json" "$OUT/stage/"
   fi
 }
 
@@ -51,21 +62,26 @@ archive() {  # archive/<run>: what the figures and tables read; never checkpoint
   local run=$1 dest=$OUT/runs/$(basename "$1")
   mkdir -p "$dest"
   for name in config.yaml metrics.csv summary.json visits.npz; do cp "$run/$name" "$dest/$name"; done
-  local stage=$ROOT/pretrain/$B
-  if [ -e "$stage/diagnostics.json" ] && [ ! -e "$OUT/stage/diagnostics.json" ]; then
-    mkdir -p "$OUT/stage" && cp "$stage/config.yaml" "$stage/diagnostics.json" "$OUT/stage/"
-  fi
+  archive_stage
 }
 
 case ${1:-} in
+  stage)
+    data
+    # shellcheck disable=SC2086  # STAGE is a list of overrides
+    $PY -m egrpo_recipes.pretrain benchmark=$B preset=$PRESET seed=0 progress=false $STAGE \
+      run_dir=$ROOT/pretrain/$B hydra.run.dir=$ROOT/hydra/stage
+    archive_stage ;;
   run)
     shift
     data
     for pair in "$@"; do
       algo=${pair%%:*} seed=${pair##*:}
       run=$ROOT/train/${B}__${algo}__s$seed
+      # pretrain_seed=0: every seed starts from the one stage
       # shellcheck disable=SC2086  # STAGE is a list of overrides
-      $PY -m egrpo_recipes.train benchmark=$B algo=$algo preset=cpu seed=$seed progress=false $STAGE \
+      $PY -m egrpo_recipes.train benchmark=$B algo=$algo preset=$PRESET seed=$seed pretrain_seed=0 progress=false \
+        $STAGE \
         online.env_steps=$STEPS online.eval_every=20000 online.eval_episodes=5 \
         run_dir=$ROOT/pretrain/$B train_dir=$run hydra.run.dir=$ROOT/hydra/${B}__${algo}__s$seed
       archive "$run"
@@ -77,6 +93,6 @@ case ${1:-} in
     # shellcheck disable=SC2086
     $PY -m egrpo_recipes.analyze visitation $runs --out "$OUT"
     # the final policy's success and progress over 50 episodes, 95% CIs over seeds, and the curves
-    $PY "$HERE/../tools/final_table.py" "$OUT/runs" --title "AntMaze $MAZE, cpu preset" ;;
-  *) echo "usage: antmaze_long.sh large|umaze run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
+    $PY "$HERE/../tools/final_table.py" "$OUT/runs" --title "AntMaze $MAZE, $PRESET preset" ;;
+  *) echo "usage: antmaze_long.sh large|umaze stage | run ALGO:SEED [ALGO:SEED ...] | aggregate" >&2; exit 2 ;;
 esac
