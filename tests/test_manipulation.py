@@ -2,6 +2,9 @@
 
 import json
 import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -281,3 +284,31 @@ def test_sawyer_env_is_the_papers_form_of_reach_v3():
     with pytest.raises(ValueError, match="manipulation benchmark"):
         make_manipulation_env("sawyer_push")
     assert SAWYER_SUCCESS_RADIUS == 0.05
+
+
+@pytest.mark.slow  # a stage and three runs (make test-slow)
+def test_the_pick_and_place_study_script_shares_its_stage_and_archives_each_run(tmp_path):
+    """benchmarks/studies/fetch_pick_and_place.sh at the tiny preset: `stage gripper_object`, then EGR-PO seeds 0
+    and 1 on that stage and SAC+HER on the task's goals, each archived as it ends; `aggregate` reads the archive."""
+    script = Path(__file__).parent.parent / "benchmarks" / "studies" / "fetch_pick_and_place.sh"
+    out_dir = tmp_path / "archive"
+    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "PY": sys.executable,
+           "PRESET": "tiny", "STEPS": "160", "ROOT": str(tmp_path / "root"), "OUT": str(out_dir)}
+
+    def study(*args):
+        done = subprocess.run(["bash", str(script), *args], capture_output=True, text=True, env=env, timeout=900)
+        assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+        return done.stdout + done.stderr
+
+    study("stage", "gripper_object")
+    assert (out_dir / "stages" / "gripper_object" / "diagnostics.json").exists()
+    assert "training it first" not in study("run", "egrpo:0", "egrpo:1", "sac_her:0")
+    names = [f"fetch_pick_and_place__{m}__tiny__seed{s}" for m, s in
+             (("egrpo_gripper_object", 0), ("egrpo_gripper_object", 1), ("sac_her", 0))]
+    assert sorted(p.name for p in (out_dir / "runs").iterdir()) == names
+    configs = [json.loads((out_dir / "runs" / n / "summary.json").read_text())["config"] for n in names]
+    assert [c["benchmark"]["goal_space"] for c in configs] == ["gripper_object", "gripper_object", "achieved"]
+    assert configs[0]["benchmark"]["generator"]["hold"] is True  # the lift-and-hold data
+    study("aggregate")
+    final = (out_dir / "final.csv").read_text().splitlines()
+    assert [line.split(",")[:2] for line in final[1:]] == [["egrpo_gripper_object", "2"], ["sac_her", "1"]]
