@@ -73,10 +73,10 @@ TABLES = {
     # CQL and Cal-QL at half the rule's 120k offline updates: at about 9 updates/s on one core (8.4 GFLOP per
     # update, algo/cql.yaml) 120k take 3.7 h, past a run's 2.5 h; 60k take 1.9 h, run alone (PHASE_FIRST).
     # BC also at 20k offline updates: its phase declines with updates on large (0.7 at 15k, 0.0 at the rule's 120k).
-    # AWAC, the best baseline over 3 seeds, gets 5.
+    # AWAC and IQL, the two best baselines over 3 seeds, get 5.
     "pointmaze_large": (
         ("egrpo", 5, "", ()), ("bc", 3, "", ()), ("bc", 3, "_u20k", ("offline_rl.updates=20000",)),
-        ("iql", 3, "", ()), ("iql", 3, "_beta1", ("algo.settings.temperature=1",)), ("awac", 5, "", ()),
+        ("iql", 5, "", ()), ("iql", 3, "_beta1", ("algo.settings.temperature=1",)), ("awac", 5, "", ()),
         ("pex", 3, "", ()), ("spot", 3, "", ()), ("cql", 3, "_u60k", ("offline_rl.updates=60000",)),
         ("cal_ql", 3, "_u60k", ("offline_rl.updates=60000",)), ("sac_her", 3, "", ()), ("explore", 3, "", ()),
         ("ris", 3, "", ()),

@@ -15,7 +15,6 @@ benchmark:
   subgoal_mode: diff
   cpu_value_gamma: 0.999
   cpu_pretrain_updates: 120000
-  spot_lambda: 0.025
 preset:
   name: cpu
   dataset_steps: 200000
@@ -46,10 +45,9 @@ preset:
     num_samples: 32
     checkpoint_every: 5000
   offline_rl:
-    updates: 20000
     eval_every: 2500
-    density_updates: 5000
-seed: 2
+    density_updates: 100000
+seed: 3
 dataset:
   variant: diverse
   num_steps: 200000
@@ -67,7 +65,7 @@ generator:
 plot: true
 progress: false
 run_benchmark: pointmaze_large
-run_dir: runs/wt/runs/pretrain/pointmaze_large__diverse__cpu__seed0
+run_dir: runs/studies/o2o/stage/pointmaze_large
 resume: true
 logger: csv
 device: auto
@@ -123,12 +121,25 @@ subgoal:
   select: mean
   interval: 1
   eta: 0.5
-train_dir: runs/g25/online/pointmaze_large__iql_beta1__cpu__seed2
-tag: _beta1
+algo:
+  prior: actions
+  goal: final
+  guidance: false
+  learner: iql
+  name: iql
+  rnd_coef: 0.0
+  rnd_input: next_state
+  prior_ratio: 0.0
+  offline_ratio: proportional
+  settings:
+    expectile: 0.9
+    temperature: 10.0
+train_dir: runs/studies/o2o/train/pointmaze_large__iql__s3
+tag: ''
 pretrain_seed: 0
-offline_rl_dir: runs/g25/phase/pointmaze_large__iql_beta1__cpu__seed0
+offline_rl_dir: runs/studies/o2o/phase/pointmaze_large__iql
 offline_rl:
-  updates: 20000
+  updates: 120000
   batch_size: 256
   mixture:
   - 0.2
@@ -143,6 +154,7 @@ online:
   num_envs: 8
   frames_per_batch: 160
   warmup_frames: 0
+  update_after: 0
   utd: 1.0
   batch_size: 256
   buffer_size: 1000000
@@ -155,6 +167,7 @@ online:
   eval_every: 5000
   evaluation: inline
   eval_episodes: 10
+  final_eval_episodes: 50
   checkpoint_every: 5000
 hindsight:
   her_ratio: 0.8
@@ -169,21 +182,25 @@ low_level:
   critic_lr: 0.0003
   alpha: 0.04
   fixed_alpha: true
-  gamma: 0.99
+  gamma: 0.999
   polyak: 0.005
   guide_coef_min: 0.3
   guide_decay: 100000
   guide_coef: null
-algo:
-  name: iql
-  prior: actions
-  goal: final
-  guidance: false
-  learner: iql
-  rnd_coef: 0.0
-  rnd_input: next_state
-  prior_ratio: 0.0
-  offline_ratio: proportional
-  settings:
-    expectile: 0.9
-    temperature: 1
+provenance:
+  commit: 0a0dcef4622fd7517917b179887f54cac1ef9c69
+  dirty: false
+  python: 3.11.7
+  packages:
+    torchrl_egrpo: 0.1.0
+    torch: 2.13.0+cpu
+    torchrl: 0.14.1
+    tensordict: 0.14.3
+    gymnasium: 1.4.0
+    gymnasium_robotics: 1.4.2
+    mujoco: 3.3.0
+    metaworld: 3.1.1
+    minari: 0.5.4
+    hydra-core: 1.3.8
+    numpy: 2.4.6
+    scipy: 1.17.1
