@@ -219,3 +219,19 @@ def goal_batch(n=16, seed=0) -> TensorDict:
         },
         [n],
     )
+
+
+def study_script(script: str, tmp_path: Path, **env: str):
+    """A runner of ``bash benchmarks/studies/<script> ARGS`` at the tiny preset, its run directories, archive and
+    datasets under ``tmp_path`` (``env`` adds to the script's settings): each call asserts that the script exits 0
+    and returns its output."""
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "studies" / script
+    full = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "PY": sys.executable, "PRESET": "tiny",
+            "ROOT": str(tmp_path / "root"), "OUT": str(tmp_path / "archive"), **env}
+
+    def run(*args: str) -> str:
+        done = subprocess.run(["bash", str(path), *args], capture_output=True, text=True, env=full, timeout=900)
+        assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
+        return done.stdout + done.stderr
+
+    return run

@@ -3,13 +3,12 @@
 import hashlib
 import json
 import os
-import subprocess
 import sys
 
 import numpy as np
 import pytest
 import torch
-from conftest import run_app
+from conftest import run_app, study_script
 from torchrl.data import Bounded
 from torchrl.envs.utils import check_env_specs
 
@@ -180,15 +179,11 @@ def test_the_long_study_script_shares_one_stage_across_seeds_and_archives_each_r
     """benchmarks/studies/antmaze_long.sh at the tiny preset: `stage` alone, then seeds 0 and 1 of EGR-PO on that
     one stage and a SAC+HER run, each archived with its visits; `aggregate` draws coverage, visitation and the
     final table from the archive alone."""
-    script = os.path.join(os.path.dirname(__file__), "..", "benchmarks", "studies", "antmaze_long.sh")
     out_dir = tmp_path / "archive"
-    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "PY": sys.executable,
-           "PRESET": "tiny", "STEPS": "320", "ROOT": str(tmp_path / "root"), "OUT": str(out_dir)}
+    script = study_script("antmaze_long.sh", tmp_path, STEPS="320")
 
     def study(*args):
-        done = subprocess.run(["bash", script, "umaze", *args], capture_output=True, text=True, env=env, timeout=900)
-        assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
-        return done.stdout + done.stderr
+        return script("umaze", *args)
 
     study("stage")
     stage = json.loads((out_dir / "stage" / "diagnostics.json").read_text())

@@ -2,14 +2,11 @@
 
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
-from conftest import run_app
+from conftest import run_app, study_script
 from torchrl.envs.utils import check_env_specs
 
 from torchrl_egrpo.data.manipulation import (
@@ -290,16 +287,8 @@ def test_sawyer_env_is_the_papers_form_of_reach_v3():
 def test_the_pick_and_place_study_script_shares_its_stage_and_archives_each_run(tmp_path):
     """benchmarks/studies/fetch_pick_and_place.sh at the tiny preset: `stage gripper_object`, then EGR-PO seeds 0
     and 1 on that stage and SAC+HER on the task's goals, each archived as it ends; `aggregate` reads the archive."""
-    script = Path(__file__).parent.parent / "benchmarks" / "studies" / "fetch_pick_and_place.sh"
     out_dir = tmp_path / "archive"
-    env = {**os.environ, "MINARI_DATASETS_PATH": str(tmp_path / "minari"), "PY": sys.executable,
-           "PRESET": "tiny", "STEPS": "160", "ROOT": str(tmp_path / "root"), "OUT": str(out_dir)}
-
-    def study(*args):
-        done = subprocess.run(["bash", str(script), *args], capture_output=True, text=True, env=env, timeout=900)
-        assert done.returncode == 0, (done.stdout + done.stderr)[-3000:]
-        return done.stdout + done.stderr
-
+    study = study_script("fetch_pick_and_place.sh", tmp_path, STEPS="160")
     study("stage", "gripper_object")
     assert (out_dir / "stages" / "gripper_object" / "diagnostics.json").exists()
     assert "training it first" not in study("run", "egrpo:0", "egrpo:1", "sac_her:0")

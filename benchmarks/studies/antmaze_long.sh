@@ -81,8 +81,7 @@ case ${1:-} in
       # pretrain_seed=0: every seed starts from the one stage
       # shellcheck disable=SC2086  # STAGE is a list of overrides
       $PY -m egrpo_recipes.train benchmark=$B algo=$algo preset=$PRESET seed=$seed pretrain_seed=0 progress=false \
-        $STAGE \
-        online.env_steps=$STEPS online.eval_every=20000 online.eval_episodes=5 \
+        $STAGE online.env_steps=$STEPS online.eval_every=20000 online.eval_episodes=5 \
         run_dir=$ROOT/pretrain/$B train_dir=$run hydra.run.dir=$ROOT/hydra/${B}__${algo}__s$seed
       archive "$run"
     done ;;
