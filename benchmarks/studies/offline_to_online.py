@@ -70,8 +70,9 @@ TABLES = {
         ("ris", 5, "", ()), ("sac_her", 3, "", ()), ("sac", 3, "", ()), ("sac_rnd", 3, "", ()),
         ("gcsl", 3, "", ()),
     ),
-    # CQL and Cal-QL at half the rule's 120k offline updates: at about 9 updates/s on one core (8.4 GFLOP per
-    # update, algo/cql.yaml) 120k take 3.7 h, past a run's 2.5 h; 60k take 1.9 h, run alone (PHASE_FIRST).
+    # CQL and Cal-QL at half the rule's 120k offline updates: 8.4 GFLOP per update (algo/cql.yaml), measured at
+    # 4-8 updates/s on one thread beside another run, so 60k take about 2.7 h (120k: 5.5) as a job of their own
+    # (PHASE_FIRST), which checkpoints every 5000 updates and resumes where it stopped.
     # BC also at 20k offline updates: its phase declines with updates on large (0.7 at 15k, 0.0 at the rule's 120k).
     # AWAC and IQL, the two best baselines over 3 seeds, get 5.
     "pointmaze_large": (
